@@ -1,0 +1,58 @@
+"""The ``star`` command: argv in, one line per error, exit codes out (httpie style).
+
+Each subcommand is a module with ``register(subparsers)`` that sets ``run`` on its parser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from enum import IntEnum
+
+from ..errors import StarError
+
+__all__ = ["ExitStatus", "build_parser", "main"]
+
+
+class ExitStatus(IntEnum):
+    OK = 0
+    ERROR = 1  # a StarError: bad input, missing dependency
+    USAGE = 2  # argparse
+    INTERNAL = 3  # a bug
+    INTERRUPTED = 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import inspect_cmd
+
+    parser = argparse.ArgumentParser(prog="star", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("-q", "--quiet", action="store_true", help="only errors")
+    parser.add_argument("--traceback", action="store_true", help="re-raise internal errors")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in (inspect_cmd,):
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        return int(args.run(args))
+    except StarError as err:
+        print(f"star: error: {err}", file=sys.stderr)
+        return ExitStatus.ERROR
+    except KeyboardInterrupt:
+        print("star: interrupted", file=sys.stderr)
+        return ExitStatus.INTERRUPTED
+    except Exception as err:  # the only broad catch in the code base
+        if args.traceback:
+            raise
+        print(
+            f"star: internal error: {type(err).__name__}: {err} (see --traceback)", file=sys.stderr
+        )
+        return ExitStatus.INTERNAL

@@ -1,0 +1,32 @@
+"""The error family of star-retarget.
+
+Library code raises these; only ``cli`` turns them into one line on stderr and an exit code.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["StarError", "StarInputError", "StarDependencyError"]
+
+
+class StarError(Exception):
+    """Base class of every error a user can act on."""
+
+
+class StarInputError(StarError):
+    """A file we cannot use, and why. The CLI prints it as one line."""
+
+    def __init__(self, path: str | os.PathLike, cause: str) -> None:
+        self.path, self.cause = Path(path), cause
+        super().__init__(f"{self.path}: {cause}")
+
+
+class StarDependencyError(StarError):
+    """An optional dependency is missing; the message names the extra to install."""
+
+    def __init__(self, package: str, extra: str) -> None:
+        super().__init__(
+            f"this needs the optional package '{package}': pip install 'star-retarget[{extra}]'"
+        )

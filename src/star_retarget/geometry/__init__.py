@@ -1,0 +1,49 @@
+"""Pure torch kinematics: quaternions, forward kinematics, skinning."""
+
+from .fk import forward_kinematics, joint_vectors
+from .quat import (
+    EULER_ORDERS,
+    axis_angle_to_quat,
+    euler_to_quat,
+    matrix_to_quat,
+    quat_angle,
+    quat_conjugate,
+    quat_identity,
+    quat_inverse,
+    quat_make_continuous,
+    quat_mul,
+    quat_normalize,
+    quat_rotate,
+    quat_slerp,
+    quat_standardize,
+    quat_to_euler,
+    quat_to_matrix,
+    quat_to_rot6d,
+    rot6d_to_quat,
+)
+from .skinning import DEFAULT_CHUNK_SIZE, skin
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "EULER_ORDERS",
+    "axis_angle_to_quat",
+    "euler_to_quat",
+    "forward_kinematics",
+    "joint_vectors",
+    "matrix_to_quat",
+    "quat_angle",
+    "quat_conjugate",
+    "quat_identity",
+    "quat_inverse",
+    "quat_make_continuous",
+    "quat_mul",
+    "quat_normalize",
+    "quat_rotate",
+    "quat_slerp",
+    "quat_standardize",
+    "quat_to_euler",
+    "quat_to_matrix",
+    "quat_to_rot6d",
+    "rot6d_to_quat",
+    "skin",
+]

@@ -1,0 +1,15 @@
+"""Shape checks shared by the geometry kernels."""
+
+from __future__ import annotations
+
+from torch import Tensor
+
+
+def check_last_dims(name: str, tensor: Tensor, dims: tuple[int, ...]) -> None:
+    """Raise ``ValueError`` unless ``tensor`` ends in ``dims``.
+
+    Example message: ``q must have shape (..., 4), got (120, 22, 3)``.
+    """
+    if tuple(tensor.shape[tensor.ndim - len(dims) :]) != dims or tensor.ndim < len(dims):
+        want = ", ".join(["..."] + [str(d) for d in dims])
+        raise ValueError(f"{name} must have shape ({want}), got {tuple(tensor.shape)}")
