@@ -100,7 +100,9 @@ class Skeleton:
             raise ValueError("joint 0 must be the root, with parent -1")
         for j, p in enumerate(self.parents[1:], start=1):
             if not 0 <= p < j:
-                raise ValueError(f"joint {j} ({self.joint_names[j]}) has parent {p}; need 0 <= p < {j}")
+                raise ValueError(
+                    f"joint {j} ({self.joint_names[j]}) has parent {p}; need 0 <= p < {j}"
+                )
         if not np.isfinite(offsets).all():
             raise ValueError("offsets_cm has non-finite values")
         if len(set(self.joint_names)) != num_joints:
@@ -172,7 +174,9 @@ class Motion:
         roots = np.asarray(self.root_positions_cm, dtype=np.float64)
         num_joints = self.skeleton.num_joints
         if rotations.ndim != 3 or rotations.shape[1:] != (num_joints, 4):
-            raise ValueError(f"rotations must have shape (T, {num_joints}, 4), got {rotations.shape}")
+            raise ValueError(
+                f"rotations must have shape (T, {num_joints}, 4), got {rotations.shape}"
+            )
         if roots.shape != (rotations.shape[0], 3):
             raise ValueError(
                 f"root_positions_cm must have shape ({rotations.shape[0]}, 3), got {roots.shape}"

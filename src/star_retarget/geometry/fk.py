@@ -54,7 +54,9 @@ def forward_kinematics(
     return torch.stack(rotations, dim=-2), torch.stack(positions, dim=-2)
 
 
-def joint_vectors(global_rotations: Tensor, local_vector: Sequence[float] = (0.0, 0.0, 1.0)) -> Tensor:
+def joint_vectors(
+    global_rotations: Tensor, local_vector: Sequence[float] = (0.0, 0.0, 1.0)
+) -> Tensor:
     """World directions of a vector bound to every joint's own frame (Decision 8).
 
     Args:
