@@ -301,6 +301,6 @@ def quat_slerp(q0: Tensor, q1: Tensor, t: Tensor | float, eps: float = 1e-7) -> 
 
 
 def quat_angle(q: Tensor) -> Tensor:
-    """Rotation angle in [0, π] of unit quaternions, via atan2 (stable near 0). (..., 4) -> (...)."""
+    """Rotation angle in [0, π] of unit quaternions, via atan2. (..., 4) -> (...)."""
     check_last_dims("q", q, (4,))
     return 2.0 * torch.atan2(torch.linalg.vector_norm(q[..., 1:], dim=-1), q[..., 0].abs())
