@@ -18,6 +18,7 @@ import numpy as np
 
 __all__ = [
     "CANONICAL_JOINTS",
+    "HEIGHT_JOINTS",
     "CANONICAL_PARENTS",
     "LIMBS",
     "Limb",
@@ -39,7 +40,7 @@ CANONICAL_PARENTS: tuple[int, ...] = (
 )  # fmt: skip
 
 # Decision 2: the bones whose lengths sum to the character height h.
-_HEIGHT_JOINTS = (1, 2, 3, 4, 5, 7, 8, 9)
+HEIGHT_JOINTS = (1, 2, 3, 4, 5, 7, 8, 9)
 
 
 @dataclass(frozen=True)
@@ -145,7 +146,7 @@ class Skeleton:
         """
         if not self.is_canonical:
             raise ValueError("height is defined on the canonical 22-joint skeleton only")
-        return float(np.linalg.norm(self.offsets_cm[list(_HEIGHT_JOINTS)], axis=1).sum())
+        return float(np.linalg.norm(self.offsets_cm[list(HEIGHT_JOINTS)], axis=1).sum())
 
 
 @dataclass(frozen=True, eq=False)

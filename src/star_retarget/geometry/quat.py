@@ -88,9 +88,9 @@ def quat_inverse(q: Tensor, eps: float = 1e-12) -> Tensor:
 
 
 def quat_normalize(q: Tensor, eps: float = 1e-12) -> Tensor:
-    """q / |q|; ``eps`` keeps the gradient finite at q = 0. (..., 4) -> (..., 4)."""
+    """q / max(|q|, eps); finite gradient at q = 0. (..., 4) -> (..., 4)."""
     check_last_dims("q", q, (4,))
-    return q / torch.sqrt((q * q).sum(-1, keepdim=True) + eps)
+    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True).clamp_min(eps)
 
 
 def quat_rotate(q: Tensor, v: Tensor) -> Tensor:
