@@ -1,6 +1,7 @@
 """Pure torch kinematics: quaternions, forward kinematics, skinning."""
 
 from .fk import forward_kinematics, joint_vectors
+from .nearest import DEFAULT_NN_CHUNK_SIZE, nearest_neighbor, penetration_depth
 from .quat import (
     EULER_ORDERS,
     axis_angle_to_quat,
@@ -25,12 +26,15 @@ from .skinning import DEFAULT_CHUNK_SIZE, skin
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_NN_CHUNK_SIZE",
     "EULER_ORDERS",
     "axis_angle_to_quat",
     "euler_to_quat",
     "forward_kinematics",
     "joint_vectors",
     "matrix_to_quat",
+    "nearest_neighbor",
+    "penetration_depth",
     "quat_angle",
     "quat_conjugate",
     "quat_identity",
