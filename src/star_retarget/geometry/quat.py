@@ -104,6 +104,8 @@ def quat_rotate(q: Tensor, v: Tensor) -> Tensor:
     """
     check_last_dims("q", q, (4,))
     check_last_dims("v", v, (3,))
+    shape = torch.broadcast_shapes(q.shape[:-1], v.shape[:-1])
+    q, v = q.expand(shape + (4,)), v.expand(shape + (3,))
     w, u = q[..., :1], q[..., 1:]
     # Rodrigues form of q v q*, cheaper than two products: v + 2w(u×v) + 2u×(u×v).
     t = 2.0 * torch.linalg.cross(u, v)
