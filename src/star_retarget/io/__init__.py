@@ -1,0 +1,164 @@
+"""Every file format, behind one registry keyed by suffix (STYLE §5).
+
+Readers take a binary stream (gunzipped when the file starts with the gzip magic, whatever
+its name) and the source path, and return plain objects; writers take the object and a binary
+stream. ``load_motion`` returns a motion on the canonical 22 joints by default (Decision 1),
+folded from the file's full rig by ``canonical.to_canonical``.
+
+A new format plugs in by adding its suffixes to the tables below, e.g. a glTF module with
+``_CHARACTER_READERS[".glb"] = gltf.read_character`` and ``_MOTION_READERS[".glb"] =
+gltf.read_motion``. Import optional dependencies inside the reader so registering is free.
+A motion reader returns the file's own rig (any joint names: namespaces are stripped when
+folding); a character reader returns the character on its own skeleton.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import BinaryIO, Literal
+
+from ..core import Character, Motion, Skeleton
+from ..errors import StarInputError
+from . import bvh, npz
+from ._atomic import atomic_write
+from ._stream import open_binary
+from .canonical import (
+    CanonicalMapping,
+    canonical_mapping,
+    fold_skeleton,
+    from_canonical,
+    strip_namespace,
+    to_canonical,
+)
+
+__all__ = [
+    "CanonicalMapping",
+    "canonical_mapping",
+    "file_kind",
+    "fold_skeleton",
+    "from_canonical",
+    "load",
+    "load_character",
+    "load_motion",
+    "save_motion",
+    "strip_namespace",
+    "supported_suffixes",
+    "to_canonical",
+]
+
+MotionReader = Callable[[BinaryIO, Path], Motion]
+CharacterReader = Callable[[BinaryIO, Path], Character]
+MotionWriter = Callable[..., None]  # (motion, stream, *, rig: Skeleton | None) -> None
+
+_MOTION_READERS: dict[str, MotionReader] = {".bvh": bvh.read, ".bvh.gz": bvh.read}
+_CHARACTER_READERS: dict[str, CharacterReader] = {".npz": npz.read_character}
+# A writer suffix ending in ".gz" is gzip-compressed around the plain writer's output.
+_MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
+
+
+def _suffix(path: Path, table: dict[str, object]) -> str | None:
+    """The longest of the path's last two suffixes found in ``table`` (".bvh.gz" > ".gz")."""
+    suffixes = [s.lower() for s in path.suffixes]
+    for k in (2, 1):
+        if len(suffixes) >= k and (suffix := "".join(suffixes[-k:])) in table:
+            return suffix
+    return None
+
+
+def supported_suffixes() -> dict[str, tuple[str, ...]]:
+    """The suffixes each kind of object can be read from or written to."""
+    return {
+        "motion": tuple(_MOTION_READERS),
+        "character": tuple(_CHARACTER_READERS),
+        "motion_writer": tuple(_MOTION_WRITERS),
+    }
+
+
+def _unsupported(path: Path, tables: dict[str, object]) -> StarInputError:
+    return StarInputError(path, f"unsupported file type; expected one of {', '.join(tables)}")
+
+
+def file_kind(path: str | os.PathLike) -> Literal["motion", "character"]:
+    """What ``load`` returns for this path, from its suffix alone.
+
+    A format that holds characters counts as "character" (a skinned, animated file's clip is
+    still available through ``load_motion``).
+
+    Raises:
+        StarInputError: for an unsupported suffix.
+    """
+    path = Path(path)
+    if _suffix(path, _CHARACTER_READERS) is not None:
+        return "character"
+    if _suffix(path, _MOTION_READERS) is not None:
+        return "motion"
+    raise _unsupported(path, {**_MOTION_READERS, **_CHARACTER_READERS})
+
+
+def load(path: str | os.PathLike) -> Motion | Character:
+    """Read any supported file, dispatching on the longest matching suffix.
+
+    Returns the ``Character`` of a character format (see ``file_kind``), else the canonical
+    ``Motion`` (as ``load_motion(path)``).
+
+    Raises:
+        StarInputError: for an unsupported suffix or a file its reader rejects.
+    """
+    return load_character(path) if file_kind(path) == "character" else load_motion(path)
+
+
+def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
+    """Read a motion file.
+
+    Args:
+        path: a file with a registered motion suffix (.bvh, .bvh.gz).
+        canonical: True: fold onto the canonical 22 joints (Decision 1); False: the file's
+            full rig, names namespace-stripped.
+    Returns:
+        The motion; its name is the file stem.
+    Raises:
+        StarInputError: if the file is unreadable or malformed, or (canonical) a canonical
+            joint is missing or an intermediate joint rotates.
+    """
+    path = Path(path)
+    if (suffix := _suffix(path, _MOTION_READERS)) is None:
+        raise _unsupported(path, _MOTION_READERS)
+    motion = _MOTION_READERS[suffix](open_binary(path), path)
+    return to_canonical(motion, path) if canonical else motion
+
+
+def load_character(path: str | os.PathLike) -> Character:
+    """Read a character file (.npz).
+
+    Raises:
+        StarInputError: if the file is unreadable, malformed or lacks a field.
+    """
+    path = Path(path)
+    if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
+        raise _unsupported(path, _CHARACTER_READERS)
+    return _CHARACTER_READERS[suffix](open_binary(path), path)
+
+
+def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None = None) -> None:
+    """Write a motion atomically; the format follows the suffix (.bvh, .bvh.gz gzipped).
+
+    Args:
+        motion: the clip, written on its own skeleton when ``rig`` is None.
+        path: destination; its folder is created.
+        rig: optional full target rig for a canonical motion (its other joints at rest).
+    Raises:
+        StarInputError: for an unsupported suffix or a rig that lacks a canonical joint.
+    """
+    path = Path(path)
+    if (suffix := _suffix(path, _MOTION_WRITERS)) is None:
+        raise _unsupported(path, _MOTION_WRITERS)
+    writer = _MOTION_WRITERS[suffix]
+    with atomic_write(path, "wb") as stream:
+        if suffix.endswith(".gz"):
+            with gzip.GzipFile(fileobj=stream, mode="wb", mtime=0) as zipped:
+                writer(motion, zipped, rig=rig)
+        else:
+            writer(motion, stream, rig=rig)

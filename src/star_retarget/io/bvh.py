@@ -1,0 +1,387 @@
+"""BVH motion files: read any rig, write a canonical or full rig.
+
+Conventions: BVH stores centimetres and Euler angles in degrees; degrees exist only in this
+module. Each joint's rotation channels are read in the file's own order: channels
+``Zrotation Xrotation Yrotation`` give the local quaternion q_z(θz) ⊗ q_x(θx) ⊗ q_y(θy)
+(intrinsic, ``geometry.euler_to_quat(angles, "ZXY")``); no hemisphere fixing.
+
+Position channels replace a joint's OFFSET. Only the root may translate (``core.Motion``
+carries one trajectory): a non-root joint's position channels must be constant over the clip
+(to ``CONSTANT_POSITION_TOL_CM``) and then they are its rest offset. Joint names lose their
+exporter namespace (``mixamorig:Hips`` -> ``Hips``). End Sites carry no joint and are not
+kept; the writer gives each leaf a zero End Site.
+
+The reader returns the file's full rig; ``canonical.to_canonical`` folds it (Decision 1).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+import torch
+
+from ..core import Motion, Skeleton
+from ..errors import StarInputError
+from ..geometry import euler_to_quat, quat_to_euler
+from .canonical import from_canonical, strip_namespace
+
+__all__ = ["CONSTANT_POSITION_TOL_CM", "read", "write"]
+
+# Task spec: a non-root joint's position channels count as a constant offset to this tolerance.
+CONSTANT_POSITION_TOL_CM = 1e-4
+
+_AXES = "XYZ"
+_CHANNELS = {f"{axis}{kind}": (axis, kind) for axis in _AXES for kind in ("position", "rotation")}
+
+
+@dataclass
+class _Joint:
+    name: str
+    parent: int
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    channels: list[str] = field(default_factory=list)
+
+
+class _Tokens:
+    """Whitespace tokens of the HIERARCHY block, each with its 1-based line number."""
+
+    def __init__(self, lines: list[str], source: Path) -> None:
+        self.source = source
+        self.items: list[tuple[str, int]] = []
+        self.motion_line = -1  # 0-based index of the MOTION line
+        for number, line in enumerate(lines):
+            words = line.split()
+            if words and words[0] == "MOTION":
+                self.motion_line = number
+                break
+            self.items.extend((word, number + 1) for word in words)
+        self.pos = 0
+
+    def error(self, cause: str) -> StarInputError:
+        if self.pos < len(self.items):
+            return StarInputError(self.source, f"line {self.items[self.pos][1]}: {cause}")
+        return StarInputError(self.source, f"unexpected end of file in HIERARCHY: {cause}")
+
+    def peek(self) -> str | None:
+        return self.items[self.pos][0] if self.pos < len(self.items) else None
+
+    def take(self, expected: str | None = None) -> str:
+        word = self.peek()
+        if word is None or (expected is not None and word != expected):
+            what = f"expected '{expected}'" if expected else "expected more"
+            raise self.error(f"{what}, got {word!r}" if word is not None else what)
+        self.pos += 1
+        return word
+
+    def rest_of_line(self) -> str:
+        """The remaining tokens of the current line, joined: joint names may hold spaces."""
+        if self.pos >= len(self.items):
+            raise self.error("expected a joint name")
+        line = self.items[self.pos][1]
+        words = []
+        while self.pos < len(self.items) and self.items[self.pos][1] == line:
+            words.append(self.items[self.pos][0])
+            self.pos += 1
+        return " ".join(words)
+
+    def number(self) -> float:
+        word = self.take()
+        try:
+            value = float(word)
+        except ValueError:
+            self.pos -= 1
+            raise self.error(f"{word!r} is not a number") from None
+        if not np.isfinite(value):
+            self.pos -= 1
+            raise self.error(f"non-finite value {word!r}")
+        return value
+
+    def count(self) -> int:
+        word = self.take()
+        if not word.isdigit():
+            self.pos -= 1
+            raise self.error(f"expected a channel count, got {word!r}")
+        return int(word)
+
+
+def _parse_hierarchy(tokens: _Tokens) -> list[_Joint]:
+    tokens.take("HIERARCHY")
+    joints: list[_Joint] = []
+    stack: list[int | None] = []  # joint index, or None inside an End Site
+    while True:
+        word = tokens.peek()
+        if word in ("ROOT", "JOINT"):
+            if (word == "ROOT") != (not stack) or (stack and stack[-1] is None):
+                raise tokens.error(f"unexpected '{word}'")
+            tokens.take()
+            joint = _Joint(tokens.rest_of_line(), stack[-1] if stack else -1)
+            tokens.take("{")
+            tokens.take("OFFSET")
+            joint.offset = (tokens.number(), tokens.number(), tokens.number())
+            tokens.take("CHANNELS")
+            joint.channels = [tokens.take() for _ in range(tokens.count())]
+            for channel in joint.channels:
+                if channel not in _CHANNELS:
+                    tokens.pos -= 1
+                    raise tokens.error(f"joint {joint.name!r}: unknown channel {channel!r}")
+            stack.append(len(joints))
+            joints.append(joint)
+        elif word == "End" and stack:
+            tokens.take()
+            tokens.take("Site")
+            tokens.take("{")
+            tokens.take("OFFSET")
+            tokens.number(), tokens.number(), tokens.number()
+            stack.append(None)
+        elif word == "}" and stack:
+            tokens.take()
+            stack.pop()
+            if not stack:
+                break
+        else:
+            raise tokens.error(f"unexpected {word!r}" if word is not None else "unclosed '{'")
+    if tokens.peek() is not None:
+        raise tokens.error("expected MOTION after the root joint")
+    if tokens.motion_line < 0:
+        raise StarInputError(tokens.source, "no MOTION section (file truncated?)")
+    return joints
+
+
+def _header_value(lines: list[str], index: int, label: str, source: Path) -> str:
+    if index >= len(lines):
+        raise StarInputError(source, f"no '{label}' line after MOTION (file truncated?)")
+    line = lines[index].strip()
+    if not line.startswith(label):
+        raise StarInputError(source, f"line {index + 1}: expected '{label} ...', got {line!r}")
+    return line[len(label) :].strip()
+
+
+def _parse_frames(
+    lines: list[str], start: int, num_frames: int, num_channels: int, source: Path
+) -> np.ndarray:
+    """(T, C) float64 channel values of the frame lines from 0-based line ``start``."""
+    rows = lines[start:]
+    while rows and not rows[-1].strip():
+        rows.pop()
+    if len(rows) != num_frames:
+        hint = " (file truncated?)" if len(rows) < num_frames else ""
+        raise StarInputError(
+            source, f"Frames: {num_frames} but the file has {len(rows)} frame lines{hint}"
+        )
+    words = [row.split() for row in rows]
+    for t, row in enumerate(words):
+        if len(row) != num_channels:
+            raise StarInputError(
+                source,
+                f"line {start + t + 1}: expected {num_channels} values, got {len(row)}",
+            )
+    flat = [word for row in words for word in row]
+    try:
+        values = np.array(flat, dtype=np.float64).reshape(num_frames, num_channels)
+    except ValueError:
+        for t, row in enumerate(words):
+            for word in row:
+                try:
+                    float(word)
+                except ValueError:
+                    raise StarInputError(
+                        source, f"line {start + t + 1} (frame {t}): {word!r} is not a number"
+                    ) from None
+        raise
+    bad = ~np.isfinite(values)
+    if bad.any():
+        t, c = np.argwhere(bad)[0]
+        raise StarInputError(
+            source, f"line {start + t + 1} (frame {t}): non-finite value {words[t][c]!r}"
+        )
+    return values
+
+
+def _motion_name(source: Path) -> str:
+    name = source.name
+    for suffix in (".gz", ".bvh"):
+        if name.lower().endswith(suffix):
+            name = name[: -len(suffix)]
+    return name
+
+
+def read(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> Motion:
+    """Read a BVH file onto its own full rig.
+
+    Args:
+        stream: binary stream of the (already gunzipped) file.
+        source: the file's path, for the motion's name and error messages.
+    Returns:
+        The motion of the file's rig (all joints, names namespace-stripped, file order):
+        rotations (T, J, 4) local, root trajectory (T, 3) cm, fps = 1 / Frame Time.
+    Raises:
+        StarInputError: on any malformed, truncated, non-finite or unsupported content.
+    """
+    source = Path(source)
+    try:
+        text = stream.read().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise StarInputError(source, f"not a text BVH file ({err.reason})") from err
+    lines = text.splitlines()
+    tokens = _Tokens(lines, source)
+    if tokens.peek() != "HIERARCHY":
+        raise StarInputError(source, "not a BVH file: it does not start with HIERARCHY")
+    joints = _parse_hierarchy(tokens)
+
+    frames_text = _header_value(lines, tokens.motion_line + 1, "Frames:", source)
+    if not frames_text.isdigit():
+        raise StarInputError(source, f"Frames: {frames_text!r} is not a frame count")
+    num_frames = int(frames_text)
+    if num_frames == 0:
+        raise StarInputError(source, "Frames: 0 (a motion needs at least one frame)")
+    time_text = _header_value(lines, tokens.motion_line + 2, "Frame Time:", source)
+    try:
+        frame_time_s = float(time_text)
+    except ValueError:
+        raise StarInputError(source, f"Frame Time: {time_text!r} is not a number") from None
+    if not (np.isfinite(frame_time_s) and frame_time_s > 0):
+        raise StarInputError(source, f"Frame Time: {time_text} must be positive")
+
+    num_channels = sum(len(joint.channels) for joint in joints)
+    values = _parse_frames(lines, tokens.motion_line + 3, num_frames, num_channels, source)
+    skeleton, rotations, root_positions = _assemble(joints, values, source)
+    return Motion(skeleton, rotations, root_positions, 1.0 / frame_time_s, _motion_name(source))
+
+
+def _assemble(
+    joints: list[_Joint], values: np.ndarray, source: Path
+) -> tuple[Skeleton, np.ndarray, np.ndarray]:
+    """Skeleton, (T, J, 4) local rotations and (T, 3) root positions from channel values."""
+    num_frames = values.shape[0]
+    offsets = np.array([joint.offset for joint in joints], dtype=np.float64)  # (J, 3)
+    angles_deg = np.zeros((num_frames, len(joints), 3))
+    orders: dict[str, list[int]] = {}
+    root_positions = np.broadcast_to(offsets[0], (num_frames, 3)).copy()
+    column = 0
+    for j, joint in enumerate(joints):
+        kinds = [_CHANNELS[c] for c in joint.channels]
+        cols = {kind: [column + k for k, (_, kk) in enumerate(kinds) if kk == kind]
+                for kind in ("position", "rotation")}  # fmt: skip
+        axes = {kind: "".join(a for a, kk in kinds if kk == kind) for kind in cols}
+        column += len(kinds)
+        for kind in cols:
+            if len(cols[kind]) not in (0, 3) or len(set(axes[kind])) != len(axes[kind]):
+                raise StarInputError(
+                    source,
+                    f"joint {joint.name!r}: channels {' '.join(joint.channels)} need 0 or 3"
+                    f" distinct {kind} axes",
+                )
+        if cols["position"]:
+            order = [axes["position"].index(a) for a in _AXES]
+            positions = values[:, [cols["position"][k] for k in order]]  # (T, 3) xyz
+            if j == 0:
+                root_positions = positions
+            else:
+                spread = float(np.abs(positions - positions[0]).max())
+                if spread > CONSTANT_POSITION_TOL_CM:
+                    raise StarInputError(
+                        source,
+                        f"joint {joint.name!r} translates (its position channels vary by "
+                        f"{spread:.4g} cm); only the root may",
+                    )
+                offsets[j] = positions[0]
+        if cols["rotation"]:
+            angles_deg[:, j] = values[:, cols["rotation"]]
+            orders.setdefault(axes["rotation"], []).append(j)
+
+    rotations = np.zeros((num_frames, len(joints), 4))
+    rotations[..., 0] = 1.0  # joints without rotation channels stay at rest
+    for order, idx in orders.items():
+        angles_rad = torch.from_numpy(np.deg2rad(angles_deg[:, idx]))  # (T, n, 3)
+        rotations[:, idx] = euler_to_quat(angles_rad, order).numpy()
+
+    names = [strip_namespace(joint.name) for joint in joints]
+    if len(set(names)) != len(names):
+        duplicate = next(name for name in names if names.count(name) > 1)
+        raise StarInputError(source, f"joint name {duplicate!r} appears twice")
+    skeleton = Skeleton(tuple(names), tuple(joint.parent for joint in joints), offsets)
+    return skeleton, rotations, root_positions
+
+
+def _frame_time_text(fps: float) -> str:
+    """Shortest decimal Frame Time whose reciprocal reads back as exactly ``fps``."""
+    frame_time_s = 1.0 / fps
+    for candidate in (frame_time_s, *np.nextafter(frame_time_s, [0.0, 1.0])):
+        for digits in range(6, 18):
+            text = f"{candidate:.{digits}g}"
+            if 1.0 / float(text) == fps:
+                return text
+    return repr(frame_time_s)
+
+
+def _hierarchy_lines(
+    skeleton: Skeleton,
+    j: int,
+    depth: int,
+    rotation_channels: str,
+    out: list[str],
+    written: list[int],
+) -> None:
+    """Append joint j's HIERARCHY block (and its subtree's) to ``out``, depth-first.
+
+    ``written`` collects the joints in the order written, which is the order of the frame
+    columns (it differs from the skeleton's when, as in the canonical order, a joint's
+    subtree is not contiguous).
+    """
+    written.append(j)
+    pad = "\t" * depth
+    x, y, z = skeleton.offsets_cm[j]
+    out.append(f"{pad}{'ROOT' if j == 0 else 'JOINT'} {skeleton.joint_names[j]}")
+    out.append(f"{pad}{{")
+    out.append(f"{pad}\tOFFSET {x:.6f} {y:.6f} {z:.6f}")
+    positions = "Xposition Yposition Zposition " if j == 0 else ""
+    out.append(f"{pad}\tCHANNELS {6 if j == 0 else 3} {positions}{rotation_channels}")
+    children = [c for c, p in enumerate(skeleton.parents) if p == j]
+    for child in children:
+        _hierarchy_lines(skeleton, child, depth + 1, rotation_channels, out, written)
+    if not children:
+        out.extend((f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"))
+    out.append(f"{pad}}}")
+
+
+def write(
+    motion: Motion,
+    stream: BinaryIO,
+    *,
+    rig: Skeleton | None = None,
+    order: str = "XYZ",
+) -> None:
+    """Write a motion as BVH text (cm, degrees, %.6f).
+
+    Args:
+        motion: the clip; written on its own skeleton when ``rig`` is None.
+        stream: binary stream to write to (use ``io/_atomic.atomic_write`` for files).
+        rig: optional full target rig for a canonical motion: its other joints are written
+            at rest, its canonical joints with the motion's rotations, so every canonical
+            world rotation is exact (``canonical.from_canonical``). The rig's offsets are
+            written.
+        order: Euler order of every joint's rotation channels, e.g. "XYZ" or "ZXY".
+    Raises:
+        ValueError: if ``order`` is not an Euler order or ``rig`` is given for a motion that
+            is not canonical.
+        StarInputError: if ``rig`` lacks a canonical joint.
+    """
+    order = order.upper()
+    if rig is not None:
+        motion = from_canonical(motion, rig)
+    angles_rad = quat_to_euler(torch.tensor(motion.rotations), order)
+    out, written = ["HIERARCHY"], []
+    rotation_channels = " ".join(f"{axis}rotation" for axis in order)
+    _hierarchy_lines(motion.skeleton, 0, 0, rotation_channels, out, written)
+    angles_deg = np.rad2deg(angles_rad.numpy())[:, written]  # (T, J, 3) in file order
+    values = np.concatenate(
+        (motion.root_positions_cm, angles_deg.reshape(motion.num_frames, -1)), axis=1
+    )  # (T, 3 + 3J)
+    out += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {_frame_time_text(motion.fps)}"]
+    row = " ".join(["%.6f"] * values.shape[1])
+    out += [row % tuple(frame) for frame in values]
+    stream.write(("\n".join(out) + "\n").encode("utf-8"))
