@@ -61,13 +61,12 @@ def skin(
     bone = torch.cat((rot, trans), dim=-1)  # (N, J, 12)
     vertices, normals = [], []
     for start in range(0, rest_vertices.shape[0], chunk_size):
-        w = skinning_weights[start : start + chunk_size]  # (v, J)
-        blended = torch.einsum("vj,njk->nvk", w, bone)  # (N, v, 12)
+        blended = torch.matmul(skinning_weights[start : start + chunk_size], bone)  # (N, v, 12)
         m = blended[..., :9].unflatten(-1, (3, 3))  # (N, v, 3, 3)
-        v = rest_vertices[start : start + chunk_size]
-        vertices.append(torch.einsum("nvab,vb->nva", m, v) + blended[..., 9:])
+        v = rest_vertices[start : start + chunk_size, :, None]  # (v, 3, 1)
+        vertices.append(torch.matmul(m, v)[..., 0] + blended[..., 9:])
         if rest_normals is not None:
-            n = torch.einsum("nvab,vb->nva", m, rest_normals[start : start + chunk_size])
+            n = torch.matmul(m, rest_normals[start : start + chunk_size, :, None])[..., 0]
             normals.append(n / torch.linalg.vector_norm(n, dim=-1, keepdim=True).clamp_min(1e-12))
     out_v = torch.cat(vertices, dim=-2).reshape(batch + rest_vertices.shape)
     if rest_normals is None:
