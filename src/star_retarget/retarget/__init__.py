@@ -1,5 +1,36 @@
-"""The user-facing retargeting API."""
+"""The user-facing retargeting API: load, retarget, save.
 
+    from star_retarget.retarget import load_character, load_motion, retarget, save_result
+
+    motion = load_motion("Mousey/Dancing.bvh.gz")  # canonical 22 joints (Decision 1)
+    target = load_character("characters/Ortiz.npz")
+    result = retarget(motion, load_character("characters/Mousey.npz"), target, method="copy")
+    save_result(result, target, "Ortiz_Dancing.glb")  # or .bvh
+
+Loaders are those of ``star_retarget.io`` (every registered format: BVH, npz, and the
+glTF/FBX formats when their readers are registered). Units: cm, seconds; quaternions
+(w, x, y, z); Y up, characters face +Z.
+"""
+
+from ..io import load, load_character, load_motion, save_motion
+from .api import retarget, save_result, target_offsets
+from .batch import BatchItem, motion_files, retarget_folder
 from .methods import METHODS, RetargetMethod, RetargetRequest, get_method, register_method
 
-__all__ = ["METHODS", "RetargetMethod", "RetargetRequest", "get_method", "register_method"]
+__all__ = [
+    "METHODS",
+    "BatchItem",
+    "RetargetMethod",
+    "RetargetRequest",
+    "get_method",
+    "load",
+    "load_character",
+    "load_motion",
+    "motion_files",
+    "register_method",
+    "retarget",
+    "retarget_folder",
+    "save_motion",
+    "save_result",
+    "target_offsets",
+]

@@ -70,3 +70,22 @@ def get_method(name: str) -> RetargetMethod:
 def copy_rotations(request: RetargetRequest) -> Tensor:
     """Copy: Q_B = Q_A (the target moves its joints exactly as the source does)."""
     return request.source.rotations.clone()
+
+
+@register_method("star")
+def star_network(request: RetargetRequest) -> Tensor:
+    """STaR: Q_B = Q_A ⊗ ΔQ from a trained network (Decisions 3 and 9).
+
+    Raises:
+        StarError: always in this version: without a checkpoint, and with one because no
+            STaR network ships yet, so there is nothing to load it into. Use "copy".
+    """
+    if request.checkpoint is None:
+        raise StarError(
+            "method 'star' needs a trained checkpoint (checkpoint=PATH, or --checkpoint PATH"
+            " on the command line); none is given, and this version ships no trained network"
+        )
+    raise StarError(
+        f"{request.checkpoint}: cannot run method 'star': this version of star-retarget has"
+        " no STaR network to load the checkpoint into (use method 'copy')"
+    )

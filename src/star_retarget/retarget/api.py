@@ -1,0 +1,140 @@
+"""``retarget``: one clip from a source onto a target character, as a savable ``Motion``.
+
+The pipeline (Decisions 2 and 12): the source clip is encoded as (Q_A, D_A) on its own
+skeleton gamma_A, a method (``methods.METHODS``) turns Q_A into the target's local rotations
+Q_B on gamma_B, the root's global motion is scaled by the characters' heights,
+D_B = (v_A h_B / h_A, r_A), and (Q_B, D_B) are decoded back to the world starting where and
+how the source clip starts (first root x/z, facing and floor), so the result overlays the
+source. Any number of frames goes through in one call: global motion is integrated over the
+whole clip, and the copy method is per frame.
+
+Target skeleton gamma_B: the target's canonical bind skeleton (``Character.skeleton``, the
+npz ``skeleton`` of a Mixamo character) with its root at (0, y0_B, 0). y0_B follows [C]'s
+``floor_diff`` (Decision 5): the target is lifted so that the lowest joint of the
+source's first frame, copied onto gamma_B, sits as high above the floor as the source's.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from .. import io
+from ..core import CANONICAL_PARENTS, Character, Motion
+from ..errors import StarError
+from ..geometry import forward_kinematics
+from ..geometry.representation import (
+    MotionTensors,
+    decode_motion,
+    encode_motion,
+    scale_displacement,
+)
+from .methods import RetargetRequest, get_method
+
+__all__ = ["retarget", "save_result", "target_offsets"]
+
+
+def _check_character(character: Character, role: str) -> None:
+    if not character.skeleton.is_canonical:
+        missing = io.canonical_mapping(character.skeleton, character.name).missing
+        detail = f"; canonical joints missing: {', '.join(missing)}" if missing else ""
+        raise StarError(
+            f"{role} character {character.name!r} is not on the canonical 22-joint skeleton{detail}"
+        )
+
+
+def target_offsets(source: MotionTensors, target: Character) -> torch.Tensor:
+    """gamma_B: the target's rest offsets with the root at (0, y0_B, 0), cm.
+
+    y0_B = min_j y of the source's frame-0 local positions − min_j y of the target's frame-0
+    pose with Q_A and the root at height 0 ([C]'s floor_diff, Decision 5), so the target's
+    lowest joint starts as high above the floor as the source's.
+
+    Args:
+        source: the source clip's representation (``encode_motion``).
+        target: a canonical character.
+    Returns:
+        (22, 3) float64 offsets, cm.
+    """
+    offsets = torch.tensor(target.skeleton.offsets_cm, dtype=torch.float64)
+    offsets[0] = 0.0
+    _, posed = forward_kinematics(source.rotations[0], offsets, CANONICAL_PARENTS)  # (22, 3)
+    offsets[0, 1] = source.local_positions[0, :, 1].min() - posed[:, 1].min()
+    return offsets
+
+
+def retarget(
+    motion: Motion,
+    source: Character | None,
+    target: Character,
+    method: str = "copy",
+    checkpoint: str | os.PathLike | None = None,
+) -> Motion:
+    """Retarget a clip onto a target character.
+
+    Args:
+        motion: the source clip, T >= 1 frames of any length; a full rig is folded onto the
+            canonical 22 joints first (Decision 1). Rotations (T, J, 4) local (w, x, y, z),
+            root positions (T, 3) world cm.
+        source: the source's skinned character (its mesh feeds shape-aware methods), or None
+            for a mesh-less rig (Decision 6: zero source shape encoding).
+        target: the target character, on the canonical skeleton.
+        method: a name in ``METHODS``: "copy" (Q_B = Q_A), "star" (needs ``checkpoint``),
+            or any registered method.
+        checkpoint: a trained model file for the methods that need one.
+    Returns:
+        The retargeted clip on ``target.skeleton``: rotations (T, 22, 4) local, joint 0's
+        in world; root positions (T, 3) world cm; the source's fps and name. Save it with
+        ``save_result`` (or ``io.save_motion`` for BVH).
+    Raises:
+        StarInputError: if the motion's rig lacks a canonical joint (the message lists them)
+            or an intermediate joint rotates.
+        StarError: for an unknown method, a non-canonical character, or a method that
+            cannot run (e.g. "star" without a checkpoint).
+    """
+    motion = io.to_canonical(motion, motion.name or "<motion>")
+    _check_character(target, "target")
+    if source is not None:
+        _check_character(source, "source")
+    run = get_method(method)
+    clip = encode_motion(motion)
+    offsets = target_offsets(clip, target)
+    request = RetargetRequest(clip, source, target, offsets, checkpoint)
+    rotations = run(request)
+    displacement = scale_displacement(clip.displacement, clip.height_cm, target.height_cm)
+    return decode_motion(
+        clip,
+        target.skeleton,
+        motion.fps,
+        motion.name,
+        rotations=rotations,
+        displacement=displacement,
+        root_height_cm=float(offsets[0, 1]),
+    )
+
+
+def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> Path:
+    """Write a retargeted clip atomically; the format follows the suffix.
+
+    ``.bvh`` / ``.bvh.gz``: the skeleton and motion (``io.save_motion``); ``.glb``: the
+    target's skinned mesh animated by the motion (``io.gltf.write_glb``).
+
+    Args:
+        motion: a clip on ``target.skeleton`` (what ``retarget`` returns).
+        target: the character the clip was retargeted to.
+        path: the output file; its folder is created.
+    Returns:
+        ``path`` as a ``Path``.
+    Raises:
+        StarInputError: for an unsupported suffix.
+    """
+    path = Path(path)
+    if path.name.lower().endswith(".glb"):
+        from ..io.gltf import write_glb
+
+        write_glb(target, motion, path)
+    else:
+        io.save_motion(motion, path)
+    return path
