@@ -7,7 +7,9 @@ module. Each joint's rotation channels are read in the file's own order: channel
 
 Position channels replace a joint's OFFSET. Only the root may translate (``core.Motion``
 carries one trajectory): a non-root joint's position channels must be constant over the clip
-(to ``CONSTANT_POSITION_TOL_CM``) and then they are its rest offset. Joint names lose their
+(to ``CONSTANT_POSITION_TOL_CM``) and then they are its rest offset. A static ground root
+(offset and every channel zero in every frame, one child; Bandai's ``joint_Root``) is dropped
+and its child becomes the root, which changes no world pose. Joint names lose their
 exporter namespace (``mixamorig:Hips`` -> ``Hips``). End Sites carry no joint and are not
 kept; the writer gives each leaf a zero End Site.
 
@@ -248,8 +250,28 @@ def read(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> Motion:
 
     num_channels = sum(len(joint.channels) for joint in joints)
     values = _parse_frames(lines, tokens.motion_line + 3, num_frames, num_channels, source)
+    joints, values = _drop_static_root(joints, values)
     skeleton, rotations, root_positions = _assemble(joints, values, source)
     return Motion(skeleton, rotations, root_positions, 1.0 / frame_time_s, _motion_name(source))
+
+
+def _drop_static_root(joints: list[_Joint], values: np.ndarray) -> tuple[list[_Joint], np.ndarray]:
+    """Drop a root at the origin that never moves and has one child (Bandai's joint_Root).
+
+    Its transform is the identity in every frame, so its child's local pose is its world
+    pose; the child's position channels become the trajectory.
+    """
+    children = [j for j, joint in enumerate(joints) if joint.parent == 0]
+    num_root = len(joints[0].channels)
+    if (
+        len(children) != 1
+        or any(joints[0].offset)
+        or np.any(values[:, :num_root] != 0.0)
+        or not any(_CHANNELS[c][1] == "position" for c in joints[children[0]].channels)
+    ):
+        return joints, values
+    kept = [_Joint(j.name, j.parent - 1, j.offset, j.channels) for j in joints[1:]]
+    return kept, values[:, num_root:]
 
 
 def _assemble(
