@@ -1,0 +1,312 @@
+"""Rest-pose alignment: another rig's motion re-expressed on the canonical T-pose.
+
+Our canonical rest is a Mixamo T-pose: identity local rotations stand facing +Z, Y up, arms
+along ±X (spec §0). A CMU or Bandai rig's zero pose is something else (CMU: legs spread
+21°, arm bone axes along ±X or -Y; Bandai: every bone along its own local X), so its local
+rotations cannot be copied onto a Mixamo character. ``align_to_canonical`` maps the rig onto
+the 22 joints (``joint_maps.JointMap``) and changes each joint's frame so that identity
+means the canonical T-pose while every frame keeps its world bone directions.
+
+Maths, per canonical joint c driven by source joint s. G_s(t) is s's world rotation, Ĝ_c and
+p̂ the world rotations and positions of a reference pose with its facing turned to +Z (yaw Y
+removed, root at the origin), b̂_c the reference direction of c's bone (c to its main child,
+the first canonical child; past zero-length bones down the chain), d_c the T-pose direction
+of that bone and A_c the shortest arc taking b̂_c to d_c (a leaf takes its parent's A):
+
+    G'_c(t) = G_s(t) ⊗ M_c,   M_c = Ĝ_c^-1 ⊗ A_c^-1                      (1)
+    offset'_k = A_parent(k) · (p̂_k - p̂_parent(k))                         (2)
+
+So G'_c(t)·offset'_k = G_s(t)·Ĝ_c^-1·(p̂_k - p̂_c): the source's world bone vector at t
+whenever joint k hangs rigidly from s. The T-pose (G' = identity) has each bone c along
+A_c·b̂_c = d_c; at the reference frame G'_c = Y ⊗ A_c^-1: the reference pose itself, each
+bone turned by the least rotation from the T-pose. Local rotations follow from (1),
+Q'_c = G'_parent(c)^-1 ⊗ G'_c; the root keeps its world trajectory (cm).
+
+Where a dropped source joint rotates (CMU's lower neck), the canonical chain is rigid
+where the source's bends, and the canonical positions below it drift from the source's:
+``alignment_position_error_cm`` measures it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion, Skeleton
+from ..errors import StarInputError
+from ..geometry import (
+    axis_angle_to_quat,
+    forward_kinematics,
+    quat_conjugate,
+    quat_identity,
+    quat_mul,
+    quat_normalize,
+    quat_rotate,
+)
+from .canonical import to_canonical
+from .joint_maps import JOINT_MAPS, JointMap, match_joint_map, unmapped_joints
+
+__all__ = [
+    "REFERENCE_T_POSE",
+    "align_to_canonical",
+    "alignment_position_error_cm",
+    "canonicalize_motion",
+]
+
+# An idealised Mixamo T-pose: only its bone directions are used. Main-chain directions are
+# the axes, as the mean over the 13 shared characters' skeletons is within 0.05 of them
+# (spine, neck, legs, arms); their feet point forward-down, mean (0.05, -0.65, 0.74).
+REFERENCE_T_POSE = Skeleton.canonical(
+    np.array([
+        (0.0, 95.0, 0.0), (0.0, 10.0, 0.0), (0.0, 11.0, 0.0), (0.0, 13.0, 0.0),
+        (0.0, 15.0, 0.0), (0.0, 9.0, 0.0),
+        (9.0, -3.0, 0.0), (0.0, -41.0, 0.0), (0.0, -41.0, 0.0), (0.0, -9.0, 10.3),
+        (-9.0, -3.0, 0.0), (0.0, -41.0, 0.0), (0.0, -41.0, 0.0), (0.0, -9.0, 10.3),
+        (6.0, 12.0, 0.0), (12.0, 0.0, 0.0), (27.0, 0.0, 0.0), (25.0, 0.0, 0.0),
+        (-6.0, 12.0, 0.0), (-12.0, 0.0, 0.0), (-27.0, 0.0, 0.0), (-25.0, 0.0, 0.0),
+    ])
+)  # fmt: skip
+
+# A bone shorter than this is zero-length (CMU writes "OFFSET 0 0 0"): its direction is
+# taken further down the chain.
+_MIN_BONE_CM = 1e-6
+
+_CHILDREN: tuple[tuple[int, ...], ...] = tuple(
+    tuple(k for k, p in enumerate(CANONICAL_PARENTS) if p == c)
+    for c in range(len(CANONICAL_JOINTS))
+)
+_UP = (0.0, 1.0, 0.0)
+
+
+def _canonical_frames(
+    global_rotations: Tensor, positions: Tensor, skeleton: Skeleton, joint_map: JointMap
+) -> tuple[Tensor, Tensor]:
+    """World rotations and positions of the 22 canonical joints from the source's.
+
+    Args:
+        global_rotations: (T, J, 4) source world rotations.
+        positions: (T, J, 3) source world positions, cm.
+        skeleton: the source rig.
+        joint_map: a map whose source joints are all in ``skeleton``.
+    Returns:
+        (T, 22, 4) world rotations and (T, 22, 3) positions; an inserted joint turns with
+        its canonical parent and lies on the segment from its parent to its child.
+    """
+    idx = {c: skeleton.index(s) for c, s in joint_map.joints.items()}
+    rotations, points = [], []
+    for c, name in enumerate(CANONICAL_JOINTS):
+        if name in idx:
+            rotations.append(global_rotations[:, idx[name]])
+            points.append(positions[:, idx[name]])
+        else:
+            fraction = joint_map.inserted[name]
+            parent = idx[CANONICAL_JOINTS[CANONICAL_PARENTS[c]]]
+            child = idx[CANONICAL_JOINTS[_CHILDREN[c][0]]]
+            rotations.append(global_rotations[:, parent])
+            points.append((1.0 - fraction) * positions[:, parent] + fraction * positions[:, child])
+    return torch.stack(rotations, dim=1), torch.stack(points, dim=1)
+
+
+def _shortest_arc(a: Tensor, b: Tensor) -> Tensor:
+    """The least rotation taking direction a to direction b. (3,), (3,) -> (4,).
+
+    q = normalise(|a||b| + a·b, a × b); for opposite directions, π about an axis
+    perpendicular to a.
+    """
+    a = a / torch.linalg.vector_norm(a)
+    b = b / torch.linalg.vector_norm(b)
+    q = torch.cat(((a * b).sum(-1, keepdim=True) + 1.0, torch.linalg.cross(a, b)))
+    if float(q[0]) < 1e-9:  # antiparallel: the formula gives 0
+        helper = torch.zeros_like(a)
+        helper[int(torch.argmin(a.abs()))] = 1.0
+        q = torch.cat((torch.zeros_like(a[:1]), torch.linalg.cross(a, helper)))
+    return quat_normalize(q)
+
+
+def _swings(positions: Tensor, t_pose_positions: Tensor) -> Tensor:
+    """Per canonical joint, A_c taking its reference bone direction to the T-pose one.
+
+    Args:
+        positions: (22, 3) reference-pose canonical positions, cm.
+        t_pose_positions: (22, 3) T-pose canonical positions (any scale).
+    Returns:
+        (22, 4) swings A_c; a leaf, or a joint whose whole main chain has zero length,
+        takes its parent's (the root: identity).
+    """
+    swings = []
+    for c in range(len(CANONICAL_JOINTS)):
+        k = _CHILDREN[c][0] if _CHILDREN[c] else None
+        while (
+            k is not None and torch.linalg.vector_norm(positions[k] - positions[c]) < _MIN_BONE_CM
+        ):
+            k = _CHILDREN[k][0] if _CHILDREN[k] else None
+        if k is not None:
+            swings.append(
+                _shortest_arc(
+                    positions[k] - positions[c], t_pose_positions[k] - t_pose_positions[c]
+                )
+            )
+        elif c > 0:
+            swings.append(swings[CANONICAL_PARENTS[c]])
+        else:
+            swings.append(quat_identity(like=positions))
+    return torch.stack(swings)
+
+
+def _facing_yaw(positions: Tensor) -> Tensor:
+    """The yaw Y about +Y that turns +Z to a pose's facing. (22, 3) -> (4,).
+
+    Facing as Decision 2 step 5, across = (LeftArm - RightArm) + (LeftUpLeg - RightUpLeg),
+    forward = across × Y; the arms stand in for the shoulders, which coincide on CMU rigs.
+    """
+    name = CANONICAL_JOINTS.index
+    across = (positions[name("LeftArm")] - positions[name("RightArm")]) + (
+        positions[name("LeftUpLeg")] - positions[name("RightUpLeg")]
+    )
+    up = positions.new_tensor(_UP)
+    forward = torch.linalg.cross(across, up)
+    return axis_angle_to_quat(up, torch.atan2(forward[0], forward[2]))
+
+
+def _source_frames(motion: Motion, joint_map: JointMap) -> tuple[Tensor, Tensor]:
+    """(T, 22, 4) canonical world rotations and (T, 22, 3) positions (cm) of a source clip."""
+    skeleton = motion.skeleton
+    offsets = torch.tensor(skeleton.offsets_cm * joint_map.cm_per_unit)
+    roots = torch.tensor(motion.root_positions_cm * joint_map.cm_per_unit)
+    rotations, positions = forward_kinematics(
+        torch.tensor(motion.rotations), offsets, skeleton.parents, roots
+    )
+    return _canonical_frames(rotations, positions, skeleton, joint_map)
+
+
+def _check_map(motion: Motion, joint_map: JointMap, source: Path) -> None:
+    if not joint_map.aligns_rest_pose:
+        raise ValueError(f"{joint_map.name} rigs fold by Decision 1: use io.canonical.to_canonical")
+    if missing := unmapped_joints(motion.skeleton.joint_names, joint_map):
+        raise StarInputError(
+            source,
+            f"not a {joint_map.name} rig: canonical joints missing: {', '.join(missing)}",
+        )
+
+
+def align_to_canonical(
+    motion: Motion,
+    joint_map: JointMap,
+    source: str | os.PathLike = "<motion>",
+    *,
+    t_pose: Skeleton | None = None,
+    reference: int | str = "map",
+) -> Motion:
+    """Map a motion of another rig onto the 22 canonical joints, rest = T-pose.
+
+    Args:
+        motion: a clip of the source rig (``io.bvh.read``), in the rig's own units.
+        joint_map: the rig's map (``joint_maps.match_joint_map``).
+        source: the file it came from, for error messages.
+        t_pose: canonical skeleton whose bone directions define the T-pose (e.g. the
+            target character's bind skeleton, so that copying rotations onto it keeps the
+            source's world bone directions); default ``REFERENCE_T_POSE``.
+        reference: the pose aligned onto the T-pose: "map" (the map's
+            ``reference_frame``), "zero" (the rig's zero pose) or a frame index.
+    Returns:
+        A canonical motion: (T, 22, 4) local rotations, the rig's rest bones re-posed as a
+        T-pose in cm (root rest height: feet joints at y >= 0), the source root's world
+        trajectory in cm, same fps and name.
+    Raises:
+        StarInputError: if a source joint of the map is missing from the rig.
+        ValueError: for a map that does not align (Mixamo), or a bad ``reference``.
+    """
+    source = Path(source)
+    _check_map(motion, joint_map, source)
+    rotations, positions = _source_frames(motion, joint_map)  # (T, 22, 4), (T, 22, 3)
+    frame = joint_map.reference_frame if reference == "map" else reference
+    if frame == "zero" or frame is None:
+        zero = Motion(
+            motion.skeleton,
+            np.broadcast_to((1.0, 0.0, 0.0, 0.0), (1, motion.skeleton.num_joints, 4)),
+            motion.skeleton.offsets_cm[None, 0],
+            motion.fps,
+        )
+        ref_rotations, ref_positions = (x[0] for x in _source_frames(zero, joint_map))
+        yaw = quat_identity(like=ref_rotations)  # a zero pose faces +Z by convention
+    elif isinstance(frame, int) and 0 <= frame < motion.num_frames:
+        ref_rotations, ref_positions = rotations[frame], positions[frame]
+        yaw = _facing_yaw(ref_positions)
+    else:
+        raise ValueError(f"reference must be 'map', 'zero' or a frame index, got {frame!r}")
+    unyaw = quat_conjugate(yaw)
+    ref_rotations = quat_mul(unyaw, ref_rotations)  # Ĝ (22, 4)
+    ref_positions = quat_rotate(unyaw, ref_positions - ref_positions[0])  # p̂ (22, 3)
+
+    t_pose_positions = torch.tensor((t_pose or REFERENCE_T_POSE).rest_positions_cm)
+    swings = _swings(ref_positions, t_pose_positions)  # A (22, 4)
+    frames = quat_mul(quat_conjugate(ref_rotations), quat_conjugate(swings))  # M, Eq. 1
+    world = quat_mul(rotations, frames)  # G' (T, 22, 4)
+
+    parents = list(CANONICAL_PARENTS[1:])
+    offsets = torch.zeros_like(ref_positions)
+    offsets[1:] = quat_rotate(swings[parents], ref_positions[1:] - ref_positions[parents])  # Eq. 2
+    _, rest = forward_kinematics(quat_identity((22,), like=offsets), offsets, CANONICAL_PARENTS)
+    offsets[0, 1] = -rest[:, 1].min()
+
+    local = world.clone()
+    local[:, 1:] = quat_mul(quat_conjugate(world[:, parents]), world[:, 1:])
+    return Motion(
+        Skeleton.canonical(offsets.numpy()),
+        local.numpy(),
+        positions[:, 0].numpy(),
+        motion.fps,
+        motion.name,
+    )
+
+
+def alignment_position_error_cm(motion: Motion, aligned: Motion, joint_map: JointMap) -> np.ndarray:
+    """How far each aligned canonical joint lies from its source joint, every frame.
+
+    Args:
+        motion: the source clip given to ``align_to_canonical``.
+        aligned: its result.
+        joint_map: the map used.
+    Returns:
+        (T, 22) float64 distances, cm: zero (to rounding) for joints hanging rigidly from
+        their driving joints, the drift of a rotating dropped joint elsewhere.
+    """
+    _, expected = _source_frames(motion, joint_map)
+    _, actual = forward_kinematics(
+        torch.tensor(aligned.rotations),
+        torch.tensor(aligned.skeleton.offsets_cm),
+        CANONICAL_PARENTS,
+        torch.tensor(aligned.root_positions_cm),
+    )
+    return torch.linalg.vector_norm(actual - expected, dim=-1).numpy()
+
+
+def canonicalize_motion(
+    motion: Motion,
+    source: str | os.PathLike = "<motion>",
+    *,
+    joint_maps: tuple[JointMap, ...] = JOINT_MAPS,
+    t_pose: Skeleton | None = None,
+) -> Motion:
+    """Any known rig's motion on the canonical 22 joints.
+
+    Mixamo-like rigs fold by Decision 1 (``to_canonical``); CMU and Bandai rigs are
+    aligned by ``align_to_canonical``.
+
+    Args:
+        motion: a clip of the file's full rig.
+        source: the file it came from, for error messages.
+        joint_maps: the candidate maps, tried in order (``joint_maps.match_joint_map``).
+        t_pose: see ``align_to_canonical``; unused for Mixamo rigs.
+    Raises:
+        StarInputError: for an unknown rig (the message lists the canonical joints the
+            closest map could not map), or as ``to_canonical``.
+    """
+    joint_map = match_joint_map(motion.skeleton.joint_names, source, joint_maps)
+    if not joint_map.aligns_rest_pose:
+        return to_canonical(motion, source)
+    return align_to_canonical(motion, joint_map, source, t_pose=t_pose)
