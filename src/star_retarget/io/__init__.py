@@ -2,8 +2,9 @@
 
 Readers take a binary stream (gunzipped when the file starts with the gzip magic, whatever
 its name) and the source path, and return plain objects; writers take the object and a binary
-stream. ``load_motion`` returns a motion on the canonical 22 joints by default (Decision 1),
-folded from the file's full rig by ``canonical.to_canonical``.
+stream. ``load_motion`` returns a motion on the canonical 22 joints by default: Mixamo rigs
+folded by ``canonical.to_canonical`` (Decision 1), CMU and Bandai rigs mapped and re-posed on
+the canonical T-pose by ``rest_pose.align_to_canonical`` (``joint_maps`` picks the rig).
 
 A new format plugs in by adding its suffixes to the tables below, e.g. a glTF module with
 ``_CHARACTER_READERS[".glb"] = gltf.read_character`` and ``_MOTION_READERS[".glb"] =
@@ -33,6 +34,7 @@ from .canonical import (
     strip_namespace,
     to_canonical,
 )
+from .rest_pose import canonicalize_motion
 
 __all__ = [
     "CanonicalMapping",
@@ -115,8 +117,9 @@ def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
 
     Args:
         path: a file with a registered motion suffix (.bvh, .bvh.gz).
-        canonical: True: fold onto the canonical 22 joints (Decision 1); False: the file's
-            full rig, names namespace-stripped.
+        canonical: True: onto the canonical 22 joints (``rest_pose.canonicalize_motion``:
+            Decision 1 for Mixamo rigs, rest-pose alignment for CMU and Bandai); False: the
+            file's full rig, names namespace-stripped.
     Returns:
         The motion; its name is the file stem.
     Raises:
@@ -127,7 +130,7 @@ def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
     motion = _MOTION_READERS[suffix](open_binary(path), path)
-    return to_canonical(motion, path) if canonical else motion
+    return canonicalize_motion(motion, path) if canonical else motion
 
 
 def load_character(path: str | os.PathLike) -> Character:
