@@ -1,0 +1,231 @@
+"""Limb penetration loss L_lp (paper Eq. 7, Decision 4).
+
+For each limb, its query vertices and the vertices of every other body part (the references,
+other limbs included) are skinned with the target's rotations; each query's nearest reference
+e_r with outward normal n_r gives phi = (e_r − e) · n_r, positive inside. L_lp is the sum of
+ReLU(phi) over all limb queries divided by their count (Eq. 7 form; Decision 4 weights it).
+Lengths are cm. The vertex groups come from the caller (``Character.limb_vertex_idx``):
+losses never see a Character.
+
+The vertex samples are drawn once per character (``sample_limb_vertices``) and reused for
+every frame and item of a batch, as [C] does once per epoch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..geometry import forward_kinematics, quat_identity, skin
+from ..geometry.nearest import DEFAULT_NN_CHUNK_SIZE, penetration_depth
+
+__all__ = [
+    "LimbSamples",
+    "sample_limb_vertices",
+    "limb_penetration_depths",
+    "limb_penetration_loss",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class LimbSamples:
+    """Bind-pose vertex samples of one character for L_lp, all limbs concatenated.
+
+    Attributes:
+        limb_names: the L limb names, in the order of the counts below.
+        query_vertices: (Nq, 3) bind-pose world positions of every limb's queries, cm,
+            limb after limb.
+        query_weights: (Nq, J) their skinning weights.
+        query_counts: L query counts N_l (sum Nq).
+        reference_vertices: (Nr, 3) bind-pose world positions of every limb's references, cm.
+        reference_normals: (Nr, 3) their outward unit bind-pose normals.
+        reference_weights: (Nr, J) their skinning weights.
+        reference_counts: L reference counts N_l^r (sum Nr), each >= 1.
+    """
+
+    limb_names: tuple[str, ...]
+    query_vertices: Tensor
+    query_weights: Tensor
+    query_counts: tuple[int, ...]
+    reference_vertices: Tensor
+    reference_normals: Tensor
+    reference_weights: Tensor
+    reference_counts: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        if sum(self.query_counts) != self.query_vertices.shape[0]:
+            raise ValueError("query_counts do not sum to the number of query vertices")
+        if sum(self.reference_counts) != self.reference_vertices.shape[0]:
+            raise ValueError("reference_counts do not sum to the number of reference vertices")
+        if min(self.reference_counts, default=1) < 1:
+            raise ValueError("every limb needs at least one reference vertex")
+
+    def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None):
+        """A copy with every tensor moved to ``device`` and cast to ``dtype``."""
+        return LimbSamples(
+            self.limb_names,
+            self.query_vertices.to(device, dtype),
+            self.query_weights.to(device, dtype),
+            self.query_counts,
+            self.reference_vertices.to(device, dtype),
+            self.reference_normals.to(device, dtype),
+            self.reference_weights.to(device, dtype),
+            self.reference_counts,
+        )
+
+
+def _draw(idx: np.ndarray, count: int | None, generator: torch.Generator) -> np.ndarray:
+    """``count`` entries of ``idx`` drawn uniformly with replacement, or all when None."""
+    if count is None:
+        return idx
+    if count < 1:
+        raise ValueError(f"a sample size must be >= 1, got {count}")
+    if len(idx) == 0:  # an empty query group (Mutant's LeftHand is only a part) stays empty
+        return idx
+    pick = torch.randint(len(idx), (count,), generator=generator).numpy()
+    return idx[pick]
+
+
+def sample_limb_vertices(
+    rest_vertices: np.ndarray | Tensor,
+    rest_normals: np.ndarray | Tensor,
+    skinning_weights: np.ndarray | Tensor,
+    limb_vertex_idx: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    generator: torch.Generator,
+    num_query: int | None = 300,
+    num_reference: int | None = 4000,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str | None = None,
+) -> LimbSamples:
+    """Draw each limb's query and reference vertices (Decision 4: with replacement).
+
+    Args:
+        rest_vertices: (V, 3) bind-pose world vertices, cm (``Character.rest_vertices_cm``).
+        rest_normals: (V, 3) outward unit normals (``Character.rest_vertex_normals``).
+        skinning_weights: (V, J) weights.
+        limb_vertex_idx: limb name -> (query vertex idx, reference vertex idx), as
+            ``Character.limb_vertex_idx``; the mapping's order is kept.
+        generator: the torch generator of the draw (one draw per character, reused).
+        num_query: N_l per limb (300 in the `code` preset, 400 in `paper`); None keeps the
+            whole query group (the penetration metric's setting).
+        num_reference: N_l^r per limb (4000); None keeps the whole reference group.
+        dtype, device: of the returned tensors.
+    Returns:
+        The samples.
+    Raises:
+        ValueError: on an empty reference group or a sample size below 1.
+    """
+    vertices = np.asarray(rest_vertices, dtype=np.float64)
+    normals = np.asarray(rest_normals, dtype=np.float64)
+    weights = np.asarray(skinning_weights, dtype=np.float64)
+    queries, references = [], []
+    for name, (query_idx, reference_idx) in limb_vertex_idx.items():
+        if len(reference_idx) == 0:
+            raise ValueError(f"limb {name} has no reference vertices")
+        queries.append(_draw(np.asarray(query_idx, dtype=np.int64), num_query, generator))
+        references.append(
+            _draw(np.asarray(reference_idx, dtype=np.int64), num_reference, generator)
+        )
+    q_idx = np.concatenate(queries) if queries else np.zeros(0, dtype=np.int64)
+    r_idx = np.concatenate(references) if references else np.zeros(0, dtype=np.int64)
+
+    def tensor(array: np.ndarray) -> Tensor:
+        return torch.as_tensor(array, dtype=dtype, device=device)
+
+    return LimbSamples(
+        tuple(limb_vertex_idx),
+        tensor(vertices[q_idx]),
+        tensor(weights[q_idx]),
+        tuple(len(i) for i in queries),
+        tensor(vertices[r_idx]),
+        tensor(normals[r_idx]),
+        tensor(weights[r_idx]),
+        tuple(len(i) for i in references),
+    )
+
+
+def limb_penetration_depths(
+    local_rotations: Tensor,
+    offsets: Tensor,
+    parents: Sequence[int],
+    samples: LimbSamples,
+    chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+) -> list[Tensor]:
+    """Signed depth phi of every limb query (Decision 4), posed by ``local_rotations``.
+
+    Skins only the sampled vertices. The root stays at its rest position: penetration does
+    not depend on translation.
+
+    Args:
+        local_rotations: (..., J, 4) local joint rotations (w, x, y, z), e.g. (B, T, J, 4).
+        offsets: (J, 3) the mesh's bind skeleton offsets, cm (row 0: root rest position).
+        parents: J parent indices.
+        samples: the character's ``LimbSamples``, same dtype and device as the rotations.
+        chunk_size: of the nearest-neighbour search (``geometry.nearest``).
+    Returns:
+        One (..., N_l) tensor of phi per limb, cm; phi > 0 inside.
+    """
+    # Bind pose = identity rotations (spec §0.1): joint positions are the cumulative offsets.
+    _, bind_positions = forward_kinematics(
+        quat_identity(tuple(offsets.shape[:-1]), like=offsets), offsets, parents
+    )
+    global_rotations, global_positions = forward_kinematics(local_rotations, offsets, parents)
+    queries, _ = skin(
+        samples.query_vertices,
+        samples.query_weights,
+        bind_positions,
+        global_rotations,
+        global_positions,
+    )
+    # References and their normals are constants of the loss (detached, Decision 4).
+    with torch.no_grad():
+        references, normals = skin(
+            samples.reference_vertices,
+            samples.reference_weights,
+            bind_positions,
+            global_rotations,
+            global_positions,
+            rest_normals=samples.reference_normals,
+        )
+    depths = []
+    query_parts = queries.split(samples.query_counts, dim=-2)
+    reference_parts = references.split(samples.reference_counts, dim=-2)
+    normal_parts = normals.split(samples.reference_counts, dim=-2)
+    for query, reference, normal in zip(query_parts, reference_parts, normal_parts, strict=True):
+        depths.append(penetration_depth(query, reference, normal, chunk_size))
+    return depths
+
+
+def limb_penetration_loss(
+    local_rotations: Tensor,
+    offsets: Tensor,
+    parents: Sequence[int],
+    samples: LimbSamples,
+    mask: Tensor | None = None,
+    chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+) -> Tensor:
+    """L_lp = Σ_l Σ_{frames, e ∈ E_l} ReLU(phi(e)) / (N_frames · Σ_l N_l), cm (Eq. 7).
+
+    With equal N_l this is [C]'s sum of four per-limb means divided by 4 (Decision 4: the
+    `code` preset's λ_lp = 40 compensates).
+
+    Args:
+        local_rotations: (..., J, 4) local rotations, e.g. (B, T, J, 4).
+        offsets: (J, 3) the mesh's bind skeleton offsets, cm.
+        parents: J parent indices.
+        samples: the character's ``LimbSamples``.
+        mask: optional (...) frame weights (1 valid, 0 padded or masked); N_frames = max(Σ mask, 1).
+        chunk_size: of the nearest-neighbour search.
+    Returns:
+        () loss, cm.
+    """
+    depths = limb_penetration_depths(local_rotations, offsets, parents, samples, chunk_size)
+    penetration = torch.cat(depths, dim=-1).relu().sum(-1)  # (...) per frame
+    num_queries = max(sum(samples.query_counts), 1)
+    if mask is None:
+        return penetration.sum() / (max(penetration.numel(), 1) * num_queries)
+    return (penetration * mask).sum() / (mask.sum().clamp_min(1.0) * num_queries)

@@ -1,0 +1,125 @@
+"""Temporal consistency loss L_tc (Eq. 8) and plain smoothness L_t (Decision 11).
+
+Trajectories are local joint positions (cm, no global motion) of the result (FK(Q_B, γ_B))
+and the source (X_A), shape (B, T, J, 3). Each (item, joint) trajectory is divided by its own
+detached isotropic scale s = longest side of its bounding box + 0.01 cm. L_tc compares the
+T × T × 3 matrices of pairwise displacements m_ij = (x_j − stopgrad(x_i)) / s; L_t only the
+consecutive pairs j = i + 1.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+__all__ = ["trajectory_scale", "temporal_consistency_loss", "smoothness_loss"]
+
+# Decision 11: added to the longest side so a still joint (the root) does not divide by 0.
+_SCALE_EPS_CM = 0.01
+# Start rows i per chunk of the T × T matrices: 16 × 16 items × 240 frames × 22 joints × 3
+# floats = 32 MB per intermediate at T = 240.
+DEFAULT_TC_CHUNK_SIZE = 16
+
+
+def trajectory_scale(positions: Tensor, mask: Tensor | None = None) -> Tensor:
+    """(B, 1, J, 1) detached isotropic scale of each trajectory: max side of its box + 0.01.
+
+    Args:
+        positions: (B, T, J, 3) local positions, cm.
+        mask: optional (B, T) frame weights; frames with weight 0 are left out of the box.
+    """
+    positions = positions.detach()
+    if mask is None:
+        high, low = positions.amax(dim=1), positions.amin(dim=1)
+    else:
+        valid = (mask > 0)[..., None, None]
+        high = positions.masked_fill(~valid, -torch.inf).amax(dim=1)
+        low = positions.masked_fill(~valid, torch.inf).amin(dim=1)
+    side = (high - low).nan_to_num(0.0, posinf=0.0, neginf=0.0).amax(dim=-1)  # (B, J)
+    return (side + _SCALE_EPS_CM)[:, None, :, None]
+
+
+def _check(positions: Tensor, source_positions: Tensor, joint_weights: Tensor) -> None:
+    if positions.ndim != 4 or positions.shape[-1] != 3:
+        raise ValueError(f"positions must have shape (B, T, J, 3), got {tuple(positions.shape)}")
+    if source_positions.shape != positions.shape:
+        raise ValueError(
+            f"source_positions {tuple(source_positions.shape)} != positions "
+            f"{tuple(positions.shape)}"
+        )
+    if joint_weights.shape != positions.shape[2:3]:
+        raise ValueError(f"joint_weights must have shape ({positions.shape[2]},)")
+
+
+def temporal_consistency_loss(
+    positions: Tensor,
+    source_positions: Tensor,
+    joint_weights: Tensor,
+    mask: Tensor | None = None,
+    chunk_size: int = DEFAULT_TC_CHUNK_SIZE,
+) -> Tensor:
+    """L_tc of Decision 11: Σ_k w_k Σ_{b,i,j,xyz} (m_i m_j (M_B − M_A))² / N_frames / T.
+
+    T is the window length (the code's hard-coded 60, Decision 11). Memory is bounded by
+    chunking over the start frame i: peak about 4 · B · chunk_size · T · J · 3 floats.
+
+    Args:
+        positions: (B, T, J, 3) local positions of the result, cm, with gradient.
+        source_positions: (B, T, J, 3) local positions of the source, cm.
+        joint_weights: (J,) weights (Decision 7).
+        mask: optional (B, T) frame weights (1 valid, 0 padded); N_frames = max(Σ mask, 1).
+        chunk_size: start frames i per chunk.
+    Returns:
+        () loss, unitless.
+    Raises:
+        ValueError: on mismatched shapes or chunk_size < 1.
+    """
+    _check(positions, source_positions, joint_weights)
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    num_frames = positions.shape[1]
+    scale_b = trajectory_scale(positions, mask)
+    scale_a = trajectory_scale(source_positions, mask)
+    end_b = positions / scale_b  # (B, T, J, 3), end points x_j with gradient
+    end_a = source_positions / scale_a
+    start_b, start_a = end_b.detach(), end_a.detach()  # start points x_i, detached
+    total = positions.new_zeros(())
+    for i in range(0, num_frames, chunk_size):
+        rows = slice(i, i + chunk_size)
+        # (B, i, j, J, 3): m_ij = x_j − x_i for the chunk's start frames i.
+        diff = (end_b[:, None] - start_b[:, rows, None]) - (end_a[:, None] - start_a[:, rows, None])
+        if mask is not None:
+            diff = diff * (mask[:, rows, None] * mask[:, None, :])[..., None, None]
+        total = total + ((diff**2).sum(-1) * joint_weights).sum()
+    valid = positions.new_tensor(positions.shape[0] * num_frames) if mask is None else mask.sum()
+    return total / valid.clamp_min(1.0) / num_frames
+
+
+def smoothness_loss(
+    positions: Tensor,
+    source_positions: Tensor,
+    joint_weights: Tensor,
+    mask: Tensor | None = None,
+) -> Tensor:
+    """L_t of Decision 11: Σ_k w_k Σ_{b,t} ‖Δx^B_t / s_B − Δx^A_t / s_A‖² / N_frames.
+
+    Δx_t = x_{t+1} − stopgrad(x_t): L_tc's expression on consecutive pairs only, start
+    point detached as there, so the receptive field is the only difference.
+
+    Args:
+        positions: (B, T, J, 3) local positions of the result, cm.
+        source_positions: (B, T, J, 3) local positions of the source, cm.
+        joint_weights: (J,) weights.
+        mask: optional (B, T) frame weights; a pair counts when both frames are valid.
+    Returns:
+        () loss, unitless.
+    """
+    _check(positions, source_positions, joint_weights)
+    end_b = positions / trajectory_scale(positions, mask)
+    end_a = source_positions / trajectory_scale(source_positions, mask)
+    step_b = end_b[:, 1:] - end_b[:, :-1].detach()
+    step_a = end_a[:, 1:] - end_a[:, :-1].detach()
+    per_pair = (((step_b - step_a) ** 2).sum(-1) * joint_weights).sum(-1)  # (B, T - 1)
+    if mask is None:
+        return per_pair.sum() / max(positions.shape[0] * positions.shape[1], 1)
+    return (per_pair * mask[:, 1:] * mask[:, :-1]).sum() / mask.sum().clamp_min(1.0)
