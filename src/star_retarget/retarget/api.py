@@ -119,7 +119,7 @@ def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> P
     """Write a retargeted clip atomically; the format follows the suffix.
 
     ``.bvh`` / ``.bvh.gz``: the skeleton and motion (``io.save_motion``); ``.glb``: the
-    target's skinned mesh animated by the motion (``io.gltf.write_glb``).
+    target's skinned mesh animated by the motion (``io.gltf_write.write_glb``).
 
     Args:
         motion: a clip on ``target.skeleton`` (what ``retarget`` returns).
@@ -132,7 +132,7 @@ def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> P
     """
     path = Path(path)
     if path.name.lower().endswith(".glb"):
-        from ..io.gltf import write_glb
+        from ..io.gltf_write import write_glb
 
         write_glb(target, motion, path)
     else:

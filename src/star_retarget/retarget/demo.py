@@ -1,0 +1,149 @@
+"""``star demo``: retarget a procedural clip between two generated characters, no data needed.
+
+A tall slim humanoid (``humanoid.SLIM``) walks, turns and claps (``procedural.walk_and_clap``,
+solved so that its own hands just touch); the clip is retargeted onto a short, round humanoid
+with long arms (``humanoid.STOUT``) by each requested method. Every result is written as BVH
+and GLB, the source too, and scored with the metrics of Decision 5: Pen (% of limb vertices
+inside another part), Curv (12 limb joints, m/s²) and, for each method other than copy,
+MSE_lc against the copy result (there is no ground truth for generated characters).
+
+Nothing here reads a file: the characters and the motion are made by our own code.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from ..core import CANONICAL_PARENTS, Character, Motion
+from ..geometry import forward_kinematics, skin
+from ..geometry.representation import encode_motion
+from ..metrics import curvature, mse, penetration_rate
+from .api import retarget, save_result
+from .humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
+from .methods import get_method
+from .procedural import walk_and_clap
+
+__all__ = ["DemoResult", "MotionScores", "run_demo", "score_motion"]
+
+
+@dataclass(frozen=True)
+class MotionScores:
+    """Decision 5 metrics of one clip on one character.
+
+    Attributes:
+        pen_pct: share of limb vertices inside another body part, mean over frames, %.
+        curv: mean acceleration of the 12 limb joints' local trajectories, m/s².
+        mse_lc: local MSE (L2 / h) against the copy result, or None (copy and source rows).
+    """
+
+    pen_pct: float
+    curv: float
+    mse_lc: float | None = None
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What ``run_demo`` made.
+
+    Attributes:
+        files: every file written, in order.
+        scores: row name ("source", then each method) -> its scores.
+        num_frames: frames of the clip.
+        fps: its frame rate.
+        source: the source character.
+        target: the target character.
+    """
+
+    files: tuple[Path, ...]
+    scores: dict[str, MotionScores]
+    num_frames: int
+    fps: float
+    source: Character
+    target: Character
+
+
+def _local_positions(motion: Motion) -> torch.Tensor:
+    """(T, 22, 3) local joint positions X of Decision 2 (facing +Z, no global motion), cm."""
+    return encode_motion(motion).local_positions
+
+
+def score_motion(
+    motion: Motion, character: Character, reference: Motion | None = None
+) -> MotionScores:
+    """Pen, Curv and (given a reference clip) MSE_lc of a clip on its character.
+
+    Args:
+        motion: a canonical clip on ``character.skeleton``.
+        character: its canonical skinned character.
+        reference: optional clip on the same character to compare local positions with.
+    Returns:
+        the clip's ``MotionScores``.
+    """
+    rotations = torch.tensor(motion.rotations)
+    offsets = torch.tensor(character.skeleton.offsets_cm)
+    global_rotations, positions = forward_kinematics(
+        rotations, offsets, CANONICAL_PARENTS, torch.tensor(motion.root_positions_cm)
+    )
+    vertices, normals = skin(
+        torch.tensor(character.rest_vertices_cm),
+        torch.tensor(character.skinning_weights),
+        torch.tensor(character.skeleton.rest_positions_cm),
+        global_rotations,
+        positions,
+        rest_normals=torch.tensor(character.rest_vertex_normals),
+    )
+    groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
+    pen = float(penetration_rate(vertices, normals, groups).mean()) * 100.0
+    local = _local_positions(motion)
+    curv = float(curvature(local, motion.fps))
+    mse_lc = None
+    if reference is not None:
+        mse_lc = float(mse(local, _local_positions(reference), character.height_cm))
+    return MotionScores(pen, curv, mse_lc)
+
+
+def run_demo(
+    out_dir: str | os.PathLike = "star-demo",
+    methods: tuple[str, ...] = ("copy",),
+    fps: float = 60.0,
+) -> DemoResult:
+    """Generate two characters and a clip, retarget it, write BVH + GLB, and score it.
+
+    Args:
+        out_dir: the output folder, created if needed.
+        methods: registered method names; "copy" is always run first (the reference of
+            MSE_lc) and added if missing.
+        fps: frame rate of the generated clip.
+    Returns:
+        the files written and the scores.
+    Raises:
+        StarError: for an unknown method or a method that cannot run.
+    """
+    methods = ("copy", *(m for m in methods if m != "copy"))
+    for name in methods:
+        get_method(name)  # an unknown method fails before any work
+    out_dir = Path(out_dir)
+    source, target = make_humanoid(SLIM), make_humanoid(STOUT)
+    reach_cm, half_thickness_cm = hand_contact_cm(SLIM)
+    motion = walk_and_clap(
+        source.skeleton, fps, hand_reach_cm=reach_cm, hand_half_thickness_cm=half_thickness_cm
+    )
+    files = [
+        save_result(motion, source, out_dir / f"{source.name}_{motion.name}.{suffix}")
+        for suffix in ("bvh", "glb")
+    ]
+    scores = {"source": score_motion(motion, source)}
+    copy = None
+    for name in methods:
+        result = retarget(motion, source, target, method=name)
+        files += [
+            save_result(result, target, out_dir / f"{target.name}_{motion.name}_{name}.{suffix}")
+            for suffix in ("bvh", "glb")
+        ]
+        copy = result if copy is None else copy
+        scores[name] = score_motion(result, target, None if name == "copy" else copy)
+    return DemoResult(tuple(files), scores, motion.num_frames, fps, source, target)
