@@ -82,3 +82,20 @@ def test_gradcheck() -> None:
         return v, n
 
     assert torch.autograd.gradcheck(posed, (q,))
+
+
+def test_a_vertex_set_per_pose_equals_gathering_from_the_shared_set() -> None:
+    vertices, weights, normals = _mesh(200)
+    offsets = synthetic_offsets()
+    _, bind = forward_kinematics(quat_identity((22,), like=offsets), offsets, CANONICAL_PARENTS)
+    g = torch.Generator().manual_seed(5)
+    q = quat_normalize(torch.randn(6, 22, 4, generator=g, dtype=torch.float64))
+    rotations, positions = forward_kinematics(q, offsets, CANONICAL_PARENTS)
+    shared, shared_n = skin(vertices, weights, bind, rotations, positions, normals)
+    idx = torch.randint(200, (6, 50), generator=g)  # a different subset for every pose
+    picked, picked_n = skin(
+        vertices[idx], weights[idx], bind, rotations, positions, normals[idx], chunk_size=16
+    )
+    rows = torch.arange(6)[:, None]
+    assert_close(picked, shared[rows, idx])
+    assert_close(picked_n, shared_n[rows, idx])

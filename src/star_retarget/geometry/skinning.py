@@ -32,12 +32,14 @@ def skin(
     """Pose vertices (and normals) by linear blend skinning, batched over leading axes.
 
     Args:
-        rest_vertices: (V, 3) bind-pose vertices, cm, same frame as ``bind_positions``.
-        skinning_weights: (V, J) weights, rows summing to 1.
+        rest_vertices: (V, 3) bind-pose vertices, cm, same frame as ``bind_positions``; or
+            (..., V, 3) with leading axes broadcastable to the pose batch, to skin a different
+            vertex set per pose (e.g. each frame's nearest references).
+        skinning_weights: (V, J) or (..., V, J) weights, rows summing to 1.
         bind_positions: (J, 3) joint world positions in the bind pose, cm.
         global_rotations: (..., J, 4) posed global joint rotations.
         global_positions: (..., J, 3) posed global joint positions, cm.
-        rest_normals: optional (V, 3) unit bind-pose normals.
+        rest_normals: optional (V, 3) or (..., V, 3) unit bind-pose normals.
         chunk_size: vertices per chunk. Peak extra memory is about
             N · chunk_size · 12 · itemsize bytes with N the product of the leading axes
             (B · T): 960 frames x 4096 vertices in float32 is 189 MB.
@@ -45,8 +47,9 @@ def skin(
         vertices (..., V, 3), cm, and normals (..., V, 3) (unit) or None.
     """
     num_joints = skinning_weights.shape[-1]
-    check_last_dims("rest_vertices", rest_vertices, (3,))
-    check_last_dims("skinning_weights", skinning_weights, (rest_vertices.shape[0], num_joints))
+    num_vertices = rest_vertices.shape[-2] if rest_vertices.ndim >= 2 else -1
+    check_last_dims("rest_vertices", rest_vertices, (num_vertices, 3))
+    check_last_dims("skinning_weights", skinning_weights, (num_vertices, num_joints))
     check_last_dims("bind_positions", bind_positions, (num_joints, 3))
     check_last_dims("global_rotations", global_rotations, (num_joints, 4))
     check_last_dims("global_positions", global_positions, (num_joints, 3))
@@ -59,16 +62,27 @@ def skin(
         "njab,jb->nja", rot.view(-1, num_joints, 3, 3), bind_positions
     )
     bone = torch.cat((rot, trans), dim=-1)  # (N, J, 12)
+
+    def per_pose(x: Tensor | None) -> Tensor | None:
+        """(V, C) stays shared by every pose; (..., V, C) becomes (N, V, C)."""
+        if x is None or x.ndim == 2:
+            return x
+        return x.expand(batch + x.shape[-2:]).reshape(-1, *x.shape[-2:])
+
+    rest_vertices, skinning_weights = per_pose(rest_vertices), per_pose(skinning_weights)
+    rest_normals = per_pose(rest_normals)
     vertices, normals = [], []
-    for start in range(0, rest_vertices.shape[0], chunk_size):
-        blended = torch.matmul(skinning_weights[start : start + chunk_size], bone)  # (N, v, 12)
+    for start in range(0, num_vertices, chunk_size):
+        chunk = slice(start, start + chunk_size)
+        blended = torch.matmul(skinning_weights[..., chunk, :], bone)  # (N, v, 12)
         m = blended[..., :9].unflatten(-1, (3, 3))  # (N, v, 3, 3)
-        v = rest_vertices[start : start + chunk_size, :, None]  # (v, 3, 1)
+        v = rest_vertices[..., chunk, :, None]  # (v, 3, 1) or (N, v, 3, 1)
         vertices.append(torch.matmul(m, v)[..., 0] + blended[..., 9:])
         if rest_normals is not None:
-            n = torch.matmul(m, rest_normals[start : start + chunk_size, :, None])[..., 0]
+            n = torch.matmul(m, rest_normals[..., chunk, :, None])[..., 0]
             normals.append(n / torch.linalg.vector_norm(n, dim=-1, keepdim=True).clamp_min(1e-12))
-    out_v = torch.cat(vertices, dim=-2).reshape(batch + rest_vertices.shape)
+    out_shape = batch + (num_vertices, 3)
+    out_v = torch.cat(vertices, dim=-2).reshape(out_shape)
     if rest_normals is None:
         return out_v, None
-    return out_v, torch.cat(normals, dim=-2).reshape(batch + rest_vertices.shape)
+    return out_v, torch.cat(normals, dim=-2).reshape(out_shape)
