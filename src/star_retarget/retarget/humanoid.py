@@ -334,7 +334,7 @@ def make_humanoid(build: HumanoidBuild) -> Character:
         clav = p[shoulder + 1] - p[shoulder]
         arcs = _samples(0.0, np.linalg.norm(clav), step)
         centers = p[shoulder] + arcs[:, None] * clav / np.linalg.norm(clav)
-        weights = _chain_weights(arcs, [0.3 * arcs[-1], arcs[-1]], [3, shoulder, shoulder + 1])
+        weights = _chain_weights(arcs, [0.0, arcs[-1]], [3, shoulder, shoulder + 1])
         parts.append(_tube(centers, np.full((len(arcs), 2), arm_r), z_axis, weights))
 
         # Arm: shoulder joint to the finger tips; the hand is flat (thin along Y).
