@@ -31,9 +31,9 @@ import torch
 
 from ..core import Character, Motion
 from ..errors import StarInputError
-from ..geometry import quat_normalize, quat_slerp, quat_to_matrix
+from ..geometry import quat_normalize, quat_slerp
 from .canonical import strip_namespace
-from .rig import bind_skeleton, depth_first_order, fold_character, rig_motion
+from .rig import bind_skeleton, depth_first_order, fold_character, rig_motion, trs_matrices
 
 __all__ = ["CM_PER_METRE", "read_character", "read_motion", "clip_names"]
 
@@ -129,21 +129,6 @@ def _load(stream: BinaryIO, source: Path) -> _File:
     return _File(gltf, buffers, source)
 
 
-def _quat_matrices(xyzw: np.ndarray) -> np.ndarray:
-    """(..., 4) glTF (x, y, z, w) quaternions -> (..., 3, 3) rotation matrices."""
-    wxyz = torch.from_numpy(np.asarray(xyzw, dtype=np.float64)[..., [3, 0, 1, 2]])
-    return quat_to_matrix(wxyz).numpy()
-
-
-def _trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) T · R · S of (..., 3) translations, (..., 4) xyzw rotations, (..., 3) scales."""
-    m = np.zeros(t.shape[:-1] + (4, 4))
-    m[..., :3, :3] = _quat_matrices(r) * s[..., None, :]
-    m[..., :3, 3] = t
-    m[..., 3, 3] = 1.0
-    return m
-
-
 def _node_trs(node: pygltflib.Node) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """A node's (translation, rotation xyzw, scale), or None when it gives a matrix."""
     if node.matrix is not None:
@@ -159,7 +144,7 @@ def _local_matrix(node: pygltflib.Node) -> np.ndarray:
     trs = _node_trs(node)
     if trs is None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T  # column-major
-    return _trs_matrices(*trs)
+    return trs_matrices(*trs)
 
 
 def _parents(gltf: pygltflib.GLTF2) -> dict[int, int]:
@@ -437,7 +422,7 @@ def read_motion(
         tracks[node][slot[path]] = _sample(file, sampler, path, times)
     local = np.empty((num_frames, len(gltf.nodes), 4, 4))
     for i, node in enumerate(gltf.nodes):
-        local[:, i] = _trs_matrices(*tracks[i]) if i in tracks else _local_matrix(node)
+        local[:, i] = trs_matrices(*tracks[i]) if i in tracks else _local_matrix(node)
     world = _world_matrices(gltf, local)[:, rig.nodes]  # (T, J, 4, 4)
     skeleton, bind_rotations = bind_skeleton(
         [gltf.nodes[n].name or f"node{n}" for n in rig.nodes],

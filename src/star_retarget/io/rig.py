@@ -25,10 +25,32 @@ import torch
 
 from ..core import CANONICAL_JOINTS, Character, Motion, Skeleton
 from ..errors import StarInputError
-from ..geometry import matrix_to_quat
-from .canonical import canonical_mapping, fold_skeleton
+from ..geometry import matrix_to_quat, quat_to_matrix
+from .canonical import canonical_mapping, fold_skeleton, strip_namespace
 
-__all__ = ["rotation_part", "bind_skeleton", "rig_motion", "fold_character", "depth_first_order"]
+__all__ = [
+    "trs_matrices",
+    "rotation_part",
+    "bind_skeleton",
+    "rig_motion",
+    "fold_character",
+    "depth_first_order",
+]
+
+
+def _xyzw_to_matrix(xyzw: np.ndarray) -> np.ndarray:
+    """(..., 4) (x, y, z, w) quaternions, glTF's and ufbx's layout -> (..., 3, 3) matrices."""
+    wxyz = torch.from_numpy(np.asarray(xyzw, dtype=np.float64)[..., [3, 0, 1, 2]])
+    return quat_to_matrix(wxyz).numpy()
+
+
+def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) T · R · S of (..., 3) translations, (..., 4) xyzw rotations, (..., 3) scales."""
+    m = np.zeros(t.shape[:-1] + (4, 4))
+    m[..., :3, :3] = _xyzw_to_matrix(r) * s[..., None, :]
+    m[..., :3, 3] = t
+    m[..., 3, 3] = 1.0
+    return m
 
 
 def rotation_part(matrices: np.ndarray) -> np.ndarray:
@@ -70,7 +92,7 @@ def bind_skeleton(
     """The identity-rest skeleton of a rig given its bind-pose world transforms.
 
     Args:
-        joint_names: J names (namespaces kept; folding strips them).
+        joint_names: J names; namespaces are stripped (``mixamorig:Hips`` -> ``Hips``).
         parents: J parent indices, ``parents[j] < j``, root first with -1.
         bind_world: (J, 4, 4) bind-pose world transforms (column vectors), file units.
         cm_per_unit: centimetres per file unit (100 for metres).
@@ -83,7 +105,8 @@ def bind_skeleton(
     for j, p in enumerate(parents):
         if p >= 0:
             offsets[j] = positions[j] - positions[p]
-    return Skeleton(tuple(joint_names), tuple(parents), offsets), rotation_part(
+    names = tuple(strip_namespace(n) for n in joint_names)
+    return Skeleton(names, tuple(parents), offsets), rotation_part(
         bind_world[:, :3, :3]
     )
 

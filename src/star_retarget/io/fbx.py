@@ -1,0 +1,271 @@
+"""FBX (binary 7.x, Mixamo) skinned characters and animation clips, through ufbx.
+
+ufbx (the optional extra ``fbx``) parses the file, evaluates FBX's transform stack (pre/post
+rotations, pivots, rotation orders) and converts the scene to our axes and unit at load
+(right-handed, Y up, centimetres; Mixamo files already are, ``UnitScaleFactor`` 1 = cm). The
+rig is the tree of skeleton (LimbNode) nodes under its one top bone, parents first. Its bind
+pose comes from the skin clusters (``bind_to_world``, the bone's world transform when the
+mesh was bound), else from the file's bind pose, else, for animation-only files, from the
+nodes' own rest transforms (Mixamo clips store the T-pose there). Rest vertices are the skin
+formula at the bind pose, v = Σ_j w_j bind_to_world_j · geometry_to_bone_j · v_mesh.
+See ``rig`` for the conversion to identity-rest local rotations.
+
+ufbx 0.0.5's Python lists return elements without taking a reference (each ``list[i]``
+steals one from ufbx's wrapper cache, which then crashes the interpreter once the wrapper
+is freed), so every element is fetched through ``_Scene.items`` exactly once, and the extra
+references are dropped only after the scene is freed.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from ..core import Character, Motion
+from ..errors import StarDependencyError, StarInputError
+from .rig import bind_skeleton, depth_first_order, fold_character, rig_motion, trs_matrices
+
+__all__ = ["read_character", "read_motion", "clip_names"]
+
+_CM = 0.01  # our unit in metres, ufbx's target_unit_meters
+
+
+def _ufbx() -> Any:
+    try:
+        import ufbx
+    except ImportError as err:
+        raise StarDependencyError("ufbx", "fbx") from err
+    return ufbx
+
+
+def _matrix(m: Any) -> np.ndarray:
+    """A ufbx affine Matrix (columns c0..c3) as a (4, 4) column-vector matrix."""
+    out = np.eye(4)
+    out[:3, 0], out[:3, 1], out[:3, 2], out[:3, 3] = m.c0, m.c1, m.c2, m.c3
+    return out
+
+
+class _Scene:
+    """A loaded ufbx scene with reference-safe element access; use as a context manager."""
+
+    def __init__(self, stream: BinaryIO, source: Path) -> None:
+        ufbx = _ufbx()
+        self.source, self.ufbx, self._refs = source, ufbx, []
+        data = stream.read()
+        try:
+            self.scene = ufbx.load_memory(
+                data,
+                target_axes=ufbx.axes_right_handed_y_up,
+                target_unit_meters=_CM,
+                ignore_geometry=False,
+            )
+        except ufbx.UfbxError as err:
+            cause = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise StarInputError(source, f"not a readable FBX file: {cause}") from err
+        self.nodes = self.items(self.scene.nodes)
+
+    def items(self, sequence: Any) -> list[Any]:
+        """Every element of a ufbx list, fetched once, with the reference ufbx forgets."""
+        out = [sequence[i] for i in range(len(sequence))]
+        self._refs.extend(out)
+        return out
+
+    def error(self, cause: str) -> StarInputError:
+        return StarInputError(self.source, cause)
+
+    def __enter__(self) -> _Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.scene.free()
+        self._refs.clear()  # only now: ufbx's cache must not outlive its wrappers
+
+
+class _Rig:
+    """The skeleton nodes (parents first), their parents and bind world transforms (cm)."""
+
+    def __init__(self, scene: _Scene) -> None:
+        bone_type = scene.ufbx.ElementType.BONE
+        is_bone = [n.attrib_type == bone_type for n in scene.nodes]
+        ids = {n.element_id: i for i, n in enumerate(scene.nodes)}
+        parent = {
+            i: ids[n.parent.element_id] for i, n in enumerate(scene.nodes) if n.parent is not None
+        }
+        tops = [i for i, b in enumerate(is_bone) if b and not (i in parent and is_bone[parent[i]])]
+        if len(tops) != 1:
+            names = [scene.nodes[i].name for i in tops]
+            raise scene.error(f"expected one skeleton root bone, found {len(tops)}: {names}")
+        children: dict[int, list[int]] = {}
+        for c, p in sorted(parent.items()):
+            if is_bone[c]:
+                children.setdefault(p, []).append(c)
+        self.nodes = depth_first_order(tops, children)
+        index = {n: j for j, n in enumerate(self.nodes)}
+        self.parents = [-1] + [index[parent[n]] for n in self.nodes[1:]]
+        self.names = [scene.nodes[n].name for n in self.nodes]
+        self.above_root = _matrix(scene.nodes[parent[tops[0]]].node_to_world)
+        known: dict[int, np.ndarray] = {}
+        for cluster in scene.items(scene.scene.skin_clusters):
+            if cluster.bone_node is not None:
+                known.setdefault(ids[cluster.bone_node.element_id], _matrix(cluster.bind_to_world))
+        for pose in scene.items(scene.scene.poses):
+            if pose.is_bind_pose:
+                for bone in scene.items(pose.bone_poses):
+                    known.setdefault(ids[bone.bone_node.element_id], _matrix(bone.bone_to_world))
+        self.bind_world = np.empty((len(self.nodes), 4, 4))
+        for j, n in enumerate(self.nodes):
+            if n in known:
+                self.bind_world[j] = known[n]
+            elif j == 0:
+                self.bind_world[j] = _matrix(scene.nodes[n].node_to_world)
+            else:
+                local = _matrix(scene.nodes[n].node_to_parent)
+                self.bind_world[j] = self.bind_world[self.parents[j]] @ local
+
+
+def read_character(
+    stream: BinaryIO, source: str | os.PathLike = "<stream>", *, canonical: bool = True
+) -> Character:
+    """A skinned character: every skinned mesh of the file merged, in its bind pose.
+
+    Args:
+        stream: the .fbx bytes.
+        source: the file's path, for messages.
+        canonical: fold onto the canonical 22 joints (weights of other joints go to their
+            nearest canonical ancestor); False keeps the file's full rig.
+    Returns:
+        The character: world bind-pose vertices in cm, triangulated faces, weights summing to
+        1 per vertex. Meshes without a skin deformer are skipped.
+    Raises:
+        StarDependencyError: if ufbx is not installed.
+        StarInputError: for an unreadable file, no skinned mesh, or (canonical) a missing
+            canonical joint.
+    """
+    source = Path(source)
+    with _Scene(stream, source) as scene:
+        rig = _Rig(scene)
+        ids = {n.element_id: i for i, n in enumerate(scene.nodes)}
+        rig_index = {n: j for j, n in enumerate(rig.nodes)}
+        vertices, faces, weights = [], [], []
+        count = 0
+        for mesh in scene.items(scene.scene.meshes):
+            skins = scene.items(mesh.skin_deformers)
+            if not skins:
+                continue
+            v = np.array(mesh.vertices, dtype=np.float64).reshape(-1, 3)  # (V, 3) geometry
+            world = np.zeros_like(v)
+            w_full = np.zeros((len(v), len(rig.nodes)))
+            for cluster in scene.items(skins[0].clusters):
+                idx = np.array(cluster.vertices, dtype=np.int64)
+                w = np.array(cluster.weights, dtype=np.float64)
+                bone = ids[cluster.bone_node.element_id]
+                if bone not in rig_index:
+                    raise scene.error(f"cluster {cluster.name!r} binds a node outside the rig")
+                m = _matrix(cluster.bind_to_world) @ _matrix(cluster.geometry_to_bone)
+                np.add.at(world, idx, w[:, None] * (v[idx] @ m[:3, :3].T + m[:3, 3]))
+                np.add.at(w_full[:, rig_index[bone]], idx, w)
+            sums = w_full.sum(axis=1, keepdims=True)
+            if (sums <= 0).any():
+                raise scene.error(
+                    f"mesh {mesh.name!r}: {int((sums <= 0).sum())} unweighted vertices"
+                )
+            vertices.append(world / sums)
+            weights.append(w_full / sums)
+            faces.append(_triangles(scene, mesh) + count)
+            count += len(v)
+        if not vertices:
+            raise scene.error("no skinned mesh")
+        unit_m = scene.scene.settings.original_unit_meters
+        skeleton, _ = bind_skeleton(rig.names, rig.parents, rig.bind_world, 1.0)
+    character = Character(
+        source.name.split(".")[0],
+        skeleton,
+        np.concatenate(vertices),
+        np.concatenate(faces),
+        np.concatenate(weights),
+        {"source_unit": f"{unit_m:g} m"},
+    )
+    return fold_character(character, source) if canonical else character
+
+
+def _triangles(scene: _Scene, mesh: Any) -> np.ndarray:
+    """(F, 3) triangles over the mesh's vertices: polygons fanned from their first corner."""
+    corners = np.array(mesh.vertex_indices, dtype=np.int64)
+    polygons = np.array([(f.index_begin, f.num_indices) for f in mesh.faces], dtype=np.int64)
+    polygons = polygons.reshape(-1, 2)
+    out = []
+    for k in range(3, int(polygons[:, 1].max(initial=3)) + 1):
+        begin = polygons[polygons[:, 1] == k, 0]
+        for i in range(1, k - 1):  # fan (0, i, i + 1): exact for the convex quads Mixamo writes
+            out.append(corners[np.stack((begin, begin + i, begin + i + 1), axis=1)])
+    if not out:
+        raise scene.error(f"mesh {mesh.name!r} has no polygons")
+    return np.concatenate(out)
+
+
+def _stacks(scene: _Scene) -> list[Any]:
+    return scene.items(scene.scene.anim_stacks)
+
+
+def clip_names(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> list[str]:
+    """The file's animation stacks (takes), in file order."""
+    with _Scene(stream, Path(source)) as scene:
+        return [stack.name for stack in _stacks(scene)]
+
+
+def read_motion(
+    stream: BinaryIO, source: str | os.PathLike = "<stream>", *, clip: int | str | None = None
+) -> Motion:
+    """One animation stack on the file's full rig (fold it with ``canonical.to_canonical``).
+
+    Args:
+        stream: the .fbx bytes.
+        source: the file's path, for messages.
+        clip: the stack's index or name (see ``clip_names``); None: "mixamo.com" when
+            present (Mixamo's own take), else the first stack.
+    Returns:
+        The clip sampled at the file's frame rate (``FrameRate``/``TimeMode``) on every frame
+        from the stack's start to its end, inclusive; local rotations relative to the bind
+        pose, root world positions in cm; named after the file stem.
+    Raises:
+        StarDependencyError: if ufbx is not installed.
+        StarInputError: for an unreadable file or an unknown clip.
+    """
+    source = Path(source)
+    with _Scene(stream, source) as scene:
+        stacks = _stacks(scene)
+        names = [s.name for s in stacks]
+        if not stacks:
+            raise scene.error("no animation stack")
+        if clip is None:
+            clip = names.index("mixamo.com") if "mixamo.com" in names else 0
+        if isinstance(clip, str):
+            if clip not in names:
+                raise scene.error(f"no animation stack {clip!r}; the file has {names}")
+            clip = names.index(clip)
+        if not 0 <= clip < len(stacks):
+            raise scene.error(f"stack index {clip} out of range; the file has {len(stacks)}")
+        stack = stacks[clip]
+        fps = float(scene.scene.settings.frames_per_second)
+        first, last = round(stack.time_begin * fps), round(stack.time_end * fps)
+        rig = _Rig(scene)
+        anim = stack.anim
+        nodes = [scene.nodes[n] for n in rig.nodes]
+        evaluate = scene.ufbx.evaluate_transform
+        num_frames = last - first + 1
+        trs = np.empty((num_frames, len(nodes), 10))  # translation, rotation xyzw, scale
+        for t in range(num_frames):
+            for j, node in enumerate(nodes):
+                local = evaluate(anim, node, (first + t) / fps)  # FBX's node_to_parent
+                trs[t, j] = (*local.translation, *local.rotation, *local.scale)
+        # ufbx.transform_to_matrix crashes in 0.0.5; the same T · R · S product, batched.
+        local = trs_matrices(trs[..., :3], trs[..., 3:7], trs[..., 7:])  # (T, J, 4, 4)
+        world = np.empty_like(local)
+        world[:, 0] = rig.above_root @ local[:, 0]
+        for j in range(1, len(nodes)):
+            world[:, j] = world[:, rig.parents[j]] @ local[:, j]
+        skeleton, bind_rotations = bind_skeleton(rig.names, rig.parents, rig.bind_world, 1.0)
+    return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
