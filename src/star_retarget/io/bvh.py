@@ -330,13 +330,16 @@ def _assemble(
 
 
 def _frame_time_text(fps: float) -> str:
-    """Shortest decimal Frame Time whose reciprocal reads back as exactly ``fps``."""
+    """The shortest Frame Time text whose reciprocal reads back as ``fps``.
+
+    Exact for most rates (60, 1 / 0.016667, 24, ...); where no double has ``fps`` as its
+    reciprocal (29.97), the exact text of 1 / fps, which reads back within one ulp.
+    """
     frame_time_s = 1.0 / fps
-    for candidate in (frame_time_s, *np.nextafter(frame_time_s, [0.0, 1.0])):
-        for digits in range(6, 18):
-            text = f"{candidate:.{digits}g}"
-            if 1.0 / float(text) == fps:
-                return text
+    for digits in range(6, 18):
+        text = f"{frame_time_s:.{digits}g}"
+        if 1.0 / float(text) == fps:
+            return text
     return repr(frame_time_s)
 
 
