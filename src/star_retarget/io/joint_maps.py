@@ -71,6 +71,9 @@ class JointMap:
             for the rig's zero pose (identity local rotations).
         aligns_rest_pose: False for rigs whose zero pose already is the canonical T-pose
             (Mixamo): they fold by Decision 1 (``io.canonical.to_canonical``) instead.
+        has_rest_frame: the converter put a synthetic T-pose in frame 0, recognised by an
+            exactly identity root rotation (CMU Motionbuilder-friendly files); it is not
+            motion, and its pop into frame 1 (up to 136° on 01_01) is not either.
     """
 
     name: str
@@ -79,6 +82,7 @@ class JointMap:
     cm_per_unit: float = 1.0
     reference_frame: int | None = None
     aligns_rest_pose: bool = True
+    has_rest_frame: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "joints", MappingProxyType(dict(self.joints)))
@@ -146,6 +150,7 @@ CMU_MOTIONBUILDER = JointMap(
     # The zero pose, not the converter's T-pose frame 0: it holds for any slice, and the
     # dropped Neck drifts less from it (Head within 5.5 cm vs 8.0 cm on 01_01, 01_14).
     reference_frame=None,
+    has_rest_frame=True,
 )
 
 CMU_3DSMAX = JointMap(

@@ -11,7 +11,8 @@ Maths, per canonical joint c driven by source joint s. G_s(t) is s's world rotat
 p̂ the world rotations and positions of a reference pose with its facing turned to +Z (yaw Y
 removed, root at the origin), b̂_c the reference direction of c's bone (c to its main child,
 the first canonical child; past zero-length bones down the chain), d_c the T-pose direction
-of that bone and A_c the shortest arc taking b̂_c to d_c (a leaf takes its parent's A):
+of that bone, and A_c = S_c ⊗ A_parent(c) the rotation that re-poses the reference as the
+T-pose, root first: S_c the least rotation taking A_parent(c)·b̂_c to d_c (a leaf: S_c = I):
 
     G'_c(t) = G_s(t) ⊗ M_c,   M_c = Ĝ_c^-1 ⊗ A_c^-1                      (1)
     offset'_k = A_parent(k) · (p̂_k - p̂_parent(k))                         (2)
@@ -128,32 +129,35 @@ def _shortest_arc(a: Tensor, b: Tensor) -> Tensor:
 
 
 def _swings(positions: Tensor, t_pose_positions: Tensor) -> Tensor:
-    """Per canonical joint, A_c taking its reference bone direction to the T-pose one.
+    """Per canonical joint, the rotation A_c that re-poses the reference pose as the T-pose.
+
+    Root first, each joint is carried by its parent's A and then turned by the least
+    rotation S_c that lays its bone on the T-pose direction: A_c = S_c ⊗ A_parent(c). So a
+    chain keeps the twist it had relative to its parent (CMU's zero pose spreads the legs
+    21°; turning the thigh in turns the foot with it, as the actor's do).
 
     Args:
         positions: (22, 3) reference-pose canonical positions, cm.
         t_pose_positions: (22, 3) T-pose canonical positions (any scale).
     Returns:
-        (22, 4) swings A_c; a leaf, or a joint whose whole main chain has zero length,
-        takes its parent's (the root: identity).
+        (22, 4) rotations A_c; a leaf, or a joint whose whole main chain has zero length,
+        takes its parent's (S_c = identity).
     """
-    swings = []
+    swings: list[Tensor] = []
     for c in range(len(CANONICAL_JOINTS)):
+        carried = swings[CANONICAL_PARENTS[c]] if c > 0 else quat_identity(like=positions)
         k = _CHILDREN[c][0] if _CHILDREN[c] else None
         while (
             k is not None and torch.linalg.vector_norm(positions[k] - positions[c]) < _MIN_BONE_CM
         ):
             k = _CHILDREN[k][0] if _CHILDREN[k] else None
-        if k is not None:
-            swings.append(
-                _shortest_arc(
-                    positions[k] - positions[c], t_pose_positions[k] - t_pose_positions[c]
-                )
-            )
-        elif c > 0:
-            swings.append(swings[CANONICAL_PARENTS[c]])
-        else:
-            swings.append(quat_identity(like=positions))
+        if k is None:
+            swings.append(carried)
+            continue
+        bone = quat_rotate(carried, positions[k] - positions[c])
+        swings.append(
+            quat_mul(_shortest_arc(bone, t_pose_positions[k] - t_pose_positions[c]), carried)
+        )
     return torch.stack(swings)
 
 
@@ -200,6 +204,7 @@ def align_to_canonical(
     *,
     t_pose: Skeleton | None = None,
     reference: int | str = "map",
+    keep_rest_frame: bool = False,
 ) -> Motion:
     """Map a motion of another rig onto the 22 canonical joints, rest = T-pose.
 
@@ -212,16 +217,21 @@ def align_to_canonical(
             source's world bone directions); default ``REFERENCE_T_POSE``.
         reference: the pose aligned onto the T-pose: "map" (the map's
             ``reference_frame``), "zero" (the rig's zero pose) or a frame index.
+        keep_rest_frame: keep the synthetic T-pose frame 0 of a map with
+            ``has_rest_frame`` (found by its identity root rotation); default: drop it.
     Returns:
         A canonical motion: (T, 22, 4) local rotations, the rig's rest bones re-posed as a
         T-pose in cm (root rest height: feet joints at y >= 0), the source root's world
-        trajectory in cm, same fps and name.
+        trajectory in cm, same fps and name; T is one less when the rest frame is dropped.
     Raises:
         StarInputError: if a source joint of the map is missing from the rig.
         ValueError: for a map that does not align (Mixamo), or a bad ``reference``.
     """
     source = Path(source)
     _check_map(motion, joint_map, source)
+    is_rest_frame = np.array_equal(motion.rotations[0, 0], (1.0, 0.0, 0.0, 0.0))
+    if joint_map.has_rest_frame and is_rest_frame and motion.num_frames > 1 and not keep_rest_frame:
+        motion = motion.slice(1, motion.num_frames)
     rotations, positions = _source_frames(motion, joint_map)  # (T, 22, 4), (T, 22, 3)
     frame = joint_map.reference_frame if reference == "map" else reference
     if frame == "zero" or frame is None:
@@ -269,13 +279,18 @@ def alignment_position_error_cm(motion: Motion, aligned: Motion, joint_map: Join
 
     Args:
         motion: the source clip given to ``align_to_canonical``.
-        aligned: its result.
+        aligned: its result (without the source's rest frame, if it was dropped).
         joint_map: the map used.
     Returns:
         (T, 22) float64 distances, cm: zero (to rounding) for joints hanging rigidly from
         their driving joints, the drift of a rotating dropped joint elsewhere.
+    Raises:
+        ValueError: if the frame counts do not match.
     """
-    _, expected = _source_frames(motion, joint_map)
+    dropped = motion.num_frames - aligned.num_frames  # the rest frame, when dropped
+    if dropped not in (0, 1):
+        raise ValueError(f"{aligned.num_frames} aligned frames for {motion.num_frames} source")
+    _, expected = _source_frames(motion.slice(dropped, motion.num_frames), joint_map)
     _, actual = forward_kinematics(
         torch.tensor(aligned.rotations),
         torch.tensor(aligned.skeleton.offsets_cm),
