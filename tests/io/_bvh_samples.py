@@ -111,3 +111,26 @@ def canonical_bvh_text(num_frames: int = 4, seed: int = 0, **kwargs: object) -> 
     """A valid Mixamo-like file whose rig maps onto all 22 canonical joints."""
     channels, values = mixamo_like_values(num_frames, seed)
     return bvh_text(MIXAMO_LIKE_RIG, channels, values, **kwargs)
+
+
+def rotation_columns(name: str) -> slice:
+    """The value columns of a joint's rotation channels in ``mixamo_like_values``."""
+    j = [n for n, _, _ in MIXAMO_LIKE_RIG].index(name)
+    start = 6 + 3 * (j - 1) if j else 3
+    return slice(start, start + 3)
+
+
+def without_joints(
+    rig: tuple[tuple[str, int, tuple[float, float, float]], ...], dropped: set[str]
+) -> tuple[tuple[str, int, tuple[float, float, float]], ...]:
+    """The rig minus some joints, their children re-attached to the dropped joint's parent."""
+    names = [name for name, _, _ in rig]
+    kept = [name for name in names if name not in dropped]
+    result = []
+    for name, parent, offset in rig:
+        if name in dropped:
+            continue
+        while parent >= 0 and names[parent] in dropped:
+            parent = rig[parent][1]
+        result.append((name, -1 if parent < 0 else kept.index(names[parent]), offset))
+    return tuple(result)
