@@ -31,13 +31,12 @@ ATTENTION_JOINTS: tuple[int, ...] = (7, 8, 11, 12, 15, 16, 19, 20)
 
 
 def default_joint_weights(
-    num_joints: int = 22,
     attention_weight: float = 2.0,
     dtype: torch.dtype = torch.float32,
     device: torch.device | str | None = None,
 ) -> Tensor:
-    """(J,) joint weights of Decision 7: ``attention_weight`` on ATTENTION_JOINTS, else 1."""
-    weights = torch.ones(num_joints, dtype=dtype, device=device)
+    """(22,) canonical joint weights of Decision 7: ``attention_weight`` on ATTENTION_JOINTS."""
+    weights = torch.ones(22, dtype=dtype, device=device)
     weights[list(ATTENTION_JOINTS)] = attention_weight
     return weights
 

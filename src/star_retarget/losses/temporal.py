@@ -77,22 +77,39 @@ def temporal_consistency_loss(
     _check(positions, source_positions, joint_weights)
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    end_b = positions / trajectory_scale(positions, mask)  # end points x_j, with gradient
+    end_a = source_positions / trajectory_scale(source_positions, mask)
+    # Start points x_i are detached (Decision 11).
+    total = _pairwise_sum(
+        end_b, end_b.detach(), end_a, end_a.detach(), joint_weights, mask, chunk_size
+    )
     num_frames = positions.shape[1]
-    scale_b = trajectory_scale(positions, mask)
-    scale_a = trajectory_scale(source_positions, mask)
-    end_b = positions / scale_b  # (B, T, J, 3), end points x_j with gradient
-    end_a = source_positions / scale_a
-    start_b, start_a = end_b.detach(), end_a.detach()  # start points x_i, detached
-    total = positions.new_zeros(())
-    for i in range(0, num_frames, chunk_size):
+    valid = positions.new_tensor(positions.shape[0] * num_frames) if mask is None else mask.sum()
+    return total / valid.clamp_min(1.0) / num_frames
+
+
+def _pairwise_sum(
+    end_b: Tensor,
+    start_b: Tensor,
+    end_a: Tensor,
+    start_a: Tensor,
+    joint_weights: Tensor,
+    mask: Tensor | None,
+    chunk_size: int,
+) -> Tensor:
+    """Σ_k w_k Σ_{b,i,j,xyz} (m_i m_j ((e^B_j − s^B_i) − (e^A_j − s^A_i)))², chunked over i.
+
+    All inputs (B, T, J, 3) already divided by their scale; the caller detaches the starts.
+    """
+    total = end_b.new_zeros(())
+    for i in range(0, end_b.shape[1], chunk_size):
         rows = slice(i, i + chunk_size)
         # (B, i, j, J, 3): m_ij = x_j − x_i for the chunk's start frames i.
         diff = (end_b[:, None] - start_b[:, rows, None]) - (end_a[:, None] - start_a[:, rows, None])
         if mask is not None:
             diff = diff * (mask[:, rows, None] * mask[:, None, :])[..., None, None]
         total = total + ((diff**2).sum(-1) * joint_weights).sum()
-    valid = positions.new_tensor(positions.shape[0] * num_frames) if mask is None else mask.sum()
-    return total / valid.clamp_min(1.0) / num_frames
+    return total
 
 
 def smoothness_loss(
