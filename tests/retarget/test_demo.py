@@ -1,0 +1,72 @@
+"""run_demo: the files it writes, and the penetration story it tells."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from star_retarget.core import CANONICAL_PARENTS, Motion
+from star_retarget.errors import StarError
+from star_retarget.geometry import forward_kinematics
+from star_retarget.io import gltf, load_motion, to_canonical
+from star_retarget.io._stream import open_binary
+from star_retarget.retarget.demo import run_demo, score_motion
+from star_retarget.retarget.humanoid import STOUT, make_humanoid
+
+
+def _positions(motion: Motion) -> torch.Tensor:
+    return forward_kinematics(
+        torch.tensor(motion.rotations),
+        torch.tensor(motion.skeleton.offsets_cm),
+        CANONICAL_PARENTS,
+        torch.tensor(motion.root_positions_cm),
+    )[1]
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    return run_demo(tmp_path_factory.mktemp("demo") / "star-demo", fps=15.0)
+
+
+def test_writes_bvh_and_glb_of_source_and_result(demo) -> None:
+    names = [p.name for p in demo.files]
+    assert names == [
+        "Slim_walk_and_clap.bvh",
+        "Slim_walk_and_clap.glb",
+        "Stout_walk_and_clap_copy.bvh",
+        "Stout_walk_and_clap_copy.glb",
+    ]
+    assert all(p.is_file() and p.stat().st_size > 0 for p in demo.files)
+    assert not [p for p in demo.files[0].parent.iterdir() if p.name.startswith(".")]
+
+
+def test_glb_and_bvh_agree(demo) -> None:
+    bvh_path, glb_path = demo.files[2], demo.files[3]
+    from_bvh = load_motion(bvh_path)
+    from_glb = to_canonical(gltf.read_motion(open_binary(glb_path), glb_path), glb_path)
+    assert from_glb.num_frames == from_bvh.num_frames
+    # glTF stores float32 metres: ~1e-7 relative on positions of up to a few metres.
+    torch.testing.assert_close(_positions(from_glb), _positions(from_bvh), atol=1e-3, rtol=0)
+
+
+def test_copy_penetrates_where_the_source_does_not(demo) -> None:
+    source, copy = demo.scores["source"], demo.scores["copy"]
+    assert source.pen_pct < 0.5  # the clap is solved so the slim hands just touch
+    assert copy.pen_pct > 4 * source.pen_pct + 1.0  # round arms and belly of the stout
+    assert copy.mse_lc is None and source.mse_lc is None
+    assert 0 < copy.curv < source.curv  # shorter limbs move less
+
+
+def test_mse_lc_of_a_clip_against_itself_is_zero() -> None:
+    stout = make_humanoid(STOUT)
+    rest = np.tile([1.0, 0.0, 0.0, 0.0], (4, 22, 1))
+    motion = Motion(stout.skeleton, rest, np.tile(stout.skeleton.offsets_cm[0], (4, 1)), 30.0)
+    scores = score_motion(motion, stout, reference=motion)
+    assert (scores.pen_pct, scores.curv, scores.mse_lc) == (0.0, 0.0, 0.0)
+
+
+def test_unknown_method_fails_before_writing(tmp_path) -> None:
+    with pytest.raises(StarError, match="unknown method"):
+        run_demo(tmp_path / "out", methods=("magic",))
+    assert not (tmp_path / "out").exists()
