@@ -42,11 +42,15 @@ def read_character(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> 
     """
     source = Path(source)
     try:
-        with np.load(stream, allow_pickle=False) as data:
+        archive = np.load(stream, allow_pickle=False)
+        if not isinstance(archive, np.lib.npyio.NpzFile):  # a bare .npy array
+            raise StarInputError(source, "not an npz archive (a single .npy array)")
+        with archive as data:
+            missing = [key for key in _REQUIRED if key not in data.files]
+            if missing:
+                raise StarInputError(source, f"missing npz field {', '.join(map(repr, missing))}")
             fields = {key: data[key] for key in _REQUIRED}
             subject = str(data["subject"]) if "subject" in data.files else source.stem
-    except KeyError as err:
-        raise StarInputError(source, f"missing npz field {err.args[0]!r}") from err
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as err:
         raise StarInputError(source, f"not a readable npz file ({err})") from err
 
