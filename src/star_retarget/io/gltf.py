@@ -12,21 +12,23 @@ for these files is C · v_mesh. See ``rig`` for how world transforms become our 
 
 Clips are sampled on a uniform grid at the keys' own rate (glTF stores no frame rate, only
 float32 key times in seconds), with the sampler's interpolation (LINEAR, STEP, CUBICSPLINE).
-The writer lives in ``gltf_write``.
+The writer lives in ``gltf_write`` (with pygltflib). The reader parses the JSON itself:
+pygltflib's dataclass decoding takes 0.5-3 s per three.js file (thousands of animation
+channels), plain ``json`` a few milliseconds.
 """
 
 from __future__ import annotations
 
 import base64
+import json
 import logging
 import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
-import pygltflib
 import torch
 
 from ..core import Character, Motion
@@ -51,17 +53,41 @@ _COMPONENTS = {
 }
 _WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _TRIANGLES = 4
+_JSON_CHUNK, _BIN_CHUNK = 0x4E4F534A, 0x004E4942
 # Key times are float32 seconds (about 1e-6 s apart near 20 s), so a rate measured over a
 # clip's span is known to ~1e-6 relative: this close to an integer it is that integer (30 fps
 # keys give 29.99999...). Tight enough to keep a BVH's 1 / 0.016667 = 59.9988 apart from 60.
 _FPS_SNAP_REL = 2e-6
 
 
+class _Json:
+    """Read-only attribute view of a glTF JSON object; an absent property reads as None."""
+
+    __slots__ = ("_data",)
+
+    def __init__(self, data: dict[str, Any]) -> None:
+        self._data = data
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self._data.get(name)
+        except AttributeError:  # during unpickling/copying, before _data exists
+            raise AttributeError(name) from None
+
+
+def _wrap(value: Any) -> Any:
+    if isinstance(value, dict):
+        return _Json({k: _wrap(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return [_wrap(v) for v in value]
+    return value
+
+
 @dataclass
 class _File:
     """A parsed glTF document, its buffers and the path for messages."""
 
-    gltf: pygltflib.GLTF2
+    gltf: _Json
     buffers: list[bytes]
     source: Path
 
@@ -94,31 +120,53 @@ class _File:
         return values.astype(np.float64) if dtype.kind == "f" else values.astype(np.int64)
 
 
+def _split_glb(data: bytes) -> tuple[bytes, bytes | None]:
+    """The JSON and BIN chunks of a GLB container (glTF 2.0 spec, §4.4)."""
+    if len(data) < 12:
+        raise ValueError("truncated GLB header")
+    version, length = struct.unpack_from("<II", data, 4)
+    if version != 2:
+        raise ValueError(f"GLB container version {version}, expected 2")
+    if length != len(data):
+        raise ValueError(f"GLB header says {length} bytes, file has {len(data)}")
+    chunks: dict[int, bytes] = {}
+    offset = 12
+    while offset + 8 <= length:
+        size, kind = struct.unpack_from("<II", data, offset)
+        if offset + 8 + size > length:
+            raise ValueError(f"GLB chunk at byte {offset} runs past the end of the file")
+        chunks.setdefault(kind, data[offset + 8 : offset + 8 + size])
+        offset += 8 + size
+    if _JSON_CHUNK not in chunks:
+        raise ValueError("GLB has no JSON chunk")
+    return chunks[_JSON_CHUNK], chunks.get(_BIN_CHUNK)
+
+
 def _load(stream: BinaryIO, source: Path) -> _File:
     data = stream.read()
+    binary = None
     try:
         if data[:4] == b"glTF":
-            if len(data) < 12:
-                raise ValueError("truncated GLB header")
-            version, length = struct.unpack_from("<II", data, 4)
-            if version != 2:
-                raise ValueError(f"GLB container version {version}, expected 2")
-            if length != len(data):
-                raise ValueError(f"GLB header says {length} bytes, file has {len(data)}")
-            gltf = pygltflib.GLTF2.load_from_bytes(data)
+            text, binary = _split_glb(data)
         else:
-            gltf = pygltflib.GLTF2.from_json(data.decode("utf-8"))
-    except (ValueError, KeyError, TypeError, struct.error, UnicodeDecodeError) as err:
+            text = data
+        document = json.loads(text.decode("utf-8"))
+        if not isinstance(document, dict):
+            raise ValueError("the JSON is not an object")
+    except (ValueError, struct.error, UnicodeDecodeError) as err:
         raise StarInputError(source, f"not a valid glTF 2.0 file: {err}") from err
-    if gltf is None or not gltf.asset or not str(gltf.asset.version).startswith("2"):
-        raise StarInputError(source, "not a glTF 2.0 file (asset.version is not 2.x)")
+    version = str((document.get("asset") or {}).get("version", ""))
+    if not version.startswith("2"):
+        raise StarInputError(source, f"not a glTF 2.0 file (asset.version {version!r})")
+    for key in ("accessors", "animations", "bufferViews", "buffers", "meshes", "nodes", "skins"):
+        document.setdefault(key, [])
+    gltf = _wrap(document)
     buffers = []
     for i, buffer in enumerate(gltf.buffers):
         if buffer.uri is None:
-            blob = gltf.binary_blob()
-            if blob is None:
+            if binary is None:
                 raise StarInputError(source, f"buffer {i} has no data (no GLB BIN chunk)")
-            buffers.append(bytes(blob))
+            buffers.append(binary)
         elif buffer.uri.startswith("data:"):
             buffers.append(base64.b64decode(buffer.uri.split(",", 1)[1]))
         else:
@@ -129,7 +177,7 @@ def _load(stream: BinaryIO, source: Path) -> _File:
     return _File(gltf, buffers, source)
 
 
-def _node_trs(node: pygltflib.Node) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _node_trs(node: _Json) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """A node's (translation, rotation xyzw, scale), or None when it gives a matrix."""
     if node.matrix is not None:
         return None
@@ -140,18 +188,18 @@ def _node_trs(node: pygltflib.Node) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     )
 
 
-def _local_matrix(node: pygltflib.Node) -> np.ndarray:
+def _local_matrix(node: _Json) -> np.ndarray:
     trs = _node_trs(node)
     if trs is None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T  # column-major
     return trs_matrices(*trs)
 
 
-def _parents(gltf: pygltflib.GLTF2) -> dict[int, int]:
+def _parents(gltf: _Json) -> dict[int, int]:
     return {c: i for i, node in enumerate(gltf.nodes) for c in node.children or ()}
 
 
-def _world_matrices(gltf: pygltflib.GLTF2, local: np.ndarray) -> np.ndarray:
+def _world_matrices(gltf: _Json, local: np.ndarray) -> np.ndarray:
     """(..., N, 4, 4) world transforms from (..., N, 4, 4) local ones of all N nodes."""
     parents = _parents(gltf)
     children: dict[int, list[int]] = {}
@@ -228,6 +276,8 @@ def _has_ancestor(node: int, members: dict[int, object], parents: dict[int, int]
 
 
 def _rest(file: _File) -> tuple[np.ndarray, _Rig]:
+    if not file.gltf.nodes:
+        raise file.error("no nodes, so no skeleton")
     local = np.stack([_local_matrix(n) for n in file.gltf.nodes])  # (N, 4, 4)
     rest_world = _world_matrices(file.gltf, local)
     return rest_world, _rig(file, rest_world)
@@ -253,6 +303,8 @@ def read_character(
     source = Path(source)
     file = _load(stream, source)
     gltf = file.gltf
+    if not any(n.mesh is not None and n.skin is not None for n in gltf.nodes):
+        raise file.error("no skinned mesh")
     _, rig = _rest(file)
     rig_index = {n: j for j, n in enumerate(rig.nodes)}
     vertices, faces, weights = [], [], []
@@ -299,8 +351,6 @@ def read_character(
                 raise file.error(f"{where}: indices are not triangles over its vertices")
             faces.append(tri.reshape(-1, 3) + count)
             count += len(v)
-    if not vertices:
-        raise file.error("no skinned mesh")
     skeleton, _ = bind_skeleton(
         [gltf.nodes[n].name or f"node{n}" for n in rig.nodes],
         rig.parents,
@@ -325,7 +375,7 @@ def clip_names(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> list
     return [a.name or f"animation{k}" for k, a in enumerate(file.gltf.animations)]
 
 
-def _frame_times(file: _File, animation: pygltflib.Animation) -> tuple[np.ndarray, float]:
+def _frame_times(file: _File, animation: _Json) -> tuple[np.ndarray, float]:
     inputs = [file.accessor(s.input).reshape(-1) for s in animation.samplers]
     if not inputs or not all(len(t) for t in inputs):
         raise file.error(f"animation {animation.name!r} has no keys")
@@ -340,7 +390,7 @@ def _frame_times(file: _File, animation: pygltflib.Animation) -> tuple[np.ndarra
     return np.minimum(start + np.arange(num_frames) / fps, stop), fps
 
 
-def _sample(file: _File, sampler: pygltflib.AnimationSampler, path: str, times: np.ndarray):
+def _sample(file: _File, sampler: _Json, path: str, times: np.ndarray):
     """Values of one sampler at ``times``: (T, 3) or (T, 4) xyzw."""
     keys = file.accessor(sampler.input).reshape(-1)
     values = file.accessor(sampler.output)
