@@ -23,7 +23,7 @@ from typing import BinaryIO, Literal
 
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
-from . import bvh, npz
+from . import bvh, fbx, gltf, npz
 from ._atomic import atomic_write
 from ._stream import open_binary
 from .canonical import (
@@ -55,8 +55,19 @@ MotionReader = Callable[[BinaryIO, Path], Motion]
 CharacterReader = Callable[[BinaryIO, Path], Character]
 MotionWriter = Callable[..., None]  # (motion, stream, *, rig: Skeleton | None) -> None
 
-_MOTION_READERS: dict[str, MotionReader] = {".bvh": bvh.read, ".bvh.gz": bvh.read}
-_CHARACTER_READERS: dict[str, CharacterReader] = {".npz": npz.read_character}
+_MOTION_READERS: dict[str, MotionReader] = {
+    ".bvh": bvh.read,
+    ".bvh.gz": bvh.read,
+    ".fbx": fbx.read_motion,
+    ".glb": gltf.read_motion,
+    ".gltf": gltf.read_motion,
+}
+_CHARACTER_READERS: dict[str, CharacterReader] = {
+    ".npz": npz.read_character,
+    ".fbx": fbx.read_character,
+    ".glb": gltf.read_character,
+    ".gltf": gltf.read_character,
+}
 # A writer suffix ending in ".gz" is gzip-compressed around the plain writer's output.
 _MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
 
