@@ -1,0 +1,205 @@
+"""``star inspect``: the JSON report, and one clean error line per kind of bad file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from star_retarget import io
+from star_retarget.cli import main
+from star_retarget.errors import StarInputError
+
+from ..io._bvh_samples import (
+    MIXAMO_LIKE_RIG,
+    ROOT_CHANNELS,
+    bvh_text,
+    canonical_bvh_text,
+    without_joints,
+)
+
+JSON_KEYS = {
+    "kind", "source_joints", "canonical_joints_mapped", "missing_canonical", "frames", "fps",
+    "height_cm", "vertices",
+}  # fmt: skip
+# The 22 canonical joints alone: 6 + 21 x 3 = 69 values a frame.
+CANONICAL_RIG = without_joints(MIXAMO_LIKE_RIG, {"Pelvis", "Spine1_split", "HeadTop_End"})
+CHANNELS = [ROOT_CHANNELS] + ["Xrotation Yrotation Zrotation"] * (len(CANONICAL_RIG) - 1)
+
+
+def canonical_lines(num_frames: int = 3) -> list[str]:
+    rng = np.random.default_rng(0)
+    values = rng.uniform(-30.0, 30.0, (num_frames, 69))
+    return bvh_text(CANONICAL_RIG, CHANNELS, values).splitlines()
+
+
+def write_lines(tmp_path: Path, lines: list[str], name: str = "bad.bvh") -> Path:
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def inspect_json(path: Path, capsys: pytest.CaptureFixture[str]) -> dict:
+    assert main(["inspect", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    report = json.loads(out)
+    assert set(report) == JSON_KEYS
+    return report
+
+
+def assert_one_line_error(
+    path: Path, cause: str, capsys: pytest.CaptureFixture[str], *extra: str
+) -> None:
+    assert main(["inspect", *extra, str(path)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert err.startswith(f"star: error: {path}: "), err
+    assert cause in err, err
+    assert "Traceback" not in err
+
+
+def frame_line(lines: list[str], frame: int) -> int:
+    """0-based index of a frame's line."""
+    return lines.index("MOTION") + 3 + frame
+
+
+def test_truncated_motion_block(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = canonical_lines(3)
+    cut = lines[: frame_line(lines, 1)] + [lines[frame_line(lines, 1)][:40]]
+    path = write_lines(tmp_path, cut)
+    assert_one_line_error(
+        path, "Frames: 3 but the file has 2 frame lines (file truncated?)", capsys
+    )
+
+
+def test_truncated_hierarchy(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = write_lines(tmp_path, canonical_lines()[:40])
+    assert_one_line_error(path, "unexpected end of file in HIERARCHY", capsys)
+
+
+def test_too_few_values_on_a_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = canonical_lines(3)
+    k = frame_line(lines, 1)
+    lines[k] = lines[k].rsplit(" ", 1)[0]
+    path = write_lines(tmp_path, lines)
+    assert_one_line_error(path, f"line {k + 1}: expected 69 values, got 68", capsys)
+
+
+def test_non_numeric_value(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = canonical_lines(3)
+    k = frame_line(lines, 2)
+    lines[k] = lines[k].replace(" ", " abc ", 1).rsplit(" ", 1)[0]
+    path = write_lines(tmp_path, lines)
+    assert_one_line_error(path, f"line {k + 1} (frame 2): 'abc' is not a number", capsys)
+
+
+def test_nan_value(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = canonical_lines(3)
+    k = frame_line(lines, 0)
+    lines[k] = "nan " + lines[k].split(" ", 1)[1]
+    path = write_lines(tmp_path, lines)
+    assert_one_line_error(path, f"line {k + 1} (frame 0): non-finite value 'nan'", capsys)
+
+
+def test_zero_frames(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = canonical_lines(1)
+    lines = lines[: lines.index("MOTION")] + ["MOTION", "Frames: 0", "Frame Time: 0.016667"]
+    path = write_lines(tmp_path, lines)
+    assert_one_line_error(path, "Frames: 0", capsys)
+
+
+def test_unknown_channel(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = [line.replace("Zrotation", "Wrotation", 1) for line in canonical_lines()]
+    path = write_lines(tmp_path, lines)
+    assert_one_line_error(path, "joint 'Hips': unknown channel 'Wrotation'", capsys)
+
+
+def missing_joint_file(tmp_path: Path) -> Path:
+    rig = without_joints(CANONICAL_RIG, {"LeftForeArm"})
+    values = np.zeros((2, 3 + 3 * len(rig)))
+    return write_lines(tmp_path, bvh_text(rig, CHANNELS[: len(rig)], values).splitlines())
+
+
+def test_missing_joint_is_reported_not_fatal(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Design: inspect is a diagnostic, so it reports missing joints and exits 0 (with or
+    # without --json); --strict, and every loader that needs the mapping, fail instead.
+    path = missing_joint_file(tmp_path)
+    report = inspect_json(path, capsys)
+    assert report["missing_canonical"] == ["LeftForeArm"]
+    assert report["canonical_joints_mapped"] == 21
+    assert report["source_joints"] == 21
+    assert report["height_cm"] is None
+    assert main(["inspect", str(path)]) == 0
+    assert "LeftForeArm" in capsys.readouterr().out
+
+
+def test_missing_joint_fails_where_the_mapping_is_needed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = missing_joint_file(tmp_path)
+    assert_one_line_error(path, "canonical joints missing: LeftForeArm", capsys, "--strict")
+    with pytest.raises(StarInputError, match="canonical joints missing: LeftForeArm"):
+        io.load_motion(path)
+
+
+def test_unreadable_npz(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "broken.npz"
+    path.write_bytes(b"this is not a zip archive")
+    assert_one_line_error(path, "not a readable npz file", capsys)
+
+
+def test_npz_missing_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "partial.npz"
+    np.savez(path, rest_vertices=np.zeros((3, 3)), rest_faces=np.zeros((1, 3), dtype=np.int32))
+    assert_one_line_error(path, "missing npz field 'skinning_weights', 'skeleton'", capsys)
+
+
+def test_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert_one_line_error(tmp_path / "nowhere.bvh", "cannot read file", capsys)
+
+
+def test_unsupported_suffix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "notes.txt"
+    path.write_text("hello")
+    assert_one_line_error(path, "unsupported file type", capsys)
+
+
+def test_synthetic_motion_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = write_lines(tmp_path, canonical_bvh_text(num_frames=5).splitlines(), "ok.bvh")
+    report = inspect_json(path, capsys)
+    assert report["kind"] == "motion"
+    assert report["source_joints"] == len(MIXAMO_LIKE_RIG)
+    assert report["canonical_joints_mapped"] == 22
+    assert report["frames"] == 5
+    assert report["fps"] == 1.0 / 0.016667
+    assert report["vertices"] is None
+
+
+def test_real_files(shared_data: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mixamo = shared_data / "mixamo"
+    report = inspect_json(mixamo / "motions/r2et_demo/Mousey/Angry.bvh.gz", capsys)
+    assert report["frames"] == 1151
+    # Decision 1 point 4: h = 0.768004 m.
+    assert report["height_cm"] == pytest.approx(76.8004, abs=1e-4)
+    report = inspect_json(mixamo / "motions/san/Goblin_m/Baseball Pitching.bvh.gz", capsys)
+    assert report["canonical_joints_mapped"] == 22 and report["missing_canonical"] == []
+    report = inspect_json(mixamo / "characters/AJ.npz", capsys)
+    assert report["kind"] == "character"
+    assert report["vertices"] > 0 and report["frames"] is None and report["fps"] is None
+    assert report["source_joints"] == 22
+
+
+@pytest.mark.slow
+def test_every_shared_mixamo_file(shared_data: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mixamo = shared_data / "mixamo"
+    paths = sorted(
+        [*mixamo.glob("motions/r2et_demo/*/*.bvh.gz"), *mixamo.glob("motions/san/*/*.bvh.gz")]
+    ) + sorted(mixamo.glob("characters/*.npz"))
+    assert len(paths) == 32 + 752 + 13  # data README says 751 SAN clips; 752 on disk
+    for path in paths:
+        report = inspect_json(path, capsys)
+        assert report["canonical_joints_mapped"] == 22, path
