@@ -9,12 +9,21 @@ and depths are recomputed from the gathered neighbours, so they are differentiab
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from torch import Tensor
 
 from ._checks import check_last_dims
 
-__all__ = ["DEFAULT_NN_CHUNK_SIZE", "nearest_neighbor", "penetration_depth"]
+__all__ = [
+    "DEFAULT_NN_CHUNK_SIZE",
+    "nearest_neighbor",
+    "nearest_neighbor_idx_kdtree",
+    "penetration_depth",
+]
 
 # 2**20 float32 scores = 4 MB per chunk: on CPU measured 0.77 s vs 3.2 s for 2**24 and
 # 1.0 s for 2**18 at 960 frames x 400 queries x 4000 references (the loss_speed sizes).
@@ -127,3 +136,38 @@ def penetration_depth(
     queries = queries.expand(batch + (num_queries, 3))
     idx, _ = nearest_neighbor(queries, references, chunk_size)
     return ((_gather(references, idx) - queries) * _gather(normals, idx)).sum(-1)
+
+
+def nearest_neighbor_idx_kdtree(
+    queries: Tensor, references: Tensor, num_threads: int = 2
+) -> Tensor:
+    """Index of each query's nearest reference by one scipy k-d tree per item (CPU).
+
+    The same neighbours as ``nearest_neighbor`` up to ties, far faster on the CPU for large
+    sets (a tree per frame instead of every query-reference distance); scipy releases the
+    GIL, so items run in a thread pool. No gradient: gather the neighbours and recompute.
+
+    Args:
+        queries: (..., N, 3) points.
+        references: (..., M, 3) points, M >= 1, same leading axes as queries.
+        num_threads: worker threads.
+    Returns:
+        (..., N) int64 indices into the M axis, on the queries' device.
+    """
+    batch, num_queries, num_refs = _check_pair(queries, references)
+    q = queries.detach().expand(batch + (num_queries, 3)).reshape(-1, num_queries, 3)
+    r = references.detach().expand(batch + (num_refs, 3)).reshape(-1, num_refs, 3)
+    q_np = q.to("cpu", torch.float64).numpy()
+    r_np = r.to("cpu", torch.float64).numpy()
+
+    def search(item: int) -> np.ndarray:
+        tree = cKDTree(r_np[item], balanced_tree=False, compact_nodes=False)
+        return tree.query(q_np[item], k=1)[1]
+
+    with ThreadPoolExecutor(max(1, num_threads)) as pool:
+        found = np.stack(list(pool.map(search, range(q_np.shape[0])))) if len(q_np) else None
+    if found is None:
+        return torch.zeros(batch + (num_queries,), dtype=torch.int64, device=queries.device)
+    return (
+        torch.from_numpy(found.astype(np.int64)).reshape(batch + (num_queries,)).to(queries.device)
+    )

@@ -16,10 +16,12 @@ from ..io import load, load_character, load_motion, save_motion
 from .api import retarget, save_result, target_offsets
 from .batch import BatchItem, motion_files, retarget_folder
 from .methods import METHODS, RetargetMethod, RetargetRequest, get_method, register_method
+from .optimize import OptimizeConfig, optimize_rotations
 
 __all__ = [
     "METHODS",
     "BatchItem",
+    "OptimizeConfig",
     "RetargetMethod",
     "RetargetRequest",
     "get_method",
@@ -27,6 +29,7 @@ __all__ = [
     "load_character",
     "load_motion",
     "motion_files",
+    "optimize_rotations",
     "register_method",
     "retarget",
     "retarget_folder",
