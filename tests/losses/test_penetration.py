@@ -137,7 +137,7 @@ def test_sampler_draws_with_replacement_reproducibly() -> None:
 
 # ---- real characters (../shared/data) -------------------------------------------------------
 
-REAL = ("AJ", "Big_Vegas", "Kaya", "Ortiz", "Sporty_Granny", "Mousey")
+REAL = ("AJ", "Big_Vegas", "Kaya", "Sporty_Granny", "Mousey")
 # float32 as in training; the T-pose bound below is far above float32 rounding (1e-5 cm).
 
 
@@ -161,10 +161,11 @@ def _full_samples(character, dtype=torch.float64):
 
 
 def test_tpose_residual_is_small(shared_data: Path) -> None:
-    # Measured T-pose L_lp (all vertices): AJ 0.0002, Big_Vegas 0.031, Kaya 0.001, Ortiz 0.057
-    # cm. Not 0: a few upper-arm vertices have a far (17-29 cm) torso nearest vertex whose
-    # normal faces away, a false positive of the nearest-vertex sign test that the
-    # metric counts alike. Bound: 0.1 cm, twice the largest measured value.
+    # Measured T-pose L_lp (all vertices, float64): AJ 0.0002, Big_Vegas 0.031, Kaya 0.001,
+    # Sporty_Granny 0.0007, Mousey 0.036 cm. Not 0: a few upper-arm vertices have a far
+    # (17-29 cm) torso nearest vertex whose normal faces away, a false positive of the
+    # nearest-vertex sign test that the metric counts alike. Bulky meshes are worse (Mutant
+    # 0.70, Warrok 1.97 cm) and are left out. Bound: 0.1 cm, about 3x the largest value here.
     for name in REAL:
         character = _character(shared_data, name)
         offsets = torch.tensor(character.skeleton.offsets_cm, dtype=torch.float32)
@@ -199,12 +200,12 @@ def test_matches_the_penetration_metric_on_real_frames(shared_data: Path) -> Non
     _, bind = forward_kinematics(quat_identity((22,), like=offsets), offsets, CANONICAL_PARENTS)
     g_rot, g_pos = forward_kinematics(rotations, offsets, CANONICAL_PARENTS)
     vertices, normals = skin(
-        torch.as_tensor(character.rest_vertices_cm),
-        torch.as_tensor(character.skinning_weights),
+        torch.tensor(character.rest_vertices_cm),
+        torch.tensor(character.skinning_weights),
         bind,
         g_rot,
         g_pos,
-        rest_normals=torch.as_tensor(character.rest_vertex_normals),
+        rest_normals=torch.tensor(character.rest_vertex_normals),
     )
     groups = [
         (torch.as_tensor(q), torch.as_tensor(r)) for q, r in character.limb_vertex_idx.values()

@@ -151,6 +151,8 @@ def sdf_loss(
 
     total = vertices.new_zeros(())
     for limb, (idx, threshold) in enumerate(zip(limb_query_idx, SDF_LIMB_THRESHOLDS, strict=True)):
+        if idx.numel() == 0:  # a limb without vertices has nothing to push out
+            continue
         field = base
         if with_limb:
             others = [2 + 3 * other + s for other in range(4) if other != limb for s in range(3)]
