@@ -51,7 +51,8 @@ def _matrix(m: Any) -> np.ndarray:
 class _Scene:
     """A loaded ufbx scene with reference-safe element access; use as a context manager."""
 
-    def __init__(self, stream: BinaryIO, source: Path) -> None:
+    def __init__(self, stream: BinaryIO, source: Path, **options: Any) -> None:
+        """Load the scene in our axes and unit; ``options`` are further ufbx ``LoadOpts``."""
         ufbx = _ufbx()
         self.source, self.ufbx, self._refs = source, ufbx, []
         data = stream.read()
@@ -60,7 +61,7 @@ class _Scene:
                 data,
                 target_axes=ufbx.axes_right_handed_y_up,
                 target_unit_meters=_CM,
-                ignore_geometry=False,
+                **options,
             )
         except ufbx.UfbxError as err:
             cause = str(err).splitlines()[0] if str(err) else type(err).__name__

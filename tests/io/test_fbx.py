@@ -1,0 +1,150 @@
+"""FBX reading through ufbx: Mixamo characters, clips against their BVH twins, bad input."""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from star_retarget.core import Motion
+from star_retarget.errors import StarDependencyError, StarInputError
+from star_retarget.geometry import forward_kinematics, skin
+from star_retarget.io import fbx, load_character, load_motion
+from star_retarget.io._stream import open_binary
+
+pytest.importorskip("ufbx")
+
+ORTIZ_CLIPS = (
+    "Hip Hop Dancing",
+    "Hip Hop Dancing2",
+    "House Dancing",
+    "Removing Driver",
+    "Robot Hip Hop Dance",
+    "Situp To Idle",
+)
+
+
+def _fk(motion: Motion) -> tuple[torch.Tensor, torch.Tensor]:
+    return forward_kinematics(
+        torch.tensor(motion.rotations),
+        torch.tensor(motion.skeleton.offsets_cm),
+        motion.skeleton.parents,
+        torch.tensor(motion.root_positions_cm),
+    )
+
+
+def _ufbx_skinned(path: Path, time_s: float | None) -> np.ndarray:
+    """ufbx's own skinning of every skinned mesh (V, 3), cm: at the node pose or a time."""
+    with fbx._Scene(open_binary(path), path, evaluate_skinning=True) as scene:
+        evaluated = None
+        if time_s is not None:
+            stacks = {s.name: s for s in scene.items(scene.scene.anim_stacks)}
+            evaluated = scene.scene.evaluate(
+                stacks["mixamo.com"].anim, time_s, evaluate_skinning=True
+            )
+        meshes = scene.items((evaluated or scene.scene).meshes)
+        out = [
+            np.array(m.skinned_position.values).reshape(-1, 3)
+            for m in meshes
+            if len(scene.items(m.skin_deformers))
+        ]
+        if evaluated is not None:
+            evaluated.free()
+    return np.concatenate(out)
+
+
+def test_x_bot_maps_to_canonical_and_keeps_its_bind_mesh(shared_data: Path) -> None:
+    path = shared_data / "fbx" / "x_bot.fbx"
+    character = load_character(path)
+    assert character.skeleton.is_canonical and character.metadata["source_unit"] == "0.01 m"
+    np.testing.assert_allclose(character.skinning_weights.sum(1), 1.0, atol=1e-12)
+    # The file's bind mesh as ufbx skins it at the stored pose (the T-pose), cm = its unit;
+    # 1e-4 is the acceptance bound, measured 5.3e-5 (float32 cluster matrices).
+    np.testing.assert_allclose(character.rest_vertices_cm, _ufbx_skinned(path, None), atol=1e-4)
+    assert character.num_vertices == 14232 + 10514  # Beta_Surface + Beta_Joints
+
+
+@pytest.mark.slow
+def test_samba_frame_matches_ufbx_skinning(shared_data: Path) -> None:
+    """Frame 100 of the dance on the full rig: FK + our LBS == ufbx's skinning (~4 s read)."""
+    path = shared_data / "fbx" / "samba_dancing.fbx"
+    character = fbx.read_character(open_binary(path), path, canonical=False)
+    motion = fbx.read_motion(open_binary(path), path)
+    assert motion.fps == 30.0 and motion.num_frames == 547
+    rotations, positions = _fk(motion.slice(100, 101))
+    posed, _ = skin(
+        torch.tensor(character.rest_vertices_cm),
+        torch.tensor(character.skinning_weights),
+        torch.tensor(character.skeleton.rest_positions_cm),
+        rotations[0],
+        positions[0],
+    )
+    # Same float64 maths on the same matrices: measured 1.1e-13 cm.
+    np.testing.assert_allclose(posed.numpy(), _ufbx_skinned(path, 100 / 30.0), atol=1e-6)
+
+
+def _check_against_bvh(shared_data: Path, name: str) -> None:
+    path = shared_data / "mixamo" / "fbx" / "clips" / "Ortiz" / f"{name}.fbx"
+    motion = load_motion(path)
+    twin = load_motion(
+        shared_data / "mixamo" / "motions" / "r2et_demo" / "Ortiz" / f"{name}.bvh.gz"
+    )
+    assert motion.skeleton.is_canonical and motion.fps == 60.0
+    assert motion.num_frames == twin.num_frames
+    # World positions of the 22 joints in every frame within the acceptance 1e-2 cm; the
+    # BVH's 6-decimal text is the floor (measured worst 6.3e-3 cm, Hip Hop Dancing2).
+    torch.testing.assert_close(_fk(motion)[1], _fk(twin)[1], atol=1e-2, rtol=0)
+
+
+def test_ortiz_clip_equals_its_bvh_twin(shared_data: Path) -> None:
+    _check_against_bvh(shared_data, "Situp To Idle")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ORTIZ_CLIPS[:-1])
+def test_every_ortiz_clip_equals_its_bvh_twin(shared_data: Path, name: str) -> None:
+    _check_against_bvh(shared_data, name)
+
+
+def test_clip_selection(shared_data: Path) -> None:
+    path = shared_data / "fbx" / "x_bot.fbx"
+    assert fbx.clip_names(open_binary(path), path) == ["Take 001", "mixamo.com"]
+    pose = fbx.read_motion(open_binary(path), path)  # Mixamo's own take by default
+    assert pose.num_frames == 2 and pose.fps == 30.0  # 0 to 1/30 s
+    with pytest.raises(StarInputError, match="no animation stack 'Walk'"):
+        fbx.read_motion(open_binary(path), path, clip="Walk")
+    with pytest.raises(StarInputError, match="index 2 out of range"):
+        fbx.read_motion(open_binary(path), path, clip=2)
+
+
+@pytest.mark.parametrize(
+    "data", [b"", b"Kaydara FBX Binary  \x00\x1a\x00\xe8\x1c\x00\x00", b"; FBX 7.4.0\n{{{"]
+)
+def test_bad_files_raise_one_line(tmp_path: Path, data: bytes) -> None:
+    path = tmp_path / "bad.fbx"
+    path.write_bytes(data)
+    with pytest.raises(StarInputError, match="not a readable FBX file") as err:
+        load_character(path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_truncated_real_fbx(shared_data: Path) -> None:
+    data = (shared_data / "fbx" / "x_bot.fbx").read_bytes()
+    with pytest.raises(StarInputError, match="not a readable FBX file"):
+        fbx.read_character(io.BytesIO(data[: len(data) // 3]), "cut.fbx")
+
+
+def test_animation_only_file_has_no_character(shared_data: Path) -> None:
+    path = shared_data / "mixamo" / "fbx" / "clips" / "Ortiz" / "Situp To Idle.fbx"
+    with pytest.raises(StarInputError, match="no skinned mesh"):
+        load_character(path)
+
+
+def test_missing_ufbx_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ufbx", None)  # import ufbx now raises ImportError
+    with pytest.raises(StarDependencyError, match=r"star-retarget\[fbx\]"):
+        fbx.read_character(io.BytesIO(b""), "any.fbx")
