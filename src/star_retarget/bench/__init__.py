@@ -1,0 +1,37 @@
+"""The retargeting benchmark: a versioned definition, pairs, windows, a runner and reports."""
+
+from .definition import (
+    DEFAULT_BENCHMARK,
+    Benchmark,
+    Pair,
+    benchmark_pairs,
+    load_benchmark,
+    read_pairs_csv,
+    write_pairs_csv,
+)
+from .plots import write_plots
+from .report import PAPER_TABLE_1, SOURCE_ROW, Summary, report_json, summarize, write_report
+from .runner import GT_METHOD, PairResult, Runner, WindowResult
+from .windows import window_starts
+
+__all__ = [
+    "DEFAULT_BENCHMARK",
+    "GT_METHOD",
+    "PAPER_TABLE_1",
+    "SOURCE_ROW",
+    "Benchmark",
+    "Pair",
+    "PairResult",
+    "Runner",
+    "Summary",
+    "WindowResult",
+    "benchmark_pairs",
+    "load_benchmark",
+    "read_pairs_csv",
+    "report_json",
+    "summarize",
+    "window_starts",
+    "write_pairs_csv",
+    "write_plots",
+    "write_report",
+]

@@ -1,0 +1,391 @@
+"""The benchmark definition file and the pairs it yields (Decision 12).
+
+A ``Benchmark`` is read from a versioned YAML file (``mixamo_v1.yaml`` beside this module);
+``benchmark_pairs`` enumerates every valid (source rig, clip, target) triple of each subset on
+the data and draws the subset's pairs with a fixed seed. A pair names files only, so any list
+of pairs (``read_pairs_csv``) runs through the same evaluation.
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..errors import StarInputError
+from ..io._atomic import atomic_write
+from .windows import window_starts
+
+__all__ = [
+    "DEFAULT_BENCHMARK",
+    "Benchmark",
+    "Pair",
+    "benchmark_pairs",
+    "load_benchmark",
+    "read_pairs_csv",
+    "write_pairs_csv",
+]
+
+DEFAULT_BENCHMARK = Path(__file__).with_name("mixamo_v1.yaml")
+CUSTOM_SUBSET = "pairs"  # subset name of a CSV row without a ``subset`` column
+_CSV_COLUMNS = ("source_motion", "source_character", "target_character", "gt_motion")
+_GZIP_MAGIC = b"\x1f\x8b"
+
+
+@dataclass(frozen=True)
+class Pair:
+    """One retargeting test: a source clip onto a target character.
+
+    Attributes:
+        subset: the subset it belongs to ("SC+SM", ...; "pairs" for a CSV without subsets).
+        source_motion: the source clip (BVH).
+        source_character: the source's character file, None for a mesh-less rig.
+        target_character: the target's character file.
+        gt_motion: Mixamo's own clip of the motion on the target, None when there is none.
+    """
+
+    subset: str
+    source_motion: Path
+    source_character: Path | None
+    target_character: Path
+    gt_motion: Path | None = None
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """A rig folder of a motion set: its character name (or None) and whether it is GT."""
+
+    character: str | None
+    ground_truth: bool
+
+
+@dataclass(frozen=True)
+class MotionSet:
+    """A folder of rigs sharing clip names, split into seen and unseen motions."""
+
+    dir: str
+    names: tuple[str, ...]
+    names_file: str | None
+    rigs: dict[str, RigSpec]
+    unseen_motions: frozenset[str]
+
+    def clip_names(self, data_root: Path, source: Path) -> tuple[str, ...]:
+        """The clip names: listed inline, or read from ``names_file`` under ``data_root``.
+
+        Raises:
+            StarInputError: if the names file is unreadable, or the listed unseen motions
+                are not every 5th sorted name (Decision 12).
+        """
+        names = self.names
+        if self.names_file is not None:
+            names_path = data_root / self.names_file
+            try:
+                text = names_path.read_text(encoding="utf-8")
+            except OSError as err:
+                raise StarInputError(names_path, f"cannot read clip names: {err}") from err
+            names = tuple(Path(line.strip()).stem for line in text.splitlines() if line.strip())
+        _check_split(names, self.unseen_motions, source)
+        return names
+
+
+def _check_split(names: tuple[str, ...], unseen: frozenset[str], source: Path) -> None:
+    # Decision 12: sorted names, every 5th (indices 4, 9, ...) unseen; the file lists them.
+    rule = {n for i, n in enumerate(sorted(names)) if i % 5 == 4}
+    if rule != unseen:
+        wrong = sorted(rule ^ unseen)
+        raise StarInputError(source, f"unseen_motions disagree with the every-5th rule: {wrong}")
+
+
+@dataclass(frozen=True)
+class PairGroup:
+    """One row of Decision 12's table: candidate pairs of a subset."""
+
+    motions: str
+    split: str
+    sources: tuple[str, ...]
+    targets: tuple[str, ...]
+    ground_truth: bool
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """A fixed benchmark: characters, motion splits and subset rules (see mixamo_v1.yaml)."""
+
+    name: str
+    version: int
+    seed: int
+    fps: float
+    window_frames: int
+    pairs_per_subset: int
+    characters_dir: str
+    seen_characters: tuple[str, ...]
+    unseen_characters: tuple[str, ...]
+    exclude_from_pen: frozenset[str]
+    motion_sets: dict[str, MotionSet]
+    subsets: dict[str, tuple[PairGroup, ...]]
+    source: Path
+
+
+def _take(mapping: dict[str, Any], keys: tuple[str, ...], where: str, path: Path) -> dict:
+    if not isinstance(mapping, dict):
+        raise StarInputError(path, f"{where}: expected a mapping")
+    unknown = sorted(set(mapping) - set(keys))
+    if unknown:
+        raise StarInputError(path, f"{where}: unknown key {unknown[0]!r}; expected {keys}")
+    return mapping
+
+
+def _motion_set(raw: dict, where: str, path: Path) -> MotionSet:
+    raw = _take(raw, ("dir", "names", "names_file", "rigs", "unseen_motions"), where, path)
+    if ("names" in raw) == ("names_file" in raw):
+        raise StarInputError(path, f"{where}: needs exactly one of 'names' and 'names_file'")
+    rigs = {
+        str(rig): RigSpec(spec["character"], bool(spec["ground_truth"]))
+        for rig, spec in raw["rigs"].items()
+    }
+    names = tuple(str(n) for n in raw.get("names", ()))
+    unseen = frozenset(str(n) for n in raw["unseen_motions"])
+    if names:
+        _check_split(names, unseen, path)
+    return MotionSet(str(raw["dir"]), names, raw.get("names_file"), rigs, unseen)
+
+
+def load_benchmark(path: str | os.PathLike = DEFAULT_BENCHMARK) -> Benchmark:
+    """Read and check a benchmark definition.
+
+    Args:
+        path: the YAML file; default the packaged mixamo_v1.yaml.
+    Returns:
+        the benchmark; its ``source`` is ``path``.
+    Raises:
+        StarInputError: on a missing file, an unknown key or an inconsistent split.
+    """
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as err:
+        raise StarInputError(path, f"cannot read benchmark: {err}") from err
+    keys = tuple(f for f in Benchmark.__dataclass_fields__ if f != "source")
+    raw = _take(raw, keys, "top level", path)
+    missing = [k for k in keys if k not in raw]
+    if missing:
+        raise StarInputError(path, f"missing key {missing[0]!r}")
+    sets = {
+        name: _motion_set(spec, f"motion_sets.{name}", path)
+        for name, spec in raw["motion_sets"].items()
+    }
+    subsets: dict[str, tuple[PairGroup, ...]] = {}
+    for subset, groups in raw["subsets"].items():
+        parsed = []
+        for i, group in enumerate(groups):
+            where = f"subsets.{subset}[{i}]"
+            group = _take(
+                group, ("motions", "split", "sources", "targets", "ground_truth"), where, path
+            )
+            if group["motions"] not in sets or group["split"] not in ("SM", "UM"):
+                raise StarInputError(path, f"{where}: unknown motion set or split (SM / UM)")
+            motion_set = sets[group["motions"]]
+            parsed.append(
+                PairGroup(
+                    group["motions"],
+                    group["split"],
+                    tuple(group.get("sources", motion_set.rigs)),
+                    tuple(group["targets"]),
+                    bool(group["ground_truth"]),
+                )
+            )
+        subsets[str(subset)] = tuple(parsed)
+    return Benchmark(
+        name=str(raw["name"]),
+        version=int(raw["version"]),
+        seed=int(raw["seed"]),
+        fps=float(raw["fps"]),
+        window_frames=int(raw["window_frames"]),
+        pairs_per_subset=int(raw["pairs_per_subset"]),
+        characters_dir=str(raw["characters_dir"]),
+        seen_characters=tuple(raw["seen_characters"]),
+        unseen_characters=tuple(raw["unseen_characters"]),
+        exclude_from_pen=frozenset(raw["exclude_from_pen"]),
+        motion_sets=sets,
+        subsets=subsets,
+        source=path,
+    )
+
+
+def _bvh_header(path: Path) -> tuple[int, float] | None:
+    """(frames, frame time s) from a BVH header, reading only the header; None if absent.
+
+    Pair enumeration needs the length of all ~800 clips: this reads a few kB of each instead
+    of parsing it (a full parse is io's job, done once per clip used).
+    """
+    if not path.is_file():
+        return None
+    with path.open("rb") as raw:
+        is_gzip = raw.read(2) == _GZIP_MAGIC
+        raw.seek(0)
+        lines = gzip.GzipFile(fileobj=raw) if is_gzip else raw
+        frames = None
+        for line in lines:
+            text = line.decode("utf-8", "replace").strip()
+            if text.startswith("Frames:"):
+                frames = int(text.split()[1])
+            elif text.startswith("Frame Time:"):
+                return (frames, float(text.split()[2])) if frames is not None else None
+    return None
+
+
+def benchmark_pairs(benchmark: Benchmark, data_root: str | os.PathLike) -> dict[str, list[Pair]]:
+    """Every subset's pairs, drawn with the benchmark's seed (Decision 12).
+
+    Candidates: each group's (source rig, clip, target) triples whose source clip exists, has
+    at least ``window_frames`` frames at ``fps``, whose source character is not the target,
+    and, for ground-truth groups, whose target has its own clip of the same length. Up to
+    ``pairs_per_subset`` are drawn from the GT candidates, the rest from the GT-less ones.
+
+    Args:
+        benchmark: the definition.
+        data_root: the shared data folder.
+    Returns:
+        subset name -> pairs, in the file's subset order; deterministic for given data.
+    Raises:
+        StarInputError: if the data folder lacks a motion set or the names list.
+    """
+    root = Path(data_root)
+    headers: dict[Path, tuple[int, float] | None] = {}
+
+    def header(path: Path) -> tuple[int, float] | None:
+        if path not in headers:
+            headers[path] = _bvh_header(path)
+        return headers[path]
+
+    def usable(path: Path) -> int | None:
+        info = header(path)
+        if info is None or abs(1.0 / info[1] - benchmark.fps) > 1e-2 * benchmark.fps:
+            return None  # Decision 12: no resampling inside the benchmark
+        return info[0] if window_starts(info[0], benchmark.window_frames) else None
+
+    characters = root / benchmark.characters_dir
+    result: dict[str, list[Pair]] = {}
+    for subset_index, (subset, groups) in enumerate(benchmark.subsets.items()):
+        with_gt: list[Pair] = []
+        without_gt: list[Pair] = []
+        for group in groups:
+            motion_set = benchmark.motion_sets[group.motions]
+            names = motion_set.clip_names(root, benchmark.source)
+            unseen = group.split == "UM"
+            clips = sorted(n for n in names if (n in motion_set.unseen_motions) == unseen)
+            gt_rigs = {
+                spec.character: rig
+                for rig, spec in motion_set.rigs.items()
+                if spec.ground_truth and spec.character is not None
+            }
+            for rig in group.sources:
+                character = motion_set.rigs[rig].character
+                for clip in clips:
+                    source = root / motion_set.dir / rig / f"{clip}.bvh.gz"
+                    if (frames := usable(source)) is None:
+                        continue
+                    for target in group.targets:
+                        if target == character:
+                            continue
+                        gt = None
+                        if group.ground_truth:
+                            if target not in gt_rigs:
+                                continue
+                            gt = root / motion_set.dir / gt_rigs[target] / f"{clip}.bvh.gz"
+                            if usable(gt) != frames:  # [C] drops unequal lengths
+                                continue
+                        pair = Pair(
+                            subset,
+                            source,
+                            None if character is None else characters / f"{character}.npz",
+                            characters / f"{target}.npz",
+                            gt,
+                        )
+                        (with_gt if gt is not None else without_gt).append(pair)
+        rng = np.random.default_rng([benchmark.seed, subset_index])
+        drawn: list[Pair] = []
+        for candidates in (with_gt, without_gt):
+            budget = benchmark.pairs_per_subset - len(drawn)
+            if budget <= 0 or not candidates:
+                continue
+            take = min(budget, len(candidates))
+            idx = np.sort(rng.choice(len(candidates), size=take, replace=False))
+            drawn.extend(candidates[i] for i in idx)
+        result[subset] = drawn
+    return result
+
+
+def read_pairs_csv(path: str | os.PathLike) -> list[Pair]:
+    """Pairs from a CSV file with a header row.
+
+    Columns: ``source_motion`` (a BVH), ``source_character`` (a character file, or empty for
+    a mesh-less source), ``target_character`` (a character file) and optionally ``gt_motion``
+    (the target's own clip, a BVH) and ``subset`` (a label; default "pairs"). Every path is
+    absolute or relative to the CSV file's folder.
+
+    Raises:
+        StarInputError: if the file is unreadable, lacks a required column, has no rows, or
+            names a file that does not exist.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as stream:
+            rows = list(csv.DictReader(stream))
+            columns = set(rows[0]) if rows else set()
+    except (OSError, csv.Error, UnicodeDecodeError) as err:
+        raise StarInputError(path, f"cannot read pairs: {err}") from err
+    if not rows:
+        raise StarInputError(path, "no pairs (a header row and at least one row are needed)")
+    for column in ("source_motion", "source_character", "target_character"):
+        if column not in columns:
+            raise StarInputError(path, f"missing column {column!r}; columns: {_CSV_COLUMNS}")
+
+    def file(row_number: int, text: str | None, column: str) -> Path | None:
+        if text is None or not text.strip():
+            return None
+        resolved = Path(text.strip())
+        resolved = resolved if resolved.is_absolute() else path.parent / resolved
+        if not resolved.is_file():
+            raise StarInputError(path, f"row {row_number}: {column} {resolved} does not exist")
+        return resolved
+
+    pairs = []
+    for n, row in enumerate(rows, start=2):  # row 1 is the header
+        source = file(n, row["source_motion"], "source_motion")
+        target = file(n, row["target_character"], "target_character")
+        if source is None or target is None:
+            raise StarInputError(path, f"row {n}: source_motion and target_character are required")
+        pairs.append(
+            Pair(
+                (row.get("subset") or CUSTOM_SUBSET).strip(),
+                source,
+                file(n, row["source_character"], "source_character"),
+                target,
+                file(n, row.get("gt_motion"), "gt_motion"),
+            )
+        )
+    return pairs
+
+
+def write_pairs_csv(pairs: list[Pair], path: str | os.PathLike) -> None:
+    """Write pairs (absolute paths, with their subset) as ``read_pairs_csv`` reads them."""
+    with atomic_write(path, "w") as stream:
+        writer = csv.writer(stream, lineterminator="\n")
+        writer.writerow(("subset",) + _CSV_COLUMNS)
+        for pair in pairs:
+            writer.writerow(
+                (
+                    pair.subset,
+                    pair.source_motion.resolve(),
+                    "" if pair.source_character is None else pair.source_character.resolve(),
+                    pair.target_character.resolve(),
+                    "" if pair.gt_motion is None else pair.gt_motion.resolve(),
+                )
+            )

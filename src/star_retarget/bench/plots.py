@@ -1,0 +1,96 @@
+"""Pictures of a benchmark run: per-frame penetration and a joint trajectory.
+
+Both show one window, the one where ``methods[0]`` penetrates most (the window a person would
+want to look at first), with every method and the source on the same axes.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..core import CANONICAL_JOINTS
+from ..io._atomic import atomic_write
+from .runner import TRAJECTORY_JOINT, PairResult
+
+__all__ = ["write_plots"]
+
+
+def _worst_window(results: Sequence[PairResult], method: str) -> tuple[PairResult, int] | None:
+    best, best_pen = None, -1.0
+    for result in results:
+        for i, window in enumerate(result.methods.get(method, [])):
+            if window.pen is not None and window.pen > best_pen:
+                best, best_pen = (result, i), window.pen
+    if best is None:  # no Pen anywhere (all targets excluded): show the first window
+        best = next(((r, 0) for r in results if r.methods.get(method)), None)
+    return best
+
+
+def _save(figure, path: Path) -> None:
+    with atomic_write(path, "wb") as stream:
+        figure.savefig(stream, format="png", dpi=110)
+
+
+def write_plots(
+    results: Sequence[PairResult], methods: Sequence[str], out_dir: str | os.PathLike
+) -> list[Path]:
+    """Write penetration_per_frame.png and trajectory.png into ``out_dir``.
+
+    Returns:
+        the written paths (none if no method has a window).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, no display
+    import matplotlib.pyplot as plt
+
+    chosen = _worst_window(results, methods[0])
+    if chosen is None:
+        return []
+    result, index = chosen
+    start = result.methods[methods[0]][index].start
+    pair = result.pair
+    source_name = f"{pair.source_motion.parent.name}/{pair.source_motion.name}"
+    label = f"{source_name} -> {pair.target_character.stem}, frames {start}+"
+    out = Path(out_dir)
+    written = []
+
+    windows = {
+        m: next((w for w in result.methods.get(m, []) if w.start == start), None) for m in methods
+    }
+    figure, axes = plt.subplots(figsize=(8, 3.5))
+    for name, window in windows.items():
+        if window is not None and window.pen_per_frame is not None:
+            axes.plot(
+                start + np.arange(len(window.pen_per_frame)), 100 * window.pen_per_frame, label=name
+            )
+    axes.set_xlabel("frame")
+    axes.set_ylabel("limb vertices inside the body (%)")
+    axes.set_title(f"Penetration per frame: {label}", fontsize=9)
+    axes.legend()
+    figure.tight_layout()
+    written.append(out / "penetration_per_frame.png")
+    _save(figure, written[-1])
+    plt.close(figure)
+
+    source = next(w for w in result.source if w.start == start)
+    figure, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    frames = start + np.arange(len(source.trajectory_cm))
+    for name, window in [("source", source), *windows.items()]:
+        if window is None:
+            continue
+        for k, axis in enumerate("xyz"):
+            axes[k].plot(frames, window.trajectory_cm[:, k], label=name)
+            axes[k].set_ylabel(f"{axis} (cm)")
+    axes[0].set_title(f"{CANONICAL_JOINTS[TRAJECTORY_JOINT]} local trajectory: {label}", fontsize=9)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("frame")
+    figure.tight_layout()
+    written.append(out / "trajectory.png")
+    _save(figure, written[-1])
+    plt.close(figure)
+    return written

@@ -1,0 +1,332 @@
+"""Evaluate retargeting methods on pairs, window by window (Decisions 5 and 12).
+
+For a pair (source clip A on its rig, target character B, optionally B's own clip of the
+motion), every 120-frame window is an independent sample:
+
+- Representation (Decision 2) of each whole clip, computed once and sliced per window.
+- floor_diff = min_j y of A's local positions − same for B's GT, at the window's first frame;
+  gamma_B = B's GT clip skeleton with root (0, y0_B + floor_diff, 0) when GT exists, else the
+  npz skeleton with root (0, skeleton[0].y, 0) (Decision 5).
+- h_A, h_B: Decision 2 heights of the window's skeletons; D_B = (v_A h_B / h_A, r_A).
+- MSE on ``put_in_world`` of both, MSE_lc on local positions, against B's GT (GT windows only);
+  Curv on FK(Q_B, gamma_B); Pen by skinning every target vertex with Q_B on the LBS skeleton
+  (``lbs_skeleton="motion"``: gamma_B, [C]'s choice; "npz": the mesh's bind skeleton), root
+  zeroed (penetration is invariant to a rigid move); characters in ``exclude_from_pen`` skip it.
+
+Speed: each file is read and encoded once per runner (its caches live on the instance);
+vertices are skinned in float32; a penetration result is reused when the same target is
+skinned with bitwise identical rotations and skeleton (e.g. one GT clip driven from several
+sources), which changes no definition.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..core import CANONICAL_PARENTS, Character, Skeleton
+from ..errors import StarInputError
+from ..geometry import forward_kinematics, skin
+from ..geometry.representation import (
+    MotionTensors,
+    encode_motion,
+    height_cm,
+    put_in_world,
+    scale_displacement,
+)
+from ..io import load_character, load_motion
+from ..metrics import joint_curvature, mse, mse_sq, penetration_rate
+from ..retarget.methods import RetargetRequest, get_method
+from .definition import Pair
+from .windows import window_starts
+
+__all__ = ["GT_METHOD", "TRAJECTORY_JOINT", "PairResult", "Runner", "WindowResult"]
+
+GT_METHOD = "gt"  # Q_B = the target's own Mixamo clip; the runner provides it, not a registry
+TRAJECTORY_JOINT = 17  # LeftHand: the trajectory kept per window for the plots
+_FPS_TOLERANCE = 1e-2  # relative; Mixamo's Frame Time 0.016667 is 59.9988 fps
+
+
+@dataclass(frozen=True, eq=False)
+class WindowResult:
+    """The metrics of one method on one window.
+
+    Attributes:
+        start: first frame of the window in the clip.
+        mse, mse_lc, mse_sq: Decision 5 errors against GT (None without GT).
+        pen: penetration rate, a fraction (None when the target is excluded from Pen).
+        pen_per_frame: (T,) per-frame rate (None like ``pen``).
+        curv_joints: (22,) per-joint curvature, m/s².
+        trajectory_cm: (T, 3) local position of ``TRAJECTORY_JOINT``, cm.
+    """
+
+    start: int
+    mse: float | None
+    mse_lc: float | None
+    mse_sq: float | None
+    pen: float | None
+    pen_per_frame: np.ndarray | None
+    curv_joints: np.ndarray
+    trajectory_cm: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class PairResult:
+    """All windows of one pair: the source's own curvature and each method's metrics.
+
+    Attributes:
+        pair: the pair.
+        source: per window, the source's metrics (curvature and trajectory only).
+        methods: method name -> its windows (``gt`` only when the pair has GT).
+    """
+
+    pair: Pair
+    source: list[WindowResult]
+    methods: dict[str, list[WindowResult]]
+
+
+@dataclass(frozen=True, eq=False)
+class _Clip:
+    tensors: MotionTensors
+    fps: float
+
+
+@dataclass(frozen=True, eq=False)
+class _Target:
+    character: Character
+    rest_vertices: Tensor  # (V, 3) float32, hips-relative (the root is zeroed for LBS)
+    rest_normals: Tensor  # (V, 3) float32
+    weights: Tensor  # (V, 22) float32
+    limb_groups: list[tuple[Tensor, Tensor]]
+
+
+def _window(clip: MotionTensors, start: int, length: int) -> MotionTensors:
+    frames = slice(start, start + length)
+    return dataclasses.replace(
+        clip,
+        rotations=clip.rotations[frames],
+        displacement=clip.displacement[frames],
+        local_positions=clip.local_positions[frames],
+    )
+
+
+def _digest(*tensors: Tensor) -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for t in tensors:
+        h.update(t.detach().contiguous().numpy().tobytes())
+    return h.digest()
+
+
+class Runner:
+    """Runs methods on pairs; holds the per-run caches of clips, characters and Pen.
+
+    Args:
+        methods: names of registered methods (``retarget.methods``) or ``"gt"``.
+        checkpoint: passed to the methods that need a trained model.
+        exclude_from_pen: target character names (file stems) without a Pen value.
+        window_frames: window length (Decision 12: 120).
+        fps: required frame rate of every clip, or None to accept any (source and GT
+            must still agree).
+        lbs_skeleton: "motion" (gamma_B, default) or "npz" (Decision 5 switch).
+        num_threads: threads for the penetration nearest-neighbour search.
+    """
+
+    def __init__(
+        self,
+        methods: Sequence[str],
+        checkpoint: str | os.PathLike | None = None,
+        exclude_from_pen: frozenset[str] = frozenset(),
+        window_frames: int = 120,
+        fps: float | None = None,
+        lbs_skeleton: Literal["motion", "npz"] = "motion",
+        num_threads: int = 2,
+    ) -> None:
+        if lbs_skeleton not in ("motion", "npz"):
+            raise ValueError(f"lbs_skeleton must be 'motion' or 'npz', got {lbs_skeleton!r}")
+        self.methods = {name: None if name == GT_METHOD else get_method(name) for name in methods}
+        self.checkpoint = checkpoint
+        self.exclude_from_pen = exclude_from_pen
+        self.window_frames = window_frames
+        self.fps = fps
+        self.lbs_skeleton = lbs_skeleton
+        self.num_threads = num_threads
+        self._clips: dict[Path, _Clip] = {}
+        self._characters: dict[Path, Character] = {}
+        self._targets: dict[Path, _Target] = {}
+        self._pen: dict[tuple[Path, bytes], np.ndarray] = {}
+
+    # -- cached inputs -------------------------------------------------------------------
+    def _clip(self, path: Path) -> _Clip:
+        if path not in self._clips:
+            motion = load_motion(path)
+            if self.fps is not None and abs(motion.fps - self.fps) > _FPS_TOLERANCE * self.fps:
+                raise StarInputError(
+                    path, f"{motion.fps:.4f} fps; the benchmark needs {self.fps:g}"
+                )
+            self._clips[path] = _Clip(encode_motion(motion), motion.fps)
+        return self._clips[path]
+
+    def _character(self, path: Path) -> Character:
+        if path not in self._characters:
+            character = load_character(path)
+            if not character.skeleton.is_canonical:
+                raise StarInputError(path, "the character is not on the canonical 22 joints")
+            self._characters[path] = character
+        return self._characters[path]
+
+    def _target(self, path: Path) -> _Target:
+        if path not in self._targets:
+            character = self._character(path)
+            hips = character.skeleton.offsets_cm[0]
+            self._targets[path] = _Target(
+                character,
+                torch.tensor(character.rest_vertices_cm - hips, dtype=torch.float32),
+                torch.tensor(character.rest_vertex_normals, dtype=torch.float32),
+                torch.tensor(character.skinning_weights, dtype=torch.float32),
+                [
+                    (torch.from_numpy(q), torch.from_numpy(r))
+                    for q, r in character.limb_vertex_idx.values()
+                ],
+            )
+        return self._targets[path]
+
+    # -- metrics -------------------------------------------------------------------------
+    def _penetration(self, target_path: Path, rotations: Tensor, offsets: Tensor) -> np.ndarray:
+        """(T,) per-frame penetration rate of the target posed by rotations on offsets."""
+        target = self._target(target_path)
+        if self.lbs_skeleton == "motion":
+            lbs = offsets.to(torch.float64).clone()
+        else:
+            lbs = torch.tensor(target.character.skeleton.offsets_cm, dtype=torch.float64)
+        lbs[0] = 0.0  # root zeroed as in [C]'s LBS: a rigid move changes no penetration
+        rotations = rotations.to(torch.float64)
+        key = (target_path, _digest(rotations, lbs))
+        if key not in self._pen:
+            bind = torch.tensor(Skeleton.canonical(lbs.numpy()).rest_positions_cm)
+            global_rotations, positions = forward_kinematics(rotations, lbs, CANONICAL_PARENTS)
+            vertices, normals = skin(
+                target.rest_vertices,
+                target.weights,
+                bind.to(torch.float32),
+                global_rotations.to(torch.float32),
+                positions.to(torch.float32),
+                target.rest_normals,
+            )
+            self._pen[key] = penetration_rate(
+                vertices, normals, target.limb_groups, num_threads=self.num_threads
+            ).numpy()
+        return self._pen[key]
+
+    def _evaluate(
+        self,
+        pair: Pair,
+        rotations: Tensor,
+        source: MotionTensors,
+        offsets: Tensor,
+        fps: float,
+        gt: MotionTensors | None,
+        start: int,
+    ) -> WindowResult:
+        _, local = forward_kinematics(rotations.to(torch.float64), offsets, CANONICAL_PARENTS)
+        errors: tuple[float | None, ...] = (None, None, None)
+        if gt is not None:
+            h_gt = float(height_cm(gt.offsets))  # get_height of the GT's frame 0: its bones
+            world = put_in_world(
+                local,
+                scale_displacement(
+                    source.displacement, source.height_cm, float(height_cm(offsets))
+                ),
+            )
+            world_gt = put_in_world(gt.local_positions, gt.displacement)
+            errors = (
+                float(mse(world, world_gt, h_gt)),
+                float(mse(local, gt.local_positions, h_gt)),
+                float(mse_sq(world, world_gt, h_gt)),
+            )
+        pen_frames = None
+        if pair.target_character.stem not in self.exclude_from_pen:
+            pen_frames = self._penetration(pair.target_character, rotations, offsets)
+        return WindowResult(
+            start=start,
+            mse=errors[0],
+            mse_lc=errors[1],
+            mse_sq=errors[2],
+            pen=None if pen_frames is None else float(pen_frames.mean()),
+            pen_per_frame=pen_frames,
+            curv_joints=joint_curvature(local, fps).numpy(),
+            trajectory_cm=local[:, TRAJECTORY_JOINT].numpy(),
+        )
+
+    def run(self, pair: Pair) -> PairResult:
+        """Every window of one pair, for the source and every method.
+
+        Raises:
+            StarInputError: if a file is unreadable, the GT clip's length or frame rate
+                differs from the source's, or a clip has the wrong frame rate.
+        """
+        source = self._clip(pair.source_motion)
+        gt = None if pair.gt_motion is None else self._clip(pair.gt_motion)
+        num_frames = source.tensors.num_frames
+        if gt is not None:
+            if gt.tensors.num_frames != num_frames:
+                raise StarInputError(
+                    pair.gt_motion,
+                    f"{gt.tensors.num_frames} frames, the source has {num_frames}",
+                )
+            if abs(gt.fps - source.fps) > _FPS_TOLERANCE * source.fps:
+                raise StarInputError(
+                    pair.gt_motion, f"{gt.fps:.4f} fps; the source has {source.fps:.4f}"
+                )
+        target = self._character(pair.target_character)
+        source_character = (
+            None if pair.source_character is None else self._character(pair.source_character)
+        )
+        npz_offsets = torch.tensor(target.skeleton.offsets_cm, dtype=torch.float64)
+        npz_offsets[0] = torch.tensor([0.0, float(npz_offsets[0, 1]), 0.0], dtype=torch.float64)
+
+        source_windows: list[WindowResult] = []
+        method_windows: dict[str, list[WindowResult]] = {name: [] for name in self.methods}
+        for start in window_starts(num_frames, self.window_frames):
+            window_a = _window(source.tensors, start, self.window_frames)
+            window_b = None if gt is None else _window(gt.tensors, start, self.window_frames)
+            if window_b is None:
+                offsets = npz_offsets
+            else:
+                # Decision 5: floor_diff from the first frame's lowest joints; GT is not shifted.
+                floor_diff = (
+                    window_a.local_positions[0, :, 1].min()
+                    - window_b.local_positions[0, :, 1].min()
+                )
+                offsets = window_b.offsets.clone()
+                offsets[0, 1] += floor_diff
+            source_windows.append(
+                WindowResult(
+                    start, None, None, None, None, None,
+                    joint_curvature(window_a.local_positions, source.fps).numpy(),
+                    window_a.local_positions[:, TRAJECTORY_JOINT].numpy(),
+                )
+            )  # fmt: skip
+            for name, method in self.methods.items():
+                if method is None:
+                    if window_b is None:
+                        continue  # no GT: the GT row pools only the windows that have one
+                    rotations = window_b.rotations
+                else:
+                    rotations = method(
+                        RetargetRequest(
+                            window_a, source_character, target, offsets, self.checkpoint
+                        )
+                    ).detach()
+                method_windows[name].append(
+                    self._evaluate(pair, rotations, window_a, offsets, source.fps, window_b, start)
+                )
+        return PairResult(pair, source_windows, method_windows)

@@ -1,0 +1,161 @@
+"""``star evaluate --method NAME --out DIR``: the benchmark report of a retargeting method.
+
+Runs the packaged Mixamo benchmark (mixamo_v1.yaml, Decision 12) on the shared data, or any
+list of pairs (``--pairs FILE.csv``), and writes report.md (Table 1 layout: MSE, MSE_lc, Pen %,
+Curv per subset and pooled, with a Source Curv row), report.json (``--method``), a
+report_NAME.json per ``--baseline``, pairs.csv (re-runnable with ``--pairs``) and PNG plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
+
+from ..bench import (
+    DEFAULT_BENCHMARK,
+    GT_METHOD,
+    Runner,
+    benchmark_pairs,
+    load_benchmark,
+    read_pairs_csv,
+    write_pairs_csv,
+    write_plots,
+    write_report,
+)
+from ..errors import StarError, StarInputError
+from ..retarget.methods import METHODS
+
+__all__ = ["register", "run"]
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "evaluate", help="benchmark a retargeting method", description=__doc__
+    )
+    parser.add_argument(
+        "--method", required=True, help=f"method to evaluate ({GT_METHOD} or a registered one)"
+    )
+    parser.add_argument(
+        "--baseline",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="another method to run beside it (repeatable), e.g. --baseline gt --baseline copy",
+    )
+    parser.add_argument("--checkpoint", type=Path, help="trained model, for methods that need one")
+    parser.add_argument("--pairs", type=Path, help="CSV of pairs instead of the benchmark")
+    parser.add_argument(
+        "--benchmark", type=Path, default=DEFAULT_BENCHMARK, help="benchmark definition (YAML)"
+    )
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=Path("../shared/data"),
+        help="shared data folder for the benchmark (default ../shared/data)",
+    )
+    parser.add_argument("--subsets", help="comma-separated subsets to run, e.g. SC+SM,UC+UM")
+    parser.add_argument(
+        "--max-pairs", type=int, help="at most this many pairs per subset (the first drawn)"
+    )
+    parser.add_argument(
+        "--lbs-skeleton",
+        choices=("motion", "npz"),
+        default="motion",
+        help="skeleton that skins the target for Pen (Decision 5; default motion = gamma_B)",
+    )
+    parser.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.set_defaults(run=run)
+
+
+def _select(pairs: list, subsets: str | None, max_pairs: int | None) -> list:
+    if subsets is not None:
+        wanted = [s.strip() for s in subsets.split(",") if s.strip()]
+        known = sorted({p.subset for p in pairs})
+        unknown = [s for s in wanted if s not in known]
+        if unknown:
+            raise StarError(f"unknown subset {unknown[0]!r}; known: {', '.join(known)}")
+        pairs = [p for p in pairs if p.subset in wanted]
+    if max_pairs is not None:
+        if max_pairs < 1:
+            raise StarError(f"--max-pairs must be >= 1, got {max_pairs}")
+        counts: dict[str, int] = {}
+        kept = []
+        for pair in pairs:
+            counts[pair.subset] = counts.get(pair.subset, 0) + 1
+            if counts[pair.subset] <= max_pairs:
+                kept.append(pair)
+        pairs = kept
+    return pairs
+
+
+def run(args: argparse.Namespace) -> int:
+    methods = list(dict.fromkeys([args.method, *args.baseline]))
+    for name in methods:
+        if name != GT_METHOD and name not in METHODS:
+            known = ", ".join(sorted([GT_METHOD, *METHODS]))
+            raise StarError(f"unknown method {name!r}; known: {known}")
+    if args.threads < 1:
+        raise StarError(f"--threads must be >= 1, got {args.threads}")
+    torch.set_num_threads(args.threads)
+    benchmark = load_benchmark(args.benchmark)
+    if args.pairs is not None:
+        pairs = read_pairs_csv(args.pairs)
+        title = f"star evaluate: {args.pairs.name}"
+        fps = None
+    else:
+        if not args.data.is_dir():
+            raise StarInputError(args.data, "data folder not found (give it with --data)")
+        pairs = [p for group in benchmark_pairs(benchmark, args.data).values() for p in group]
+        title = f"star evaluate: {benchmark.name} (version {benchmark.version})"
+        fps = benchmark.fps
+    pairs = _select(pairs, args.subsets, args.max_pairs)
+    if not pairs:
+        raise StarError("no pairs to evaluate")
+    runner = Runner(
+        methods,
+        checkpoint=args.checkpoint,
+        exclude_from_pen=benchmark.exclude_from_pen,
+        window_frames=benchmark.window_frames,
+        fps=fps,
+        lbs_skeleton=args.lbs_skeleton,
+        num_threads=args.threads,
+    )
+    started = time.perf_counter()
+    results = []
+    with logging_redirect_tqdm():
+        for pair in tqdm(pairs, desc="evaluate", unit="pair", disable=None):
+            results.append(runner.run(pair))
+    elapsed = time.perf_counter() - started
+    counts = {}
+    for pair in pairs:
+        counts[pair.subset] = counts.get(pair.subset, 0) + 1
+    notes = [
+        f"Methods: {', '.join(methods)}. Pairs: "
+        + ", ".join(f"{s} {n}" for s, n in counts.items())
+        + f". LBS skeleton: {args.lbs_skeleton}. {elapsed:.0f} s on {args.threads} threads.",
+    ]
+    args.out.mkdir(parents=True, exist_ok=True)
+    written = write_report(results, methods, args.out, title, notes)
+    write_pairs_csv(pairs, args.out / "pairs.csv")
+    written.append(args.out / "pairs.csv")
+    if not args.no_plots:
+        written += write_plots(results, methods, args.out)
+    for subset, n in counts.items():
+        log.info("%s: %d pairs", subset, n)
+    log.info(
+        "evaluated %d pairs in %.0f s; wrote %s",
+        len(pairs),
+        elapsed,
+        ", ".join(p.name for p in written),
+    )
+    return 0
