@@ -13,7 +13,7 @@ by the height ratio, Decision 2). Prints, as one table:
 Saves a PNG of one frame (mesh points and skeleton, front and side). Needs ../shared/data.
 
     python benchmarks/other_rigs.py [--clip mocap/cmu/02_01.bvh] [--character Kaya]
-        [--frame 150] [--out cmu_on_kaya.png]
+        [--frame 150] [--out cmu_on_kaya.png] [--reference-t-pose]
 """
 
 from __future__ import annotations
@@ -56,13 +56,19 @@ def main() -> None:
     parser.add_argument("--character", default="Kaya")
     parser.add_argument("--frame", type=int, default=150, help="frame to draw")
     parser.add_argument("--out", default="cmu_on_kaya.png")
+    parser.add_argument(
+        "--reference-t-pose",
+        action="store_true",
+        help="align to rest_pose.REFERENCE_T_POSE (what io.load_motion does), not the target's",
+    )
     args = parser.parse_args()
 
     path = SHARED / args.clip
     character = io.load_character(SHARED / "mixamo" / "characters" / f"{args.character}.npz")
     raw = io.load_motion(path, canonical=False)
     joint_map = match_joint_map(raw.skeleton.joint_names, path)
-    aligned = align_to_canonical(raw, joint_map, path, t_pose=character.skeleton)
+    t_pose = None if args.reference_t_pose else character.skeleton
+    aligned = align_to_canonical(raw, joint_map, path, t_pose=t_pose)
     drift = alignment_position_error_cm(raw, aligned, joint_map)  # (T, 22)
     result = retarget(aligned, None, character, "copy")
 

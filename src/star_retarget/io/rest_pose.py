@@ -58,9 +58,11 @@ __all__ = [
     "canonicalize_motion",
 ]
 
-# An idealised Mixamo T-pose: only its bone directions are used. Main-chain directions are
-# the axes, as the mean over the 13 shared characters' skeletons is within 0.05 of them
-# (spine, neck, legs, arms); their feet point forward-down, mean (0.05, -0.65, 0.74).
+# An idealised Mixamo T-pose: only its bone directions are used. The main-chain bones lie
+# on the axes, feet forward-down at 41° (the 13 shared characters' mean foot direction is
+# (0.05, -0.65, 0.74)). Measured on those 13 skeletons, each bone is within a median 10° of
+# this (neck 10°, arms and legs 2-8°) except the clavicles (16°, they rise on Mixamo rigs);
+# pass the target's own skeleton as ``t_pose`` to match it exactly.
 REFERENCE_T_POSE = Skeleton.canonical(
     np.array([
         (0.0, 95.0, 0.0), (0.0, 10.0, 0.0), (0.0, 11.0, 0.0), (0.0, 13.0, 0.0),
@@ -216,7 +218,8 @@ def align_to_canonical(
             target character's bind skeleton, so that copying rotations onto it keeps the
             source's world bone directions); default ``REFERENCE_T_POSE``.
         reference: the pose aligned onto the T-pose: "map" (the map's
-            ``reference_frame``), "zero" (the rig's zero pose) or a frame index.
+            ``reference_frame``), "zero" (the rig's zero pose) or a frame index (counted
+            after a dropped rest frame). A frame is turned to face +Z first.
         keep_rest_frame: keep the synthetic T-pose frame 0 of a map with
             ``has_rest_frame`` (found by its identity root rotation); default: drop it.
     Returns:
@@ -254,8 +257,8 @@ def align_to_canonical(
 
     t_pose_positions = torch.tensor((t_pose or REFERENCE_T_POSE).rest_positions_cm)
     swings = _swings(ref_positions, t_pose_positions)  # A (22, 4)
-    frames = quat_mul(quat_conjugate(ref_rotations), quat_conjugate(swings))  # M, Eq. 1
-    world = quat_mul(rotations, frames)  # G' (T, 22, 4)
+    corrections = quat_mul(quat_conjugate(ref_rotations), quat_conjugate(swings))  # M, Eq. 1
+    world = quat_mul(rotations, corrections)  # G' (T, 22, 4)
 
     parents = list(CANONICAL_PARENTS[1:])
     offsets = torch.zeros_like(ref_positions)
