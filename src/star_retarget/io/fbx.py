@@ -156,6 +156,8 @@ def read_character(
             skins = scene.items(mesh.skin_deformers)
             if not skins:
                 continue
+            if len(skins) > 1:
+                raise scene.error(f"mesh {mesh.name!r} has {len(skins)} skin deformers; need one")
             v = np.array(mesh.vertices, dtype=np.float64).reshape(-1, 3)  # (V, 3) geometry
             world = np.zeros_like(v)
             w_full = np.zeros((len(v), len(rig.nodes)))

@@ -69,10 +69,7 @@ class _Json:
         self._data = data
 
     def __getattr__(self, name: str) -> Any:
-        try:
-            return self._data.get(name)
-        except AttributeError:  # during unpickling/copying, before _data exists
-            raise AttributeError(name) from None
+        return self._data.get(name)
 
 
 def _wrap(value: Any) -> Any:

@@ -59,9 +59,13 @@ class _Blob:
 
 
 def _top_weights(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(V, 4) joint indices and weights: the four largest per vertex, summing to 1."""
+    """(V, 4) joint indices and weights: the four largest per vertex, summing to 1.
+
+    Dropping the smaller weights moves a vertex only where more than four bones share it.
+    """
     joints = np.argsort(-weights, axis=1, kind="stable")[:, :MAX_INFLUENCES]
     top = np.take_along_axis(weights, joints, axis=1)
+    joints[top == 0] = 0  # unused slots point at joint 0 (validator: JOINTS_USED_ZERO_WEIGHT)
     return joints, top / top.sum(axis=1, keepdims=True)
 
 
@@ -70,8 +74,9 @@ def write(character: Character, motion: Motion, stream: BinaryIO) -> None:
 
     Args:
         character: a canonical character (22 joints), bind pose in cm.
-        motion: a canonical motion whose skeleton is the character's target skeleton
-            (usually the retargeted clip; its offsets are the joints' rest offsets).
+        motion: a canonical motion, normally on ``character.skeleton`` (a retargeted
+            clip). Its offsets become the joint nodes' translations while the inverse bind
+            matrices come from the character, so other offsets stretch the mesh's bones.
         stream: where the GLB bytes go.
     Raises:
         ValueError: if either is not canonical.

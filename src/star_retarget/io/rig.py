@@ -106,9 +106,7 @@ def bind_skeleton(
         if p >= 0:
             offsets[j] = positions[j] - positions[p]
     names = tuple(strip_namespace(n) for n in joint_names)
-    return Skeleton(names, tuple(parents), offsets), rotation_part(
-        bind_world[:, :3, :3]
-    )
+    return Skeleton(names, tuple(parents), offsets), rotation_part(bind_world[:, :3, :3])
 
 
 def rig_motion(
