@@ -123,7 +123,8 @@ def test_character_maps_to_canonical_and_keeps_its_bind_mesh(loaded, name: str) 
     assert character.skeleton.is_canonical
     np.testing.assert_allclose(character.skinning_weights.sum(1), 1.0, atol=1e-12)
     # Bind-pose mesh as the file defines it (spec skinning at the node pose), in metres;
-    # 1e-4 m is the acceptance bound, the files' float32 vertices are good to ~1e-7 m.
+    # 1e-4 m is the acceptance bound; measured <= 1.4e-6 m (the float32 node pose and
+    # inverse bind matrices agree to ~1e-6).
     reference = _reference_skinning(loaded(name).file, key=None)
     np.testing.assert_allclose(character.rest_vertices_cm / 100.0, reference, atol=1e-4)
     # Our own skinning of that rest pose gives it back.
@@ -155,7 +156,8 @@ def test_posed_frame_matches_the_files_own_skinning(loaded, name: str) -> None:
         rotations[0],
         positions[0],
     )
-    # 1e-4 m as above; the clips keep their bones' bind lengths, so rigid FK is exact.
+    # 1e-4 m as above (measured <= 9e-7 m): the clips keep their bones' bind lengths, so
+    # rigid FK is exact.
     np.testing.assert_allclose(
         posed.numpy() / 100.0, _reference_skinning(loaded(name).file, 5), atol=1e-4
     )
@@ -187,7 +189,7 @@ def test_written_glb_reads_back(shared_data: Path, tmp_path: Path) -> None:
     write_glb(character, motion, path)
     back = to_canonical(gltf.read_motion(open_binary(path), path), path)
     assert back.num_frames == 90 and back.fps == pytest.approx(motion.fps, rel=1e-6)
-    # float32 metres in the file: ~1e-7 m per coordinate, far below the 1e-3 cm bound.
+    # float32 metres and key times in the file; measured 5.7e-5 cm, bound 1e-3 cm.
     torch.testing.assert_close(_fk(back)[1], _fk(motion)[1], atol=1e-3, rtol=0)
     read = load_character(path)
     np.testing.assert_allclose(read.rest_vertices_cm, character.rest_vertices_cm, atol=1e-4)
