@@ -27,35 +27,49 @@ _CHILD = textwrap.dedent(
                 raise RuntimeError(f"star demo touched {path}")
     sys.addaudithook(guard)
     from star_retarget.cli import main
-    sys.exit(main(["demo", "--fps", "15"]))
+    sys.exit(main(["demo", *sys.argv[2:]]))
     """
 )
 
 
-def test_demo_runs_without_shared_data(tmp_path) -> None:
+def _run_demo_in(folder, *argv: str) -> list[str]:
+    """stdout lines of ``star demo ARGV`` run from ``folder``, guarded against ../shared."""
     child = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(SHARED_DATA.parent)],
-        cwd=tmp_path,
+        [sys.executable, "-c", _CHILD, str(SHARED_DATA.parent), *argv],
+        cwd=folder,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
     )
     assert child.returncode == 0, child.stderr
-    out = child.stdout.splitlines()
+    return child.stdout.splitlines()
+
+
+def _check_output(out: list[str], folder, methods: tuple[str, ...]) -> None:
     assert out[0].startswith("Slim (h 158.5 cm, ") and "-> Stout (h 106.3 cm, " in out[0]
     assert out[1].split() == ["Pen", "%", "Curv", "MSE_lc"]
-    assert [line.split()[0] for line in out[2:4]] == ["source", "copy"]
-    assert out[4:] == [
-        f"wrote {p}"
-        for p in (
-            "star-demo/Slim_walk_and_clap.bvh",
-            "star-demo/Slim_walk_and_clap.glb",
-            "star-demo/Stout_walk_and_clap_copy.bvh",
-            "star-demo/Stout_walk_and_clap_copy.glb",
-        )
-    ]
-    written = sorted(p.name for p in (tmp_path / "star-demo").iterdir())
-    assert written == sorted(line.rsplit("/", 1)[1] for line in out[4:])
+    rows = [line.split() for line in out[2 : 3 + len(methods)]]
+    assert [row[0] for row in rows] == ["source", *methods]
+    assert [row[3] == "-" for row in rows] == [True, True] + [False] * (len(methods) - 1)
+    files = ["star-demo/Slim_walk_and_clap.bvh", "star-demo/Slim_walk_and_clap.glb"]
+    for method in methods:
+        files += [f"star-demo/Stout_walk_and_clap_{method}.{s}" for s in ("bvh", "glb")]
+    assert out[3 + len(methods) :] == [f"wrote {p}" for p in files]
+    written = sorted(p.name for p in (folder / "star-demo").iterdir())
+    assert written == sorted(p.rsplit("/", 1)[1] for p in files)
+
+
+def test_demo_runs_without_shared_data(tmp_path) -> None:
+    # Copy only at 15 fps keeps this under 10 s; the full default run is the slow test.
+    _check_output(_run_demo_in(tmp_path, "--fps", "15", "--method", "copy"), tmp_path, ("copy",))
+
+
+@pytest.mark.slow
+def test_the_default_demo_runs_without_shared_data(tmp_path) -> None:
+    out = _run_demo_in(tmp_path)
+    _check_output(out, tmp_path, ("copy", "optimize"))
+    pen = {line.split()[0]: float(line.split()[1]) for line in out[2:5]}
+    assert pen["optimize"] < pen["copy"]  # the point of the demo
 
 
 def test_demo_refuses_an_unknown_method(tmp_path) -> None:

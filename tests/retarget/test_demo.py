@@ -26,7 +26,7 @@ def _positions(motion: Motion) -> torch.Tensor:
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    return run_demo(tmp_path_factory.mktemp("demo") / "star-demo", fps=15.0)
+    return run_demo(tmp_path_factory.mktemp("demo") / "star-demo", methods=("copy",), fps=15.0)
 
 
 def test_writes_bvh_and_glb_of_source_and_result(demo) -> None:
@@ -56,6 +56,16 @@ def test_copy_penetrates_where_the_source_does_not(demo) -> None:
     assert copy.pen_pct > 4 * source.pen_pct + 1.0  # round arms and belly of the stout
     assert copy.mse_lc is None and source.mse_lc is None
     assert 0 < copy.curv < source.curv  # shorter limbs move less
+
+
+@pytest.mark.slow
+def test_optimize_penetrates_less_than_copy(tmp_path) -> None:
+    result = run_demo(tmp_path, fps=15.0)
+    assert list(result.scores) == ["source", "copy", "optimize"]
+    copy, optimized = result.scores["copy"], result.scores["optimize"]
+    assert optimized.pen_pct < copy.pen_pct
+    assert 0 < optimized.mse_lc < 0.05  # a residual on top of copy, not another motion
+    assert len(result.files) == 6
 
 
 def test_mse_lc_of_a_clip_against_itself_is_zero() -> None:

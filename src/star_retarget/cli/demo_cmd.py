@@ -1,10 +1,11 @@
 """``star demo``: the whole job on generated data, no files needed.
 
 A tall slim humanoid walks, turns and claps; the clip is retargeted onto a short, round
-humanoid with long arms. Both characters and the motion are made by our own code. Writes
-BVH and GLB files of the source and of each result to OUTDIR (default ./star-demo) and prints
-the metrics: Pen (% of limb vertices inside another body part), Curv (m/s², 12 limb joints)
-and MSE_lc against the copy result for the other methods.
+humanoid with long arms, by copy and by the penetration-aware test-time optimisation. Both
+characters and the motion are made by our own code. Writes BVH and GLB files of the source
+and of each result to OUTDIR (default ./star-demo) and prints the metrics: Pen (% of limb
+vertices inside another body part), Curv (m/s², 12 limb joints) and MSE_lc against the copy
+result for the other methods.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from ..retarget import METHODS
-from ..retarget.demo import run_demo
+from ..retarget.demo import DEMO_METHODS, run_demo
 
 __all__ = ["register", "run"]
 
@@ -32,14 +33,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         dest="methods",
         action="append",
         choices=sorted(METHODS),
-        help="method to run besides copy (repeat for several)",
+        help=f"method to run, repeatable; copy always runs (default: {' '.join(DEMO_METHODS)})",
     )
     parser.add_argument("--fps", type=float, default=60.0, help="frame rate of the clip")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    result = run_demo(args.output, tuple(args.methods or ("copy",)), fps=args.fps)
+    result = run_demo(args.output, tuple(args.methods or DEMO_METHODS), fps=args.fps)
     if args.quiet:
         return 0
     source, target = result.source, result.target

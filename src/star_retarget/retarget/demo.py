@@ -2,10 +2,11 @@
 
 A tall slim humanoid (``humanoid.SLIM``) walks, turns and claps (``procedural.walk_and_clap``,
 solved so that its own hands just touch); the clip is retargeted onto a short, round humanoid
-with long arms (``humanoid.STOUT``) by each requested method. Every result is written as BVH
-and GLB, the source too, and scored with the metrics of Decision 5: Pen (% of limb vertices
-inside another part), Curv (12 limb joints, m/s²) and, for each method other than copy,
-MSE_lc against the copy result (there is no ground truth for generated characters).
+with long arms (``humanoid.STOUT``) by each requested method (default copy and optimize).
+Every result is written as BVH and GLB, the source too, and scored with the metrics of
+Decision 5: Pen (% of limb vertices inside another part), Curv (12 limb joints, m/s²) and,
+for each method other than copy, MSE_lc against the copy result (generated characters have
+no ground truth).
 
 Nothing here reads a file: the characters and the motion are made by our own code.
 """
@@ -27,7 +28,10 @@ from .humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
 from .methods import get_method
 from .procedural import walk_and_clap
 
-__all__ = ["DemoResult", "MotionScores", "run_demo", "score_motion"]
+__all__ = ["DEMO_METHODS", "DemoResult", "MotionScores", "run_demo", "score_motion"]
+
+# Copy (the reference of MSE_lc) and the penetration-aware test-time optimisation.
+DEMO_METHODS: tuple[str, ...] = ("copy", "optimize")
 
 
 @dataclass(frozen=True)
@@ -108,7 +112,7 @@ def score_motion(
 
 def run_demo(
     out_dir: str | os.PathLike = "star-demo",
-    methods: tuple[str, ...] = ("copy",),
+    methods: tuple[str, ...] = DEMO_METHODS,
     fps: float = 60.0,
 ) -> DemoResult:
     """Generate two characters and a clip, retarget it, write BVH + GLB, and score it.
