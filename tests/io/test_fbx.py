@@ -99,7 +99,7 @@ def _check_against_bvh(shared_data: Path, name: str) -> None:
     # BVH's 6-decimal text is the floor (measured worst 6.3e-3 cm, Hip Hop Dancing2).
     torch.testing.assert_close(_fk(motion)[1], _fk(twin)[1], atol=1e-2, rtol=0)
     # Identity = the bind T-pose, as in the BVH: the local rotations agree too (measured
-    # worst 1.2e-4 rad on House Dancing, from the BVH's 6-decimal Euler angles).
+    # worst 2.7e-4 rad on Hip Hop Dancing2, from the BVH's 6-decimal Euler angles).
     dot = np.abs((motion.rotations * twin.rotations).sum(-1)).clip(max=1.0)
     assert 2.0 * np.arccos(dot.min()) < 1e-3
 
