@@ -95,11 +95,12 @@ def _check_against_bvh(shared_data: Path, name: str) -> None:
     )
     assert motion.skeleton.is_canonical and motion.fps == 60.0
     assert motion.num_frames == twin.num_frames
-    # World positions of the 22 joints in every frame within the acceptance 1e-2 cm; the
-    # BVH's 6-decimal text is the floor (measured worst 6.3e-3 cm, Hip Hop Dancing2).
+    # World positions of the 22 joints in every frame within the acceptance 1e-2 cm
+    # (measured worst 6.3e-3 cm, Hip Hop Dancing2: the two are separate exports of float32
+    # curves; the BVH's 6-decimal rounding alone would give ~1e-5 cm).
     torch.testing.assert_close(_fk(motion)[1], _fk(twin)[1], atol=1e-2, rtol=0)
     # Identity = the bind T-pose, as in the BVH: the local rotations agree too (measured
-    # worst 2.7e-4 rad on Hip Hop Dancing2, from the BVH's 6-decimal Euler angles).
+    # worst 2.7e-4 rad, Hip Hop Dancing2).
     dot = np.abs((motion.rotations * twin.rotations).sum(-1)).clip(max=1.0)
     assert 2.0 * np.arccos(dot.min()) < 1e-3
 
