@@ -21,7 +21,7 @@ from pathlib import Path
 from .. import io
 from ..errors import StarError
 from ..retarget import METHODS, retarget, retarget_folder, save_result
-from ..retarget.batch import OUTPUT_FORMATS
+from ..retarget.api import OUTPUT_FORMATS, output_format
 
 __all__ = ["register", "run"]
 
@@ -91,8 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.formats:
         raise StarError("--format is for a folder of motions; name each output file with -o")
     for path in args.output:
-        if not path.name.lower().endswith(OUTPUT_FORMATS):
-            raise StarError(f"{path}: unsupported output; expected one of .bvh, .bvh.gz, .glb")
+        output_format(path)  # a bad suffix fails before any work
     motion = io.load_motion(args.motion)
     result = retarget(motion, source, target, method=args.method, checkpoint=args.checkpoint)
     for path in args.output:

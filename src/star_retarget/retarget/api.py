@@ -23,7 +23,7 @@ import torch
 
 from .. import io
 from ..core import CANONICAL_PARENTS, Character, Motion
-from ..errors import StarError
+from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
 from ..geometry.representation import (
     MotionTensors,
@@ -31,9 +31,13 @@ from ..geometry.representation import (
     encode_motion,
     scale_displacement,
 )
+from ..io.gltf_write import write_glb
 from .methods import RetargetRequest, get_method
 
-__all__ = ["retarget", "save_result", "target_offsets"]
+__all__ = ["OUTPUT_FORMATS", "output_format", "retarget", "save_result", "target_offsets"]
+
+OUTPUT_FORMATS: tuple[str, ...] = ("bvh", "bvh.gz", "glb")
+"""What ``save_result`` writes, by file suffix (without the dot)."""
 
 
 def _check_character(character: Character, role: str) -> None:
@@ -115,6 +119,20 @@ def retarget(
     )
 
 
+def output_format(path: str | os.PathLike) -> str:
+    """The entry of ``OUTPUT_FORMATS`` that ``path`` ends with (".bvh.gz" before ".bvh").
+
+    Raises:
+        StarInputError: if the suffix is none of them.
+    """
+    name = Path(path).name.lower()
+    for fmt in sorted(OUTPUT_FORMATS, key=len, reverse=True):
+        if name.endswith(f".{fmt}"):
+            return fmt
+    expected = ", ".join(f".{fmt}" for fmt in OUTPUT_FORMATS)
+    raise StarInputError(path, f"unsupported output type; expected one of {expected}")
+
+
 def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> Path:
     """Write a retargeted clip atomically; the format follows the suffix.
 
@@ -128,12 +146,10 @@ def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> P
     Returns:
         ``path`` as a ``Path``.
     Raises:
-        StarInputError: for an unsupported suffix.
+        StarInputError: for a suffix not in ``OUTPUT_FORMATS``.
     """
     path = Path(path)
-    if path.name.lower().endswith(".glb"):
-        from ..io.gltf_write import write_glb
-
+    if output_format(path) == "glb":
         write_glb(target, motion, path)
     else:
         io.save_motion(motion, path)

@@ -19,14 +19,12 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
-from .api import retarget, save_result
+from .api import OUTPUT_FORMATS, retarget, save_result
 from .methods import get_method
 
-__all__ = ["BatchItem", "OUTPUT_FORMATS", "motion_files", "retarget_folder"]
+__all__ = ["BatchItem", "motion_files", "retarget_folder"]
 
 log = logging.getLogger(__name__)
-
-OUTPUT_FORMATS: tuple[str, ...] = ("bvh", "bvh.gz", "glb")
 
 
 @dataclass(frozen=True)
