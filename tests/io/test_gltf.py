@@ -17,6 +17,7 @@ from star_retarget.core import CANONICAL_JOINTS, Character, Motion
 from star_retarget.errors import StarInputError
 from star_retarget.geometry import forward_kinematics, skin
 from star_retarget.io import gltf, load_character, load_motion, to_canonical
+from star_retarget.io._gltf_doc import GltfFile, load_document
 from star_retarget.io._stream import open_binary
 from star_retarget.io.gltf_write import write_glb
 
@@ -25,7 +26,7 @@ GLTF_FILES = ("Soldier", "Michelle", "Xbot")
 
 @dataclass
 class _Loaded:
-    file: gltf._File
+    file: GltfFile
     character: Character  # canonical
     full: Character  # the file's own rig
     motion: Motion  # clip 0, full rig
@@ -40,7 +41,7 @@ def loaded(shared_data: Path) -> Callable[[str], _Loaded]:
         if name not in cache:
             path = _path(shared_data, name)
             cache[name] = _Loaded(
-                gltf._load(open_binary(path), path),
+                load_document(open_binary(path), path),
                 load_character(path),
                 gltf.read_character(open_binary(path), path, canonical=False),
                 gltf.read_motion(open_binary(path), path, clip=0),
@@ -61,7 +62,7 @@ def _trs(t, r, s) -> np.ndarray:
     return m
 
 
-def _reference_skinning(file: gltf._File, key: int | None) -> np.ndarray:
+def _reference_skinning(file: GltfFile, key: int | None) -> np.ndarray:
     """The glTF spec's skinning, written independently: (V, 3) metres, all skinned meshes.
 
     key None: the node pose; else every channel of animation 0 at its key ``key``.

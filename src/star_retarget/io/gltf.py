@@ -12,28 +12,24 @@ for these files is C · v_mesh. See ``rig`` for how world transforms become our 
 
 Clips are sampled on a uniform grid at the keys' own rate (glTF stores no frame rate, only
 float32 key times in seconds), with the sampler's interpolation (LINEAR, STEP, CUBICSPLINE).
-The writer lives in ``gltf_write`` (with pygltflib). The reader parses the JSON itself:
-pygltflib's dataclass decoding takes 0.5-3 s per three.js file (thousands of animation
-channels), plain ``json`` a few milliseconds.
+The document layer (GLB, JSON, accessors) is ``_gltf_doc``; the writer, with pygltflib,
+is ``gltf_write``.
 """
 
 from __future__ import annotations
 
-import base64
-import json
 import logging
 import os
-import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import BinaryIO
 
 import numpy as np
 import torch
 
 from ..core import Character, Motion
-from ..errors import StarInputError
 from ..geometry import quat_normalize, quat_slerp
+from ._gltf_doc import GltfFile, JsonObject, load_document
 from .canonical import strip_namespace
 from .rig import bind_skeleton, depth_first_order, fold_character, rig_motion, trs_matrices
 
@@ -43,138 +39,14 @@ log = logging.getLogger(__name__)
 
 CM_PER_METRE = 100.0  # glTF's unit is the metre (glTF 2.0 spec, §3.4)
 
-_COMPONENTS = {
-    5120: np.int8,
-    5121: np.uint8,
-    5122: np.int16,
-    5123: np.uint16,
-    5125: np.uint32,
-    5126: np.float32,
-}
-_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _TRIANGLES = 4
-_JSON_CHUNK, _BIN_CHUNK = 0x4E4F534A, 0x004E4942
 # Key times are float32 seconds (about 1e-6 s apart near 20 s), so a rate measured over a
 # clip's span is known to ~1e-6 relative: this close to an integer it is that integer (30 fps
 # keys give 29.99999...). Tight enough to keep a BVH's 1 / 0.016667 = 59.9988 apart from 60.
 _FPS_SNAP_REL = 2e-6
 
 
-class _Json:
-    """Read-only attribute view of a glTF JSON object; an absent property reads as None."""
-
-    __slots__ = ("_data",)
-
-    def __init__(self, data: dict[str, Any]) -> None:
-        self._data = data
-
-    def __getattr__(self, name: str) -> Any:
-        return self._data.get(name)
-
-
-def _wrap(value: Any) -> Any:
-    if isinstance(value, dict):
-        return _Json({k: _wrap(v) for k, v in value.items()})
-    if isinstance(value, list):
-        return [_wrap(v) for v in value]
-    return value
-
-
-@dataclass
-class _File:
-    """A parsed glTF document, its buffers and the path for messages."""
-
-    gltf: _Json
-    buffers: list[bytes]
-    source: Path
-
-    def error(self, cause: str) -> StarInputError:
-        return StarInputError(self.source, cause)
-
-    def accessor(self, index: int | None) -> np.ndarray:
-        """(count, width) array of an accessor; normalised integers become floats in [0, 1]."""
-        try:
-            acc = self.gltf.accessors[index]
-            view = self.gltf.bufferViews[acc.bufferView]
-            dtype = np.dtype(_COMPONENTS[acc.componentType]).newbyteorder("<")
-            width = _WIDTHS[acc.type]
-            blob = self.buffers[view.buffer]
-        except (IndexError, KeyError, TypeError) as err:
-            raise self.error(f"accessor {index}: bad reference ({type(err).__name__})") from err
-        if acc.sparse is not None:
-            raise self.error(f"accessor {index}: sparse accessors are not supported")
-        item = dtype.itemsize * width
-        stride = view.byteStride or item
-        start = (view.byteOffset or 0) + (acc.byteOffset or 0)
-        end = start + stride * (acc.count - 1) + item if acc.count else start
-        if end > (view.byteOffset or 0) + view.byteLength or end > len(blob):
-            raise self.error(f"accessor {index}: reads past the end of its buffer")
-        raw = np.frombuffer(blob, np.uint8, count=end - start, offset=start)
-        rows = np.lib.stride_tricks.as_strided(raw, (acc.count, item), (stride, 1))
-        values = np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
-        if acc.normalized and dtype.kind in "iu":
-            return values.astype(np.float64) / np.iinfo(dtype).max
-        return values.astype(np.float64) if dtype.kind == "f" else values.astype(np.int64)
-
-
-def _split_glb(data: bytes) -> tuple[bytes, bytes | None]:
-    """The JSON and BIN chunks of a GLB container (glTF 2.0 spec, §4.4)."""
-    if len(data) < 12:
-        raise ValueError("truncated GLB header")
-    version, length = struct.unpack_from("<II", data, 4)
-    if version != 2:
-        raise ValueError(f"GLB container version {version}, expected 2")
-    if length != len(data):
-        raise ValueError(f"GLB header says {length} bytes, file has {len(data)}")
-    chunks: dict[int, bytes] = {}
-    offset = 12
-    while offset + 8 <= length:
-        size, kind = struct.unpack_from("<II", data, offset)
-        if offset + 8 + size > length:
-            raise ValueError(f"GLB chunk at byte {offset} runs past the end of the file")
-        chunks.setdefault(kind, data[offset + 8 : offset + 8 + size])
-        offset += 8 + size
-    if _JSON_CHUNK not in chunks:
-        raise ValueError("GLB has no JSON chunk")
-    return chunks[_JSON_CHUNK], chunks.get(_BIN_CHUNK)
-
-
-def _load(stream: BinaryIO, source: Path) -> _File:
-    data = stream.read()
-    binary = None
-    try:
-        if data[:4] == b"glTF":
-            text, binary = _split_glb(data)
-        else:
-            text = data
-        document = json.loads(text.decode("utf-8"))
-        if not isinstance(document, dict):
-            raise ValueError("the JSON is not an object")
-    except (ValueError, struct.error, UnicodeDecodeError) as err:
-        raise StarInputError(source, f"not a valid glTF 2.0 file: {err}") from err
-    version = str((document.get("asset") or {}).get("version", ""))
-    if not version.startswith("2"):
-        raise StarInputError(source, f"not a glTF 2.0 file (asset.version {version!r})")
-    for key in ("accessors", "animations", "bufferViews", "buffers", "meshes", "nodes", "skins"):
-        document.setdefault(key, [])
-    gltf = _wrap(document)
-    buffers = []
-    for i, buffer in enumerate(gltf.buffers):
-        if buffer.uri is None:
-            if binary is None:
-                raise StarInputError(source, f"buffer {i} has no data (no GLB BIN chunk)")
-            buffers.append(binary)
-        elif buffer.uri.startswith("data:"):
-            buffers.append(base64.b64decode(buffer.uri.split(",", 1)[1]))
-        else:
-            try:
-                buffers.append((source.parent / buffer.uri).read_bytes())
-            except OSError as err:
-                raise StarInputError(source, f"buffer {i}: cannot read {buffer.uri!r}") from err
-    return _File(gltf, buffers, source)
-
-
-def _node_trs(node: _Json) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _node_trs(node: JsonObject) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """A node's (translation, rotation xyzw, scale), or None when it gives a matrix."""
     if node.matrix is not None:
         return None
@@ -185,18 +57,18 @@ def _node_trs(node: _Json) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     )
 
 
-def _local_matrix(node: _Json) -> np.ndarray:
+def _local_matrix(node: JsonObject) -> np.ndarray:
     trs = _node_trs(node)
     if trs is None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T  # column-major
     return trs_matrices(*trs)
 
 
-def _parents(gltf: _Json) -> dict[int, int]:
+def _parents(gltf: JsonObject) -> dict[int, int]:
     return {c: i for i, node in enumerate(gltf.nodes) for c in node.children or ()}
 
 
-def _world_matrices(gltf: _Json, local: np.ndarray) -> np.ndarray:
+def _world_matrices(gltf: JsonObject, local: np.ndarray) -> np.ndarray:
     """(..., N, 4, 4) world transforms from (..., N, 4, 4) local ones of all N nodes."""
     parents = _parents(gltf)
     children: dict[int, list[int]] = {}
@@ -220,7 +92,7 @@ class _Rig:
     inverse_bind: dict[int, list[tuple[int, np.ndarray]]]  # skin -> (node, IBM)
 
 
-def _rig(file: _File, rest_world: np.ndarray) -> _Rig:
+def _rig(file: GltfFile, rest_world: np.ndarray) -> _Rig:
     gltf = file.gltf
     parents = _parents(gltf)
     inverse_bind: dict[int, dict[int, np.ndarray]] = {}
@@ -272,7 +144,7 @@ def _has_ancestor(node: int, members: dict[int, object], parents: dict[int, int]
     return False
 
 
-def _rest(file: _File) -> tuple[np.ndarray, _Rig]:
+def _rest(file: GltfFile) -> tuple[np.ndarray, _Rig]:
     if not file.gltf.nodes:
         raise file.error("no nodes, so no skeleton")
     local = np.stack([_local_matrix(n) for n in file.gltf.nodes])  # (N, 4, 4)
@@ -298,7 +170,7 @@ def read_character(
             primitive, or (canonical) a missing canonical joint.
     """
     source = Path(source)
-    file = _load(stream, source)
+    file = load_document(stream, source)
     gltf = file.gltf
     if not any(n.mesh is not None and n.skin is not None for n in gltf.nodes):
         raise file.error("no skinned mesh")
@@ -368,11 +240,11 @@ def read_character(
 
 def clip_names(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> list[str]:
     """The names of the file's animations, in file order (unnamed ones as "animation<k>")."""
-    file = _load(stream, Path(source))
+    file = load_document(stream, Path(source))
     return [a.name or f"animation{k}" for k, a in enumerate(file.gltf.animations)]
 
 
-def _frame_times(file: _File, animation: _Json) -> tuple[np.ndarray, float]:
+def _frame_times(file: GltfFile, animation: JsonObject) -> tuple[np.ndarray, float]:
     inputs = [file.accessor(s.input).reshape(-1) for s in animation.samplers]
     if not inputs or not all(len(t) for t in inputs):
         raise file.error(f"animation {animation.name!r} has no keys")
@@ -387,7 +259,7 @@ def _frame_times(file: _File, animation: _Json) -> tuple[np.ndarray, float]:
     return np.minimum(start + np.arange(num_frames) / fps, stop), fps
 
 
-def _sample(file: _File, sampler: _Json, path: str, times: np.ndarray):
+def _sample(file: GltfFile, sampler: JsonObject, path: str, times: np.ndarray):
     """Values of one sampler at ``times``: (T, 3) or (T, 4) xyzw."""
     keys = file.accessor(sampler.input).reshape(-1)
     values = file.accessor(sampler.output)
@@ -439,7 +311,7 @@ def read_motion(
         StarInputError: for an unreadable file, an unknown clip, or a malformed animation.
     """
     source = Path(source)
-    file = _load(stream, source)
+    file = load_document(stream, source)
     gltf = file.gltf
     names = [a.name or f"animation{k}" for k, a in enumerate(gltf.animations)]
     if isinstance(clip, str):
