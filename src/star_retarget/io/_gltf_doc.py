@@ -1,7 +1,7 @@
 """The glTF 2.0 document layer: GLB container, JSON, buffers and typed accessors.
 
-Parsed with ``json`` itself: pygltflib's dataclass decoding takes 0.5-3 s per three.js
-file (thousands of animation channels), plain ``json`` a few milliseconds. ``JsonObject`` is
+Parsed with ``json`` itself: pygltflib's dataclass decoding took 1.6-5.1 s per three.js
+file here (thousands of animation channels), this module 20-55 ms. ``JsonObject`` is
 a read-only attribute view of the JSON in which an absent property reads as None, its
 default in the spec.
 """
