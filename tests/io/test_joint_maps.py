@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import io as pyio
+import re
 from pathlib import Path
 
 import numpy as np
@@ -208,18 +209,21 @@ def test_bvh_keeps_a_moving_root_and_rejects_its_translating_child() -> None:
         bvh.read(pyio.BytesIO(_static_root_bvh("0 0 5")), "turning.bvh")
 
 
-def _mocap_files(shared_data: Path) -> list[Path]:
-    return sorted((shared_data / "mocap").glob("*/*.bvh"))
+def _joint_names(path: Path) -> list[str]:
+    """The ROOT/JOINT names of a BVH file's HIERARCHY (cheaper than reading its frames)."""
+    header = path.read_bytes().split(b"MOTION", 1)[0].decode()
+    return re.findall(r"(?:ROOT|JOINT)\s+(\S+)", header)
 
 
 def test_shared_mocap_files_match_their_maps(shared_data: Path) -> None:
     expected = {"01": CMU_MOTIONBUILDER, "02": CMU_MOTIONBUILDER, "131": CMU_3DSMAX}
-    files = _mocap_files(shared_data)
+    files = sorted((shared_data / "mocap").glob("*/*.bvh"))
     assert len(files) == 8
     for path in files:
-        motion = io.load_motion(path, canonical=False)
+        names = _joint_names(path)
+        assert len(names) == (22 if path.parent.name == "bandai" else 31), path.name
         want = BANDAI if path.parent.name == "bandai" else expected[path.stem.split("_")[0]]
-        assert match_joint_map(motion.skeleton.joint_names, path) is want, path.name
+        assert match_joint_map(names, path) is want, path.name
 
 
 def test_bandai_clips_map_to_22_joints_at_30_fps(shared_data: Path) -> None:
