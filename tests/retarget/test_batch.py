@@ -60,3 +60,9 @@ def test_bad_calls_are_refused_before_any_work(tmp_path, stout) -> None:
     with pytest.raises(StarError, match="unknown method"):
         retarget_folder(tmp_path, stout, tmp_path / "out", method="magic")
     assert not (tmp_path / "out").exists()
+    (tmp_path / "walk.bvh.gz").unlink()
+    before = (tmp_path / "walk.bvh").read_bytes()
+    with pytest.raises(StarError, match=r"walk\.bvh would overwrite an input"):
+        retarget_folder(tmp_path, stout, tmp_path, formats=("glb", "bvh"))
+    assert (tmp_path / "walk.bvh").read_bytes() == before
+    assert not (tmp_path / "walk.glb").exists()

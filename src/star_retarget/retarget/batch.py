@@ -98,7 +98,8 @@ def retarget_folder(
         One ``BatchItem`` per input file, in name order.
     Raises:
         StarInputError: if ``folder`` has no usable listing (see ``motion_files``).
-        StarError: for an unknown method or format, or a method that cannot run.
+        StarError: for an unknown method or format, an output that would overwrite an
+            input, or a method that cannot run.
     """
     if unknown := [f for f in formats if f not in OUTPUT_FORMATS]:
         raise StarError(f"unknown output format {unknown[0]!r}; known: {', '.join(OUTPUT_FORMATS)}")
@@ -107,6 +108,13 @@ def retarget_folder(
     get_method(method)  # an unknown method fails before any work
     files = motion_files(folder)
     out_dir = Path(out_dir)
+    inputs = {path.resolve() for path in files}
+    for path in files:
+        for fmt in formats:
+            if (out_dir / f"{_clip_stem(path)}.{fmt}").resolve() in inputs:
+                raise StarError(
+                    f"{out_dir}: the output {_clip_stem(path)}.{fmt} would overwrite an input"
+                )
     items = []
     with logging_redirect_tqdm():
         for path in tqdm(files, desc="retarget", unit="clip", disable=None if progress else True):
