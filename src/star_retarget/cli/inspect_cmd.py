@@ -1,27 +1,35 @@
 """``star inspect PATH [--json] [--strict]``: what a motion or character file holds.
 
-A diagnostic: missing canonical joints are reported (``missing_canonical``), not an error,
-unless ``--strict`` is given; a file that cannot be read at all is an error (exit 1).
+A diagnostic: missing canonical joints are reported (``missing_canonical``), with exit
+status 0, in both output modes, unless ``--strict`` is given; every loader that needs the
+full mapping (``io.load_motion``, retargeting) fails instead. A file that cannot be read
+at all is an error (exit 1). The rig is matched against every known joint map
+(``io.joint_maps``: Mixamo, CMU, Bandai); the missing joints are those of the closest map.
+A format holding both (FBX, glTF) is reported as a character when it has a skinned mesh,
+else as a motion.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from .. import io
 from ..errors import StarInputError
+from ..io.joint_maps import JOINT_MAPS, unmapped_joints
+from ..io.rest_pose import canonicalize_motion
 
-__all__ = ["register", "run"]
+__all__ = ["inspect_file", "register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "inspect", help="describe a motion or character file", description=__doc__
     )
-    parser.add_argument("path", type=Path, help="a .bvh, .bvh.gz or .npz file")
+    parser.add_argument("path", type=Path, help="a motion or character file (.bvh, .npz, ...)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
         "--strict", action="store_true", help="fail (exit 1) if a canonical joint is missing"
@@ -29,39 +37,62 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+def _missing_canonical(joint_names: Sequence[str]) -> tuple[str, ...]:
+    """The canonical joints the closest known joint map cannot find (empty: it fits)."""
+    names = [io.strip_namespace(name) for name in joint_names]
+    return min((unmapped_joints(names, joint_map) for joint_map in JOINT_MAPS), key=len)
+
+
+def _character_report(path: Path) -> dict[str, Any]:
+    character = io.load_character(path)
+    missing = _missing_canonical(character.skeleton.joint_names)
+    return {
+        "kind": "character",
+        "source_joints": character.skeleton.num_joints,
+        "canonical_joints_mapped": 22 - len(missing),
+        "missing_canonical": list(missing),
+        "frames": None,
+        "fps": None,
+        "height_cm": character.height_cm if character.skeleton.is_canonical else None,
+        "vertices": character.num_vertices,
+    }
+
+
+def _motion_report(path: Path) -> dict[str, Any]:
+    motion = io.load_motion(path, canonical=False)
+    missing = _missing_canonical(motion.skeleton.joint_names)
+    # Decision 2 height is defined on the canonical skeleton; building it also checks the
+    # folding (an intermediate joint that rotates is an error, as for any loader).
+    canonical = None if missing else canonicalize_motion(motion, path)
+    return {
+        "kind": "motion",
+        "source_joints": motion.skeleton.num_joints,
+        "canonical_joints_mapped": 22 - len(missing),
+        "missing_canonical": list(missing),
+        "frames": motion.num_frames,
+        "fps": motion.fps,
+        "height_cm": None if canonical is None else canonical.skeleton.height_cm,
+        "vertices": None,
+    }
+
+
 def inspect_file(path: Path) -> dict[str, Any]:
     """The report of one file: the keys of ``star inspect --json``.
 
     Raises:
-        StarInputError: if the file cannot be read.
+        StarInputError: if the file cannot be read as any kind its suffix allows (the
+            first kind's error).
     """
-    if io.file_kind(path) == "character":
-        character = io.load_character(path)
-        mapping = io.canonical_mapping(character.skeleton, path)
-        return {
-            "kind": "character",
-            "source_joints": character.skeleton.num_joints,
-            "canonical_joints_mapped": len(mapping.source_idx),
-            "missing_canonical": list(mapping.missing),
-            "frames": None,
-            "fps": None,
-            "height_cm": character.height_cm if mapping.is_complete else None,
-            "vertices": character.num_vertices,
-        }
-    motion = io.load_motion(path, canonical=False)
-    mapping = io.canonical_mapping(motion.skeleton, path)
-    # Decision 2 height is defined on the folded skeleton; folding also checks the rotations.
-    height_cm = io.to_canonical(motion, path).skeleton.height_cm if mapping.is_complete else None
-    return {
-        "kind": "motion",
-        "source_joints": motion.skeleton.num_joints,
-        "canonical_joints_mapped": len(mapping.source_idx),
-        "missing_canonical": list(mapping.missing),
-        "frames": motion.num_frames,
-        "fps": motion.fps,
-        "height_cm": height_cm,
-        "vertices": None,
-    }
+    kinds = io.file_kinds(path)
+    first_error: StarInputError | None = None
+    for kind in kinds:
+        try:
+            return _character_report(path) if kind == "character" else _motion_report(path)
+        except StarInputError as err:
+            # An FBX or glTF file may hold a clip and no mesh: try its next kind.
+            first_error = first_error or err
+    assert first_error is not None  # file_kinds never returns an empty tuple
+    raise first_error
 
 
 def run(args: argparse.Namespace) -> int:

@@ -40,6 +40,7 @@ __all__ = [
     "CanonicalMapping",
     "canonical_mapping",
     "file_kind",
+    "file_kinds",
     "fold_skeleton",
     "from_canonical",
     "load",
@@ -94,6 +95,23 @@ def _unsupported(path: Path, tables: dict[str, object]) -> StarInputError:
     return StarInputError(path, f"unsupported file type; expected one of {', '.join(tables)}")
 
 
+def file_kinds(path: str | os.PathLike) -> tuple[Literal["character", "motion"], ...]:
+    """The kinds of object this path's suffix can be read as, character first.
+
+    Raises:
+        StarInputError: for an unsupported suffix.
+    """
+    path = Path(path)
+    kinds: list[Literal["character", "motion"]] = []
+    if _suffix(path, _CHARACTER_READERS) is not None:
+        kinds.append("character")
+    if _suffix(path, _MOTION_READERS) is not None:
+        kinds.append("motion")
+    if not kinds:
+        raise _unsupported(path, {**_MOTION_READERS, **_CHARACTER_READERS})
+    return tuple(kinds)
+
+
 def file_kind(path: str | os.PathLike) -> Literal["motion", "character"]:
     """What ``load`` returns for this path, from its suffix alone.
 
@@ -103,12 +121,7 @@ def file_kind(path: str | os.PathLike) -> Literal["motion", "character"]:
     Raises:
         StarInputError: for an unsupported suffix.
     """
-    path = Path(path)
-    if _suffix(path, _CHARACTER_READERS) is not None:
-        return "character"
-    if _suffix(path, _MOTION_READERS) is not None:
-        return "motion"
-    raise _unsupported(path, {**_MOTION_READERS, **_CHARACTER_READERS})
+    return file_kinds(path)[0]
 
 
 def load(path: str | os.PathLike) -> Motion | Character:
