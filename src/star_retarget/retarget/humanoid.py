@@ -30,13 +30,18 @@ __all__ = [
 _NUM_JOINTS = len(CANONICAL_JOINTS)
 _RING_SEGMENTS = 14  # vertices per ring
 _CAP_RINGS = 3  # rings per rounded cap, before the pole
-_ARM_RADIUS = 0.03  # at the shoulder, fraction of stature (times girth)
+# Fixed proportions, fractions of stature (the build's parameters set the others).
+_ANKLE_HEIGHT = 0.045
+_HIP_DROP = 0.04  # Hips joint above the UpLeg joints
+_NECK = 0.05
+_HEAD_RADIUS = 0.06  # times the build's head scale
+_ARM_RADIUS = 0.03  # at the shoulder, times girth
 _BLEND = 0.35  # blend length at a joint, as a fraction of the shorter adjacent bone
 
 
 def _trunk_fraction(build: HumanoidBuild) -> float:
     """Hips to neck, fraction of stature: what ankle, leg, hip drop, neck and head leave."""
-    return 1.0 - 0.045 - build.leg - 0.04 - 0.05 - 0.12 * build.head
+    return 1.0 - _ANKLE_HEIGHT - build.leg - _HIP_DROP - _NECK - 2 * _HEAD_RADIUS * build.head
 
 
 @dataclass(frozen=True)
@@ -129,22 +134,21 @@ def _lengths(build: HumanoidBuild) -> _Lengths:
     s = build.stature_cm
     leg = build.leg * s
     # The spine takes what stature leaves after legs, neck and head, in fixed ratios.
-    spine = tuple(_trunk_fraction(build) * s * r for r in (0.2, 0.2, 0.25, 0.35))
-    clavicle_out = 0.02 * s
+    a, b, c, d = (_trunk_fraction(build) * s * r for r in (0.2, 0.2, 0.25, 0.35))
     return _Lengths(
-        ankle_y=0.045 * s,
+        ankle_y=_ANKLE_HEIGHT * s,
         toe_y=0.015 * s,
         toe_forward=0.08 * s,
         toe_tip=0.05 * s,
         thigh=0.5 * leg,
         shin=0.5 * leg,
-        hip_drop=0.04 * s,
+        hip_drop=_HIP_DROP * s,
         hip_half=0.5 * build.hip_width * s,
-        spine=spine,  # type: ignore[arg-type]
-        neck=0.05 * s,
-        head_radius=0.06 * s * build.head,
-        clavicle_up=0.8 * spine[3],
-        clavicle_out=clavicle_out,
+        spine=(a, b, c, d),
+        neck=_NECK * s,
+        head_radius=_HEAD_RADIUS * s * build.head,
+        clavicle_up=0.8 * d,
+        clavicle_out=0.02 * s,
         shoulder_half=0.5 * build.shoulder_width * s,
         upper_arm=0.53 * build.arm * s,
         forearm=0.47 * build.arm * s,
