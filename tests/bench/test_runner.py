@@ -1,0 +1,135 @@
+"""The runner and ``star evaluate`` on one short real pair (121 frames: two windows)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from star_retarget.bench import Pair, Runner, read_pairs_csv, report_json
+from star_retarget.cli import main
+from star_retarget.core import CANONICAL_PARENTS, Skeleton
+from star_retarget.geometry import forward_kinematics, skin
+from star_retarget.metrics import penetration_counts
+
+CLIP = "Injured Walk Left Turn"  # 121 frames on every SAN rig
+
+
+def _pair(data: Path, source_rig: str, source: str, target: str, gt_rig: str | None) -> Pair:
+    mixamo = data / "mixamo"
+    return Pair(
+        "test",
+        mixamo / "motions/san" / source_rig / f"{CLIP}.bvh.gz",
+        mixamo / f"characters/{source}.npz",
+        mixamo / f"characters/{target}.npz",
+        None if gt_rig is None else mixamo / "motions/san" / gt_rig / f"{CLIP}.bvh.gz",
+    )
+
+
+def test_self_pair_has_zero_error_and_copy_equals_gt(shared_data: Path) -> None:
+    # Aj's clip onto AJ with Aj's clip as GT: floor_diff = 0, h_B / h_A = 1, Q_B = Q_A, so
+    # every error is 0 up to float64 rounding and Copy equals GT window by window.
+    runner = Runner(["gt", "copy"], fps=60.0)
+    result = runner.run(_pair(shared_data, "Aj", "AJ", "AJ", "Aj"))
+    assert [w.start for w in result.source] == [0, 1]
+    for gt, copy in zip(result.methods["gt"], result.methods["copy"], strict=True):
+        assert gt.mse == pytest.approx(0.0, abs=1e-12) and gt.mse_lc == pytest.approx(
+            0.0, abs=1e-12
+        )
+        assert copy.mse == pytest.approx(0.0, abs=1e-12)
+        assert copy.pen == gt.pen and 0.0 < gt.pen < 0.5
+        np.testing.assert_array_equal(copy.curv_joints, gt.curv_joints)
+    # Curv of the result equals the source's own: same rotations on the same skeleton.
+    np.testing.assert_allclose(
+        result.methods["copy"][0].curv_joints, result.source[0].curv_joints, atol=1e-9
+    )
+    assert len(runner._pen) == 2  # Copy reused GT's penetration: bitwise identical inputs
+
+
+def test_cross_pair_copy_differs_from_gt_and_excluded_target_has_no_pen(shared_data: Path) -> None:
+    runner = Runner(["gt", "copy"], exclude_from_pen=frozenset({"Kaya"}), fps=60.0)
+    result = runner.run(_pair(shared_data, "BigVegas", "Big_Vegas", "Kaya", "Kaya"))
+    copy, gt = result.methods["copy"][0], result.methods["gt"][0]
+    # Spec Appendix A: Copy mse_lc between these rigs is about 1 % of h; GT's local error is
+    # only its floor shift. World MSE is larger on this walk: Mixamo moved BigVegas's root
+    # 231 cm and Kaya's 163 cm in these 120 frames (ratio 1.42), D_B scales by h only (1.06).
+    assert 0.002 < copy.mse_lc < 0.05 and copy.mse_lc > gt.mse_lc and copy.mse > copy.mse_lc
+    assert copy.pen is None and copy.pen_per_frame is None  # excluded target
+
+
+def test_kdtree_and_brute_count_the_same_phi_on_a_real_mesh(shared_data: Path) -> None:
+    runner = Runner(["copy"], fps=60.0)
+    pair = _pair(shared_data, "Kaya", "Kaya", "AJ", None)
+    target = runner._target(pair.target_character)
+    clip = runner._clip(pair.source_motion).tensors
+    offsets = torch.tensor(target.character.skeleton.offsets_cm)
+    offsets[0] = 0.0
+    bind = torch.tensor(Skeleton.canonical(offsets.numpy()).rest_positions_cm)
+    rotations, positions = forward_kinematics(clip.rotations[:8], offsets, CANONICAL_PARENTS)
+    vertices, normals = skin(
+        target.rest_vertices, target.weights, bind.float(), rotations.float(), positions.float(),
+        target.rest_normals,
+    )  # fmt: skip
+    brute = penetration_counts(vertices, normals, target.limb_groups, search="brute")
+    fast = penetration_counts(vertices, normals, target.limb_groups, search="kdtree")
+    assert int(brute.sum()) > 0
+    # float32 brute force (expanded-form distances) vs float64 k-d tree: a near tie may pick
+    # another neighbour; allow 0.05 % of the 8 x 1,282 limb vertices.
+    assert int((brute - fast).abs().sum()) <= 0.0005 * 8 * 1282
+
+
+def test_star_evaluate_writes_the_report(shared_data: Path, tmp_path: Path) -> None:
+    pairs = tmp_path / "pairs.csv"
+    mixamo = shared_data / "mixamo"
+    pairs.write_text(
+        "subset,source_motion,source_character,target_character,gt_motion\n"
+        f"A,{mixamo}/motions/san/Kaya/{CLIP}.bvh.gz,{mixamo}/characters/Kaya.npz,"
+        f"{mixamo}/characters/Big_Vegas.npz,{mixamo}/motions/san/BigVegas/{CLIP}.bvh.gz\n"
+        f"B,{mixamo}/motions/san/Mremireh_m/{CLIP}.bvh.gz,,{mixamo}/characters/XBot.npz,\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    code = main(
+        [
+            "evaluate",
+            "--method",
+            "copy",
+            "--baseline",
+            "gt",
+            "--pairs",
+            str(pairs),
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    report = json.loads((out / "report.json").read_text())
+    assert set(report) == {"method", "subsets", "average"} and report["method"] == "copy"
+    assert set(report["subsets"]) == {"A", "B"}
+    for entry in [*report["subsets"].values(), report["average"]]:
+        assert set(entry) == {"MSE", "MSE_lc", "Pen", "Curv", "pairs"}
+    assert report["subsets"]["B"]["MSE"] is None and report["subsets"]["B"]["Pen"] is None  # XBot
+    assert 0 < report["subsets"]["A"]["Pen"] < 50  # percent
+    assert report["average"]["pairs"] == 2
+    gt = json.loads((out / "report_gt.json").read_text())
+    assert gt["subsets"]["A"]["pairs"] == 1 and gt["subsets"]["B"]["pairs"] == 0  # no GT in B
+    markdown = (out / "report.md").read_text()
+    assert "| source | – | – | – |" in markdown and "| copy |" in markdown
+    assert (out / "penetration_per_frame.png").stat().st_size > 0
+    assert (out / "trajectory.png").stat().st_size > 0
+    assert len(read_pairs_csv(out / "pairs.csv")) == 2
+    assert report_json([], "copy")["average"]["MSE"] is None
+
+
+def test_star_evaluate_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = str(tmp_path / "out")
+    assert main(["evaluate", "--method", "nope", "--pairs", "x.csv", "--out", out]) == 1
+    assert "unknown method 'nope'" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("source_motion\nx.bvh\n", encoding="utf-8")
+    assert main(["evaluate", "--method", "copy", "--pairs", str(bad), "--out", out]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "bad.csv" in err and "missing column" in err
