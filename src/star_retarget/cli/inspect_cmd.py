@@ -83,16 +83,14 @@ def inspect_file(path: Path) -> dict[str, Any]:
         StarInputError: if the file cannot be read as any kind its suffix allows (the
             first kind's error).
     """
-    kinds = io.file_kinds(path)
-    first_error: StarInputError | None = None
-    for kind in kinds:
+    errors: list[StarInputError] = []
+    for kind in io.file_kinds(path):
         try:
             return _character_report(path) if kind == "character" else _motion_report(path)
         except StarInputError as err:
             # An FBX or glTF file may hold a clip and no mesh: try its next kind.
-            first_error = first_error or err
-    assert first_error is not None  # file_kinds never returns an empty tuple
-    raise first_error
+            errors.append(err)
+    raise errors[0]
 
 
 def run(args: argparse.Namespace) -> int:
