@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
+
+from star_retarget.core import Motion
+from star_retarget.geometry import forward_kinematics
 
 # A Mixamo-like rig in file (depth-first) order: the canonical 22 plus an intermediate
 # Pelvis (zero offset, like SAN's Aj), an intermediate Spine1_split with an offset (like the
@@ -134,3 +138,14 @@ def without_joints(
             parent = rig[parent][1]
         result.append((name, -1 if parent < 0 else kept.index(names[parent]), offset))
     return tuple(result)
+
+
+def world_positions(motion: Motion) -> torch.Tensor:
+    """(T, J, 3) float64 world joint positions by FK, cm."""
+    _, positions = forward_kinematics(
+        torch.tensor(motion.rotations),
+        torch.tensor(motion.skeleton.offsets_cm),
+        motion.skeleton.parents,
+        torch.tensor(motion.root_positions_cm),
+    )
+    return positions

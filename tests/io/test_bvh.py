@@ -13,23 +13,12 @@ import torch
 from star_retarget import io
 from star_retarget.core import Motion, Skeleton
 from star_retarget.errors import StarInputError
-from star_retarget.geometry import EULER_ORDERS, euler_to_quat, forward_kinematics, quat_rotate
+from star_retarget.geometry import EULER_ORDERS, euler_to_quat, quat_rotate
 from star_retarget.io import bvh
 
-from ._bvh_samples import MIXAMO_LIKE_RIG, bvh_text, canonical_bvh_text
+from ._bvh_samples import MIXAMO_LIKE_RIG, bvh_text, canonical_bvh_text, world_positions
 
 TWO_JOINTS = (("Hips", -1, (0.0, 90.0, 0.0)), ("Spine", 0, (0.0, 10.0, 0.0)))
-
-
-def world_positions(motion: Motion) -> torch.Tensor:
-    """(T, J, 3) float64 world joint positions by FK, cm."""
-    _, positions = forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        motion.skeleton.parents,
-        torch.tensor(motion.root_positions_cm),
-    )
-    return positions
 
 
 def read_text(text: str, name: str = "clip.bvh") -> Motion:

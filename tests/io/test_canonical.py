@@ -23,8 +23,8 @@ from ._bvh_samples import (
     mixamo_like_values,
     rotation_columns,
     without_joints,
+    world_positions,
 )
-from .test_bvh import world_positions
 
 SAN_RIGS = ("Aj", "BigVegas", "Kaya", "Goblin_m", "Mousey_m", "Mremireh_m", "Vampire_m")
 
