@@ -266,8 +266,8 @@ class Runner:
             trajectory_cm=local[:, TRAJECTORY_JOINT].numpy(),
         )
 
-    def run(self, pair: Pair) -> PairResult:
-        """Every window of one pair, for the source and every method.
+    def run(self, pair: Pair, starts: Sequence[int] | None = None) -> PairResult:
+        """The windows of one pair (all, or those at ``starts``), for the source and each method.
 
         Raises:
             StarInputError: if a file is unreadable, the GT clip's length or frame rate
@@ -295,7 +295,11 @@ class Runner:
 
         source_windows: list[WindowResult] = []
         method_windows: dict[str, list[WindowResult]] = {name: [] for name in self.methods}
-        for start in window_starts(num_frames, self.window_frames):
+        if starts is None:
+            starts = window_starts(num_frames, self.window_frames)
+        elif any(not 0 <= s <= num_frames - self.window_frames for s in starts):
+            raise ValueError(f"window starts {list(starts)} outside the clip's {num_frames} frames")
+        for start in starts:
             window_a = _window(source.tensors, start, self.window_frames)
             window_b = None if gt is None else _window(gt.tensors, start, self.window_frames)
             if window_b is None:

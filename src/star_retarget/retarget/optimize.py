@@ -64,6 +64,7 @@ class OptimizeConfig:
     window_frames: int = 120  # L_tc windows (Decision 12 windowing)
     tolerance: float = 1e-3  # stop when the loss improves less than this fraction ...
     patience: int = 10  # ... over this many steps
+    min_steps: int = 30  # never stop before (the first steps move slowly from Copy)
     seed: int = 0  # of the vertex draw
 
     def __post_init__(self) -> None:
@@ -219,8 +220,8 @@ def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None =
         loss.backward()
         optimizer.step()
         history.append(loss.item())
-        bar.set_postfix(loss=f"{history[-1]:.4f}", lp=f"{float(loss_lp):.4f}")
-        if len(history) > config.patience:
+        bar.set_postfix(loss=f"{history[-1]:.4f}", lp=f"{loss_lp.item():.4f}")
+        if len(history) > max(config.patience, config.min_steps):
             before = history[-config.patience - 1]
             if before - history[-1] < config.tolerance * abs(before):
                 log.info("optimize: converged after %d steps (loss %.5f)", step + 1, history[-1])
