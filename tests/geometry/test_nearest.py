@@ -110,3 +110,24 @@ def test_empty_queries_and_bad_shapes() -> None:
     assert math.isfinite(
         float(penetration_depth(torch.ones(1, 3), torch.zeros(1, 3), torch.ones(1, 3)).sum())
     )
+
+
+@pytest.mark.parametrize("search", ["kdtree", "auto"])
+def test_kdtree_search_matches_brute_force(search: str) -> None:
+    gen = torch.Generator().manual_seed(6)
+    queries = torch.randn(3, 40, 3, generator=gen, dtype=torch.float64, requires_grad=True)
+    references = torch.randn(3, 70, 3, generator=gen, dtype=torch.float64)
+    normals = torch.nn.functional.normalize(torch.randn(3, 70, 3, generator=gen), dim=-1).double()
+    idx, sq_dist = nearest_neighbor(queries, references, search=search)
+    want_idx, want_sq = _brute_force(queries.detach(), references)
+    assert torch.equal(idx, want_idx)
+    torch.testing.assert_close(sq_dist.detach(), want_sq, atol=1e-12, rtol=0)
+    phi = penetration_depth(queries, references, normals, search=search)
+    torch.testing.assert_close(phi, penetration_depth(queries, references, normals))
+    phi.sum().backward()
+    assert queries.grad is not None
+
+
+def test_unknown_search_raises() -> None:
+    with pytest.raises(ValueError, match="search must be"):
+        nearest_neighbor(torch.zeros(3, 3), torch.zeros(4, 3), search="faiss")  # type: ignore[arg-type]

@@ -190,8 +190,14 @@ def test_matches_the_penetration_metric_on_real_frames(shared_data: Path) -> Non
     rotations = _clip(shared_data, "BigVegas", "Baseball Pitching", slice(0, 120, 12))
     offsets = torch.tensor(character.skeleton.offsets_cm)
     samples = _full_samples(character)
-    depths = limb_penetration_depths(rotations, offsets, CANONICAL_PARENTS, samples)
-    loss_count = sum((phi > 0).sum(-1) for phi in depths)  # (T,)
+    counts = {}
+    for search in ("brute", "kdtree"):
+        depths = limb_penetration_depths(
+            rotations, offsets, CANONICAL_PARENTS, samples, search=search
+        )
+        counts[search] = sum((phi > 0).sum(-1) for phi in depths)  # (T,)
+    loss_count = counts["brute"]
+    assert torch.equal(loss_count, counts["kdtree"])
     assert (
         loss_count.sum() > 0
         and limb_penetration_loss(rotations, offsets, CANONICAL_PARENTS, samples).item() > 0.1

@@ -110,3 +110,22 @@ def test_empty_head_gives_no_field_and_needs_four_limbs() -> None:
             p,
             _limb_idx(p)[:3],
         )
+
+
+def test_depth_grid_equals_the_full_evaluation() -> None:
+    # The bounding-box culling must not change the grid: compare with every voxel evaluated.
+    from scipy.spatial import ConvexHull
+
+    from star_retarget.losses.sdf import _depth_grid, _grid_axis
+
+    gen = torch.Generator().manual_seed(0)
+    points = (0.4 * torch.randn(200, 3, generator=gen, dtype=torch.float64) + 0.1).clamp(-1, 1)
+    axis = _grid_axis(16, torch.float64, torch.device("cpu"))
+    culled = torch.zeros(16, 16, 16, dtype=torch.float64)
+    _depth_grid(points.numpy(), axis, culled)
+    planes = torch.as_tensor(ConvexHull(points.numpy()).equations)
+    z, y, x = torch.meshgrid(axis, axis, axis, indexing="ij")
+    centres = torch.stack((x, y, z, torch.ones_like(x)), dim=-1)
+    full = (-(centres @ planes.T)).amin(-1).clamp_min(0.0)
+    assert full.count_nonzero() > 0
+    torch.testing.assert_close(culled, full, rtol=0, atol=0)

@@ -10,6 +10,7 @@ and depths are recomputed from the gathered neighbours, so they are differentiab
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
+from typing import Literal
 
 import numpy as np
 import torch
@@ -74,8 +75,14 @@ def _gather(points: Tensor, idx: Tensor) -> Tensor:
     return torch.gather(points, -2, idx.unsqueeze(-1).expand(idx.shape + points.shape[-1:]))
 
 
+Search = Literal["brute", "kdtree", "auto"]
+
+
 def nearest_neighbor(
-    queries: Tensor, references: Tensor, chunk_size: int = DEFAULT_NN_CHUNK_SIZE
+    queries: Tensor,
+    references: Tensor,
+    chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+    search: Search = "brute",
 ) -> tuple[Tensor, Tensor]:
     """Index of and squared distance to each query's nearest reference (Euclidean).
 
@@ -85,6 +92,10 @@ def nearest_neighbor(
         chunk_size: query-reference distances formed at once. Peak extra memory is about
             chunk_size · itemsize bytes (4 MB in float32 at the default) plus the (..., N)
             outputs.
+        search: "brute" (all distances, pure torch, any device), "kdtree"
+            (``nearest_neighbor_idx_kdtree``: exact in float64 up to ties, CPU; measured
+            6.6x faster than brute at 400 queries x 4000 references per frame on this
+            2-core CPU, 1.9 vs 12.4 ms) or "auto" (kdtree for CPU tensors, else brute).
     Returns:
         idx (..., N) int64 into the M axis (no gradient) and sq_dist (..., N) = ‖q − r_idx‖²,
         differentiable with respect to both inputs. Ties go to the lowest index up to
@@ -94,15 +105,20 @@ def nearest_neighbor(
     """
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    if search not in ("brute", "kdtree", "auto"):
+        raise ValueError(f"search must be 'brute', 'kdtree' or 'auto', got {search!r}")
     batch, num_queries, num_refs = _check_pair(queries, references)
     queries = queries.expand(batch + (num_queries, 3))
     references = references.expand(batch + (num_refs, 3))
-    num_items = batch.numel()  # explicit: reshape(-1, 0, 3) is ambiguous when N = 0
-    idx = _nearest_idx(
-        queries.detach().reshape(num_items, num_queries, 3),
-        references.detach().reshape(num_items, num_refs, 3),
-        chunk_size,
-    ).reshape(batch + (num_queries,))
+    if search == "kdtree" or (search == "auto" and queries.device.type == "cpu"):
+        idx = nearest_neighbor_idx_kdtree(queries, references)
+    else:
+        num_items = batch.numel()  # explicit: reshape(-1, 0, 3) is ambiguous when N = 0
+        idx = _nearest_idx(
+            queries.detach().reshape(num_items, num_queries, 3),
+            references.detach().reshape(num_items, num_refs, 3),
+            chunk_size,
+        ).reshape(batch + (num_queries,))
     diff = queries - _gather(references, idx)
     return idx, (diff * diff).sum(-1)
 
@@ -112,6 +128,7 @@ def penetration_depth(
     references: Tensor,
     reference_normals: Tensor,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+    search: Search = "brute",
 ) -> Tensor:
     """Signed depth phi of each query below its nearest reference's surface (Decision 4).
 
@@ -123,7 +140,7 @@ def penetration_depth(
         queries: (..., N, 3) query vertices, cm.
         references: (..., M, 3) reference vertices, cm, M >= 1.
         reference_normals: (..., M, 3) outward unit normals of the references.
-        chunk_size: as ``nearest_neighbor``.
+        chunk_size, search: as ``nearest_neighbor``.
     Returns:
         phi (..., N), cm; count ``phi > 0`` for the penetration rate (Decision 5).
     Raises:
@@ -134,7 +151,7 @@ def penetration_depth(
     references = references.detach().expand(batch + (num_refs, 3))
     normals = reference_normals.detach().expand(batch + (num_refs, 3))
     queries = queries.expand(batch + (num_queries, 3))
-    idx, _ = nearest_neighbor(queries, references, chunk_size)
+    idx, _ = nearest_neighbor(queries, references, chunk_size, search)
     return ((_gather(references, idx) - queries) * _gather(normals, idx)).sum(-1)
 
 

@@ -21,7 +21,7 @@ import torch
 from torch import Tensor
 
 from ..geometry import forward_kinematics, quat_identity, skin
-from ..geometry.nearest import DEFAULT_NN_CHUNK_SIZE, penetration_depth
+from ..geometry.nearest import DEFAULT_NN_CHUNK_SIZE, Search, penetration_depth
 
 __all__ = [
     "LimbSamples",
@@ -154,6 +154,7 @@ def limb_penetration_depths(
     parents: Sequence[int],
     samples: LimbSamples,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+    search: Search = "auto",
 ) -> list[Tensor]:
     """Signed depth phi of every limb query (Decision 4), posed by ``local_rotations``.
 
@@ -165,7 +166,9 @@ def limb_penetration_depths(
         offsets: (J, 3) the mesh's bind skeleton offsets, cm (row 0: root rest position).
         parents: J parent indices.
         samples: the character's ``LimbSamples``, same dtype and device as the rotations.
-        chunk_size: of the nearest-neighbour search (``geometry.nearest``).
+        chunk_size: of the brute-force nearest-neighbour search (``geometry.nearest``).
+        search: "auto" (k-d tree on CPU, brute force on CUDA), "brute" or "kdtree"; the
+            same nearest vertex up to exact ties.
     Returns:
         One (..., N_l) tensor of phi per limb, cm; phi > 0 inside.
     """
@@ -196,7 +199,7 @@ def limb_penetration_depths(
     reference_parts = references.split(samples.reference_counts, dim=-2)
     normal_parts = normals.split(samples.reference_counts, dim=-2)
     for query, reference, normal in zip(query_parts, reference_parts, normal_parts, strict=True):
-        depths.append(penetration_depth(query, reference, normal, chunk_size))
+        depths.append(penetration_depth(query, reference, normal, chunk_size, search))
     return depths
 
 
@@ -207,6 +210,7 @@ def limb_penetration_loss(
     samples: LimbSamples,
     mask: Tensor | None = None,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+    search: Search = "auto",
 ) -> Tensor:
     """L_lp = Σ_l Σ_{frames, e ∈ E_l} ReLU(phi(e)) / (N_frames · Σ_l N_l), cm (Eq. 7).
 
@@ -219,11 +223,11 @@ def limb_penetration_loss(
         parents: J parent indices.
         samples: the character's ``LimbSamples``.
         mask: optional (...) frame weights (1 valid, 0 padded or masked); N_frames = max(Σ mask, 1).
-        chunk_size: of the nearest-neighbour search.
+        chunk_size, search: of the nearest-neighbour search (``limb_penetration_depths``).
     Returns:
         () loss, cm.
     """
-    depths = limb_penetration_depths(local_rotations, offsets, parents, samples, chunk_size)
+    depths = limb_penetration_depths(local_rotations, offsets, parents, samples, chunk_size, search)
     penetration = torch.cat(depths, dim=-1).relu().sum(-1)  # (...) per frame
     num_queries = max(sum(samples.query_counts), 1)
     if mask is None:

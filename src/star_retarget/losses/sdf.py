@@ -41,17 +41,12 @@ SDF_SEGMENTS: tuple[tuple[tuple[int, ...], ...], ...] = (
 )
 _BODY_PARTS = (0, 1, 2, 3)
 _HEAD_PARTS = (5,)
-# Facets padded to a common count get n = 0, d = −_PAD: their −(n · c + d) never wins the min.
-_PAD = 1e6
 
 
-def _grid_centres(grid_size: int, dtype: torch.dtype, device: torch.device) -> Tensor:
-    """(G³, 3) voxel centres (x, y, z), z slowest, with [R]'s −1 + (i + 0.5) · 2 / (G − 1)."""
-    axis = -1.0 + (torch.arange(grid_size, dtype=dtype, device=device) + 0.5) * 2.0 / (
-        grid_size - 1
-    )
-    z, y, x = torch.meshgrid(axis, axis, axis, indexing="ij")
-    return torch.stack((x, y, z), dim=-1).reshape(-1, 3)
+def _grid_axis(grid_size: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+    """(G,) voxel centre coordinates of [R]'s kernel: −1 + (i + 0.5) · 2 / (G − 1)."""
+    index = torch.arange(grid_size, dtype=dtype, device=device)
+    return -1.0 + (index + 0.5) * 2.0 / (grid_size - 1)
 
 
 def _hull_equations(points: np.ndarray) -> np.ndarray:
@@ -64,29 +59,29 @@ def _hull_equations(points: np.ndarray) -> np.ndarray:
         return np.zeros((0, 4))
 
 
-def _depth_grids(
-    equations: list[list[np.ndarray]], centres: Tensor, grid_size: int, frame_chunk: int
-) -> Tensor:
-    """(N, H, G, G, G) inside depth of each frame's H hulls on the grid, zero outside."""
-    num_frames, num_hulls = len(equations), len(equations[0])
-    max_facets = max((e.shape[0] for row in equations for e in row), default=0)
-    padded = np.zeros((num_frames, num_hulls, max(max_facets, 1), 4))
-    padded[..., 3] = -_PAD
-    for n, row in enumerate(equations):
-        for h, eq in enumerate(row):
-            padded[n, h, : eq.shape[0]] = eq
-    planes = torch.as_tensor(padded, dtype=centres.dtype, device=centres.device)
-    has_hull = torch.as_tensor(
-        [[e.shape[0] > 0 for e in row] for row in equations], device=centres.device
-    )
-    homogeneous = torch.cat((centres, torch.ones_like(centres[:, :1])), -1)  # (G³, 4)
-    grids = []
-    for start in range(0, num_frames, frame_chunk):
-        chunk = planes[start : start + frame_chunk]  # (n, H, F, 4)
-        signed = torch.einsum("pc,nhfc->nhpf", homogeneous, chunk)  # n · c + d
-        depth = (-signed).amin(-1).clamp_min(0.0)  # (n, H, G³)
-        grids.append(depth * has_hull[start : start + frame_chunk, :, None])
-    return torch.cat(grids).reshape(num_frames, num_hulls, grid_size, grid_size, grid_size)
+def _depth_grid(points: np.ndarray, axis: Tensor, out: Tensor) -> None:
+    """Add the inside depth of the hull of (P, 3) points to the (G, G, G) grid ``out``.
+
+    Depth = min_f −(n_f · c + d_f) where every facet has n_f · c + d_f ≤ 0, else 0
+    (Decision 10). Only voxels in the points' bounding box are evaluated: every other voxel
+    is outside the hull, so the grid is the same as a full evaluation.
+    """
+    equations = _hull_equations(points)
+    if equations.shape[0] == 0:
+        return
+    grid_size = axis.shape[0]
+    step = 2.0 / (grid_size - 1)
+    # Voxels i with lo ≤ c_i ≤ hi, c_i = −1 + (i + 0.5) · step.
+    first = np.clip(np.ceil((points.min(0) + 1.0) / step - 0.5), 0, grid_size).astype(int)
+    last = np.clip(np.floor((points.max(0) + 1.0) / step - 0.5), -1, grid_size - 1).astype(int)
+    if (last < first).any():
+        return
+    x, y, z = (axis[first[k] : last[k] + 1] for k in range(3))
+    zz, yy, xx = torch.meshgrid(z, y, x, indexing="ij")
+    centres = torch.stack((xx, yy, zz, torch.ones_like(xx)), dim=-1)  # (nz, ny, nx, 4)
+    planes = torch.as_tensor(equations, dtype=axis.dtype, device=axis.device)  # (F, 4)
+    depth = (-(centres @ planes.T)).amin(-1).clamp_min(0.0)  # (nz, ny, nx)
+    out[first[2] : last[2] + 1, first[1] : last[1] + 1, first[0] : last[0] + 1] += depth
 
 
 def sdf_loss(
@@ -100,7 +95,6 @@ def sdf_loss(
     with_limb: bool = False,
     use_thresholds: bool = True,
     grid_size: int = 32,
-    frame_chunk: int = 8,
 ) -> Tensor:
     """L_sdf of Decision 10 (R2ET's repulsion term; optionally "w/ limb").
 
@@ -115,9 +109,8 @@ def sdf_loss(
             (all of each SDF_LIMBS group in [R]; a sample of it in the speed benchmark).
         with_limb: add the other limbs' segment hulls to each limb's field.
         use_thresholds: apply SDF_LIMB_THRESHOLDS (on in [R] training).
-        grid_size: G, 32 in [R].
-        frame_chunk: frames per chunk of the grid evaluation; peak memory about
-            frame_chunk · H · G³ · F floats for H hulls of up to F facets.
+        grid_size: G, 32 in [R]. Memory: B · T · G³ floats of fields (x5 with
+            ``with_limb``): 960 frames x 5 x 32³ = 629 MB in float32.
     Returns:
         () loss (1000 × normalised depth units).
     """
@@ -138,26 +131,28 @@ def sdf_loss(
     scale = 0.6 * (high - low).amax(dim=-1, keepdim=True)
     normalised = (vertices - centre) / scale
 
-    hull_parts: list[tuple[int, ...]] = [_BODY_PARTS, _HEAD_PARTS]
+    # Fields: 0 = body + head hulls; 1 + l = the sum of limb l's segment hulls ("w/ limb").
+    hull_groups: list[list[tuple[int, ...]]] = [[_BODY_PARTS, _HEAD_PARTS]]
     if with_limb:
-        hull_parts += [segment for limb in SDF_SEGMENTS for segment in limb]
+        hull_groups += [list(segments) for segments in SDF_SEGMENTS]
     part = vertex_part.cpu().numpy()
-    members = [np.flatnonzero(np.isin(part, parts)) for parts in hull_parts]
+    members = [[np.flatnonzero(np.isin(part, parts)) for parts in group] for group in hull_groups]
     points = normalised.detach().cpu().numpy().astype(np.float64)
-    equations = [[_hull_equations(frame[idx]) for idx in members] for frame in points]
-    centres = _grid_centres(grid_size, vertices.dtype, vertices.device)
-    grids = _depth_grids(equations, centres, grid_size, frame_chunk)  # (N, H, G, G, G)
-    base = grids[:, 0] + grids[:, 1]  # body + head
+    axis = _grid_axis(grid_size, vertices.dtype, vertices.device)
+    # Stored (z, y, x) as [R]: grid_sample reads (x, y, z) against (D, H, W).
+    fields = vertices.new_zeros(len(points), len(members), grid_size, grid_size, grid_size)
+    for n, frame in enumerate(points):  # per frame, as [R]; hulls are constants of the loss
+        for g, group in enumerate(members):
+            for idx in group:
+                _depth_grid(frame[idx], axis, fields[n, g])
 
     total = vertices.new_zeros(())
     for limb, (idx, threshold) in enumerate(zip(limb_query_idx, SDF_LIMB_THRESHOLDS, strict=True)):
         if idx.numel() == 0:  # a limb without vertices has nothing to push out
             continue
-        field = base
-        if with_limb:
-            others = [2 + 3 * other + s for other in range(4) if other != limb for s in range(3)]
-            field = base + grids[:, others].sum(1)
-        # grid_sample reads (x, y, z) against a (D=z, H=y, W=x) volume, as [R] stores it.
+        field = fields[:, 0]
+        if with_limb:  # plus every other limb's segments
+            field = field + fields[:, [1 + o for o in range(4) if o != limb]].sum(1)
         sample_at = normalised[:, idx].reshape(batch * num_frames, 1, 1, -1, 3)
         depth = grid_sample(field[:, None], sample_at, mode="bilinear", align_corners=False)
         value = 1000.0 * depth.reshape(batch, num_frames, -1).mean(-1)  # (B, T)
