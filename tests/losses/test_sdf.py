@@ -129,3 +129,7 @@ def test_depth_grid_equals_the_full_evaluation() -> None:
     full = (-(centres @ planes.T)).amin(-1).clamp_min(0.0)
     assert full.count_nonzero() > 0
     torch.testing.assert_close(culled, full, rtol=0, atol=0)
+    uncull = torch.zeros(16, 16, 16, dtype=torch.float64)
+    _depth_grid(points.numpy(), axis, uncull, cull=False)
+    # The same matrix product on all voxels: equal up to float64 summation order.
+    torch.testing.assert_close(uncull, full, rtol=0, atol=1e-12)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -45,6 +46,9 @@ class LimbSamples:
         reference_normals: (Nr, 3) their outward unit bind-pose normals.
         reference_weights: (Nr, J) their skinning weights.
         reference_counts: L reference counts N_l^r (sum Nr), each >= 1.
+        query_vertex_idx: optional (Nq,) int64 mesh index of each query; with
+            ``reference_vertex_idx`` it lets the loss skin each distinct vertex once.
+        reference_vertex_idx: optional (Nr,) int64 mesh index of each reference.
     """
 
     limb_names: tuple[str, ...]
@@ -55,6 +59,8 @@ class LimbSamples:
     reference_normals: Tensor
     reference_weights: Tensor
     reference_counts: tuple[int, ...]
+    query_vertex_idx: Tensor | None = None
+    reference_vertex_idx: Tensor | None = None
 
     def __post_init__(self) -> None:
         if sum(self.query_counts) != self.query_vertices.shape[0]:
@@ -75,7 +81,43 @@ class LimbSamples:
             self.reference_normals.to(device, dtype),
             self.reference_weights.to(device, dtype),
             self.reference_counts,
+            None if self.query_vertex_idx is None else self.query_vertex_idx.to(device),
+            None if self.reference_vertex_idx is None else self.reference_vertex_idx.to(device),
         )
+
+    @cached_property
+    def distinct(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """Each sampled mesh vertex once: draws with replacement repeat vertices (4 x 4000
+        references of a 4,034-vertex Kaya hold about 3,000 distinct ones), so the loss skins
+        (U, ...) distinct vertices and gathers.
+
+        Returns:
+            vertices (U, 3), weights (U, J), normals (U, 3) (zero for query-only vertices),
+            query positions (Nq,) and reference positions (Nr,) int64 into U.
+        """
+        if self.query_vertex_idx is None or self.reference_vertex_idx is None:
+            vertices = torch.cat((self.query_vertices, self.reference_vertices))
+            weights = torch.cat((self.query_weights, self.reference_weights))
+            normals = torch.cat((torch.zeros_like(self.query_vertices), self.reference_normals))
+            num_queries = self.query_vertices.shape[0]
+            positions = torch.arange(vertices.shape[0], device=vertices.device)
+            return vertices, weights, normals, positions[:num_queries], positions[num_queries:]
+        num_queries = self.query_vertex_idx.shape[0]
+        unique, inverse = torch.unique(
+            torch.cat((self.query_vertex_idx, self.reference_vertex_idx)), return_inverse=True
+        )
+        query_pos, reference_pos = inverse[:num_queries], inverse[num_queries:]
+        vertices = self.query_vertices.new_zeros(unique.shape[0], 3)
+        weights = self.query_weights.new_zeros(unique.shape[0], self.query_weights.shape[1])
+        normals = torch.zeros_like(vertices)
+        # Duplicates hold identical rows, so the order of these writes does not matter.
+        vertices[query_pos], weights[query_pos] = self.query_vertices, self.query_weights
+        vertices[reference_pos], weights[reference_pos] = (
+            self.reference_vertices,
+            self.reference_weights,
+        )
+        normals[reference_pos] = self.reference_normals
+        return vertices, weights, normals, query_pos, reference_pos
 
 
 def _draw(idx: np.ndarray, count: int | None, generator: torch.Generator) -> np.ndarray:
@@ -145,6 +187,8 @@ def sample_limb_vertices(
         tensor(normals[r_idx]),
         tensor(weights[r_idx]),
         tuple(len(i) for i in references),
+        torch.as_tensor(q_idx, device=device),
+        torch.as_tensor(r_idx, device=device),
     )
 
 
@@ -177,29 +221,26 @@ def limb_penetration_depths(
         quat_identity(tuple(offsets.shape[:-1]), like=offsets), offsets, parents
     )
     global_rotations, global_positions = forward_kinematics(local_rotations, offsets, parents)
-    queries, _ = skin(
-        samples.query_vertices,
-        samples.query_weights,
-        bind_positions,
-        global_rotations,
-        global_positions,
-    )
-    # References and their normals are constants of the loss (detached, Decision 4).
-    with torch.no_grad():
-        references, normals = skin(
-            samples.reference_vertices,
-            samples.reference_weights,
-            bind_positions,
-            global_rotations,
-            global_positions,
-            rest_normals=samples.reference_normals,
-        )
+    vertices, weights, rest_normals, query_pos, reference_pos = samples.distinct
+    posed, normals = skin(
+        vertices, weights, bind_positions, global_rotations, global_positions, rest_normals
+    )  # (..., U, 3)
+    posed_refs, normals = posed.detach(), normals.detach()  # constants (Decision 4)
     depths = []
-    query_parts = queries.split(samples.query_counts, dim=-2)
-    reference_parts = references.split(samples.reference_counts, dim=-2)
-    normal_parts = normals.split(samples.reference_counts, dim=-2)
-    for query, reference, normal in zip(query_parts, reference_parts, normal_parts, strict=True):
-        depths.append(penetration_depth(query, reference, normal, chunk_size, search))
+    query_parts = query_pos.split(samples.query_counts)
+    reference_parts = reference_pos.split(samples.reference_counts)
+    for query_idx, reference_idx in zip(query_parts, reference_parts, strict=True):
+        # A repeated reference is the same point: searching each once gives the same phi.
+        reference_idx = torch.unique(reference_idx)
+        depths.append(
+            penetration_depth(
+                posed[..., query_idx, :],
+                posed_refs[..., reference_idx, :],
+                normals[..., reference_idx, :],
+                chunk_size,
+                search,
+            )
+        )
     return depths
 
 

@@ -59,12 +59,12 @@ def _hull_equations(points: np.ndarray) -> np.ndarray:
         return np.zeros((0, 4))
 
 
-def _depth_grid(points: np.ndarray, axis: Tensor, out: Tensor) -> None:
+def _depth_grid(points: np.ndarray, axis: Tensor, out: Tensor, cull: bool = True) -> None:
     """Add the inside depth of the hull of (P, 3) points to the (G, G, G) grid ``out``.
 
     Depth = min_f −(n_f · c + d_f) where every facet has n_f · c + d_f ≤ 0, else 0
-    (Decision 10). Only voxels in the points' bounding box are evaluated: every other voxel
-    is outside the hull, so the grid is the same as a full evaluation.
+    (Decision 10). With ``cull`` only voxels in the points' bounding box are evaluated:
+    every other voxel is outside the hull, so the grid is the same as a full evaluation.
     """
     equations = _hull_equations(points)
     if equations.shape[0] == 0:
@@ -74,6 +74,8 @@ def _depth_grid(points: np.ndarray, axis: Tensor, out: Tensor) -> None:
     # Voxels i with lo ≤ c_i ≤ hi, c_i = −1 + (i + 0.5) · step.
     first = np.clip(np.ceil((points.min(0) + 1.0) / step - 0.5), 0, grid_size).astype(int)
     last = np.clip(np.floor((points.max(0) + 1.0) / step - 0.5), -1, grid_size - 1).astype(int)
+    if not cull:
+        first, last = np.zeros(3, dtype=int), np.full(3, grid_size - 1)
     if (last < first).any():
         return
     x, y, z = (axis[first[k] : last[k] + 1] for k in range(3))
@@ -95,6 +97,7 @@ def sdf_loss(
     with_limb: bool = False,
     use_thresholds: bool = True,
     grid_size: int = 32,
+    cull_grid: bool = True,
 ) -> Tensor:
     """L_sdf of Decision 10 (R2ET's repulsion term; optionally "w/ limb").
 
@@ -111,6 +114,9 @@ def sdf_loss(
         use_thresholds: apply SDF_LIMB_THRESHOLDS (on in [R] training).
         grid_size: G, 32 in [R]. Memory: B · T · G³ floats of fields (x5 with
             ``with_limb``): 960 frames x 5 x 32³ = 629 MB in float32.
+        cull_grid: evaluate each hull only on the voxels inside its bounding box (the
+            same grid, measured about 6x faster on CPU); False evaluates all G³ voxels
+            against all facets, as Decision 10's text and [R]'s kernel do.
     Returns:
         () loss (1000 × normalised depth units).
     """
@@ -144,7 +150,7 @@ def sdf_loss(
     for n, frame in enumerate(points):  # per frame, as [R]; hulls are constants of the loss
         for g, group in enumerate(members):
             for idx in group:
-                _depth_grid(frame[idx], axis, fields[n, g])
+                _depth_grid(frame[idx], axis, fields[n, g], cull_grid)
 
     total = vertices.new_zeros(())
     for limb, (idx, threshold) in enumerate(zip(limb_query_idx, SDF_LIMB_THRESHOLDS, strict=True)):
