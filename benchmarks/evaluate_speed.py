@@ -28,7 +28,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     mixamo = args.data / "mixamo"
     clip = mixamo / "motions/r2et_demo/Mousey/Salsa Dancing.bvh.gz"  # 270 frames: 3 windows
-    runner = Runner(["copy"], fps=60.0, num_threads=args.threads)
+    runner = Runner(["copy"], fps=60.0)
     runner._clip(clip)
     for name in TARGETS:
         pair = Pair("speed", clip, None, mixamo / f"characters/{name}.npz")

@@ -131,7 +131,7 @@ def test_kdtree_matches_brute_force_on_a_random_cloud() -> None:
         (torch.arange(500, 600), torch.arange(0, 450)),
     ]
     brute = penetration_counts(vertices, normals, groups, search="brute")
-    fast = penetration_counts(vertices, normals, groups, search="kdtree", num_threads=2)
+    fast = penetration_counts(vertices, normals, groups, search="kdtree")
     assert torch.equal(brute, fast)
     assert 0 < int(brute.sum()) < 5 * 200  # a random cloud has some of both
 

@@ -10,7 +10,15 @@ from .definition import (
     write_pairs_csv,
 )
 from .plots import write_plots
-from .report import PAPER_TABLE_1, SOURCE_ROW, Summary, report_json, summarize, write_report
+from .report import (
+    PAPER_TABLE_1,
+    SOURCE_ROW,
+    Summary,
+    report_json,
+    summarize,
+    write_report,
+    write_windows_csv,
+)
 from .runner import GT_METHOD, PairResult, Runner, WindowResult
 from .windows import window_starts
 
@@ -34,4 +42,5 @@ __all__ = [
     "write_pairs_csv",
     "write_plots",
     "write_report",
+    "write_windows_csv",
 ]

@@ -8,6 +8,7 @@ paper's number), and report.md also shows the mean of the subset means.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -21,7 +22,15 @@ from ..io._atomic import atomic_write
 from ..metrics import CURV_JOINTS
 from .runner import PairResult, WindowResult
 
-__all__ = ["PAPER_TABLE_1", "SOURCE_ROW", "Summary", "report_json", "summarize", "write_report"]
+__all__ = [
+    "PAPER_TABLE_1",
+    "SOURCE_ROW",
+    "Summary",
+    "report_json",
+    "summarize",
+    "write_report",
+    "write_windows_csv",
+]
 
 SOURCE_ROW = "source"  # the source's own curvature, FK(Q_A, gamma_A)
 # Decision 5: Table 1 of the paper, reproduced by [C]'s eval.txt (MSE, MSE_lc, Pen %, Curv).
@@ -214,3 +223,32 @@ def write_report(
         if i:
             written.append(path)
     return written
+
+
+def write_windows_csv(
+    results: Sequence[PairResult], methods: Sequence[str], path: str | os.PathLike
+) -> None:
+    """One row per (method, pair, window): the raw numbers every pooled mean is made of.
+
+    Columns: method ("source" for the source row), subset, source_motion, target_character,
+    start, mse, mse_lc, mse_sq, pen (fraction), curv (12-joint mean, m/s²); empty = none.
+    """
+
+    def text(value: float | None) -> str:
+        return "" if value is None else repr(float(value))
+
+    with atomic_write(path, "w") as stream:
+        writer = csv.writer(stream, lineterminator="\n")
+        writer.writerow(
+            ("method", "subset", "source_motion", "target_character", "start")
+            + ("mse", "mse_lc", "mse_sq", "pen", "curv")
+        )
+        for method in [SOURCE_ROW, *methods]:
+            for result in results:
+                for w in _windows_of(result, method):
+                    curv = float(np.asarray(w.curv_joints)[list(CURV_JOINTS)].mean())
+                    writer.writerow(
+                        (method, result.pair.subset, result.pair.source_motion,
+                         result.pair.target_character, w.start, text(w.mse), text(w.mse_lc),
+                         text(w.mse_sq), text(w.pen), text(curv))
+                    )  # fmt: skip

@@ -4,7 +4,7 @@ For a pair (source clip A on its rig, target character B, optionally B's own cli
 motion), every 120-frame window is an independent sample:
 
 - Representation (Decision 2) of each whole clip, computed once and sliced per window.
-- floor_diff = min_j y of A's local positions − same for B's GT, at the window's first frame;
+- floor_diff = min_j y of A's local positions − same for B's GT, at the clips' first frame;
   gamma_B = B's GT clip skeleton with root (0, y0_B + floor_diff, 0) when GT exists, else the
   npz skeleton with root (0, skeleton[0].y, 0) (Decision 5).
 - h_A, h_B: Decision 2 heights of the window's skeletons; D_B = (v_A h_B / h_A, r_A).
@@ -137,7 +137,6 @@ class Runner:
         fps: required frame rate of every clip, or None to accept any (source and GT
             must still agree).
         lbs_skeleton: "motion" (gamma_B, default) or "npz" (Decision 5 switch).
-        num_threads: threads for the penetration nearest-neighbour search.
     """
 
     def __init__(
@@ -148,7 +147,6 @@ class Runner:
         window_frames: int = 120,
         fps: float | None = None,
         lbs_skeleton: Literal["motion", "npz"] = "motion",
-        num_threads: int = 2,
     ) -> None:
         if lbs_skeleton not in ("motion", "npz"):
             raise ValueError(f"lbs_skeleton must be 'motion' or 'npz', got {lbs_skeleton!r}")
@@ -158,7 +156,6 @@ class Runner:
         self.window_frames = window_frames
         self.fps = fps
         self.lbs_skeleton = lbs_skeleton
-        self.num_threads = num_threads
         self._clips: dict[Path, _Clip] = {}
         self._characters: dict[Path, Character] = {}
         self._targets: dict[Path, _Target] = {}
@@ -221,9 +218,7 @@ class Runner:
                 positions.to(torch.float32),
                 target.rest_normals,
             )
-            self._pen[key] = penetration_rate(
-                vertices, normals, target.limb_groups, num_threads=self.num_threads
-            ).numpy()
+            self._pen[key] = penetration_rate(vertices, normals, target.limb_groups).numpy()
         return self._pen[key]
 
     def _evaluate(
@@ -293,6 +288,14 @@ class Runner:
         npz_offsets = torch.tensor(target.skeleton.offsets_cm, dtype=torch.float64)
         npz_offsets[0] = torch.tensor([0.0, float(npz_offsets[0, 1]), 0.0], dtype=torch.float64)
 
+        floor_diff = torch.zeros((), dtype=torch.float64)
+        if gt is not None:
+            # Decision 5: floor_diff from the clips' first frames (not each window's); the GT
+            # is not shifted. This reproduces Appendix A's Copy 0.0330 / 0.0112 exactly.
+            floor_diff = (
+                source.tensors.local_positions[0, :, 1].min()
+                - gt.tensors.local_positions[0, :, 1].min()
+            )
         source_windows: list[WindowResult] = []
         method_windows: dict[str, list[WindowResult]] = {name: [] for name in self.methods}
         if starts is None:
@@ -305,11 +308,6 @@ class Runner:
             if window_b is None:
                 offsets = npz_offsets
             else:
-                # Decision 5: floor_diff from the first frame's lowest joints; GT is not shifted.
-                floor_diff = (
-                    window_a.local_positions[0, :, 1].min()
-                    - window_b.local_positions[0, :, 1].min()
-                )
                 offsets = window_b.offsets.clone()
                 offsets[0, 1] += floor_diff
             source_windows.append(

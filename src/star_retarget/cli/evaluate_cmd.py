@@ -3,7 +3,8 @@
 Runs the packaged Mixamo benchmark (mixamo_v1.yaml, Decision 12) on the shared data, or any
 list of pairs (``--pairs FILE.csv``), and writes report.md (Table 1 layout: MSE, MSE_lc, Pen %,
 Curv per subset and pooled, with a Source Curv row), report.json (``--method``), a
-report_NAME.json per ``--baseline``, pairs.csv (re-runnable with ``--pairs``) and PNG plots.
+report_NAME.json per ``--baseline``, pairs.csv (re-runnable with ``--pairs``), windows.csv
+(every window's numbers) and PNG plots.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from ..bench import (
     write_pairs_csv,
     write_plots,
     write_report,
+    write_windows_csv,
 )
 from ..errors import StarError, StarInputError
 from ..retarget.methods import METHODS
@@ -128,26 +130,28 @@ def run(args: argparse.Namespace) -> int:
         window_frames=benchmark.window_frames,
         fps=fps,
         lbs_skeleton=args.lbs_skeleton,
-        num_threads=args.threads,
     )
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     results = []
     with logging_redirect_tqdm():
         for pair in tqdm(pairs, desc="evaluate", unit="pair", disable=None):
             results.append(runner.run(pair))
     elapsed = time.perf_counter() - started
+    cpu = time.process_time() - cpu_started
     counts = {}
     for pair in pairs:
         counts[pair.subset] = counts.get(pair.subset, 0) + 1
     notes = [
         f"Methods: {', '.join(methods)}. Pairs: "
         + ", ".join(f"{s} {n}" for s, n in counts.items())
-        + f". LBS skeleton: {args.lbs_skeleton}. {elapsed:.0f} s on {args.threads} threads.",
+        + f". LBS skeleton: {args.lbs_skeleton}. {elapsed:.0f} s wall, {cpu:.0f} s CPU,"
+        f" {args.threads} threads.",
     ]
     args.out.mkdir(parents=True, exist_ok=True)
     written = write_report(results, methods, args.out, title, notes)
     write_pairs_csv(pairs, args.out / "pairs.csv")
-    written.append(args.out / "pairs.csv")
+    write_windows_csv(results, methods, args.out / "windows.csv")
+    written += [args.out / "pairs.csv", args.out / "windows.csv"]
     if not args.no_plots:
         written += write_plots(results, methods, args.out)
     for subset, n in counts.items():

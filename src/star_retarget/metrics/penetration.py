@@ -8,33 +8,27 @@ other limbs included: limb-limb penetration), with the outward area-weighted nor
 
     phi(e) = (e_r − e) · n_r > 0        (strict, no threshold)
 
-the sign and formula of ``geometry.nearest.penetration_depth``, the function the limb
-penetration loss uses (``search="brute"`` calls it; the tests check that the default search
-counts the same phi > 0 on a real character). The rate of a window is
+computed by ``geometry.nearest.penetration_depth``, the function the limb penetration loss
+uses, so both count the same phi > 0. The rate of a window is
 
     Pen = Σ_t Σ_l #{e ∈ E_l : phi_t(e) > 0} / (T · Σ_l |E_l|)
 
 Nearest-neighbour search. The definition is the exact Euclidean nearest reference. Brute
 force over (frames × queries × references) costs 2.7e10 distances per 120-frame window on
-Ortiz (24,798 vertices), so the default ``search="kdtree"`` finds the same nearest vertex with
-one scipy ``cKDTree`` per frame and limb (float64 distances, exact up to ties), in a thread
-pool (scipy releases the GIL), 8x faster than brute force on AJ (measured);
-``search="brute"`` calls ``penetration_depth`` on the whole reference set.
+Ortiz (24,798 vertices), so the default is ``penetration_depth``'s k-d tree search (one scipy
+tree per frame and limb, float64, exact up to ties; 8x faster than brute force on AJ,
+measured); ``search="brute"`` forms every distance.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
-from typing import Literal
 
-import numpy as np
 import torch
-from scipy.spatial import cKDTree
 from torch import Tensor
 
 from ..geometry._checks import check_last_dims
-from ..geometry.nearest import penetration_depth
+from ..geometry.nearest import Search, penetration_depth
 
 __all__ = ["LimbGroup", "penetration_counts", "penetration_rate"]
 
@@ -42,18 +36,11 @@ LimbGroup = tuple[Tensor, Tensor]
 """(query vertex idx (N,), reference vertex idx (M,)) int64 of one limb (Decision 4)."""
 
 
-def _kdtree_nearest(points: np.ndarray, query_idx: np.ndarray, ref_idx: np.ndarray) -> np.ndarray:
-    """(N,) position in ``ref_idx`` of each query's nearest reference, one frame (V, 3)."""
-    tree = cKDTree(points[ref_idx], balanced_tree=False, compact_nodes=False)
-    return tree.query(points[query_idx], k=1)[1]
-
-
 def penetration_counts(
     vertices: Tensor,
     normals: Tensor,
     limb_groups: Sequence[LimbGroup],
-    search: Literal["kdtree", "brute"] = "kdtree",
-    num_threads: int = 2,
+    search: Search = "kdtree",
 ) -> Tensor:
     """Number of penetrating limb vertices per frame, phi = (e_r − e) · n_r > 0.
 
@@ -62,8 +49,8 @@ def penetration_counts(
         normals: (T, V, 3) their outward unit normals.
         limb_groups: per limb, (query idx (N_l,), reference idx (M_l,)) into V, e.g. from
             ``Character.limb_vertex_idx``; a limb with no queries contributes 0.
-        search: "kdtree" (exact nearest vertex by scipy, fast) or "brute" (all distances).
-        num_threads: threads for the k-d tree searches.
+        search: nearest-neighbour search of ``penetration_depth``: "kdtree" (default, exact
+            in float64, CPU), "brute" (all distances) or "auto".
     Returns:
         (T,) int64 count, summed over the limbs.
     Raises:
@@ -73,37 +60,16 @@ def penetration_counts(
     check_last_dims("normals", normals, tuple(vertices.shape[-2:]))
     if vertices.ndim != 3:
         raise ValueError(f"vertices must have shape (T, V, 3), got {tuple(vertices.shape)}")
-    if search not in ("kdtree", "brute"):
-        raise ValueError(f"search must be 'kdtree' or 'brute', got {search!r}")
     vertices, normals = vertices.detach(), normals.detach()
-    num_frames = vertices.shape[0]
-    counts = torch.zeros(num_frames, dtype=torch.int64)
-    groups = [(q.to(torch.int64), r.to(torch.int64)) for q, r in limb_groups if q.numel() > 0]
-    if any(r.numel() == 0 for _, r in groups):
-        raise ValueError("a limb has query vertices but no reference vertices")
-    if search == "brute":
-        for query_idx, ref_idx in groups:
-            phi = penetration_depth(
-                vertices[:, query_idx], vertices[:, ref_idx], normals[:, ref_idx]
-            )  # (T, N)
-            counts += (phi > 0).sum(dim=-1)
-        return counts
-    points = vertices.to(torch.float64).numpy()  # scipy searches in float64 anyway
-    jobs = [(t, g) for g in range(len(groups)) for t in range(num_frames)]
-    np_groups = [(q.numpy(), r.numpy()) for q, r in groups]
-    with ThreadPoolExecutor(max(1, num_threads)) as pool:
-        found = list(
-            pool.map(lambda job: _kdtree_nearest(points[job[0]], *np_groups[job[1]]), jobs)
-        )
-    frames = torch.arange(num_frames)[:, None]
-    for g, (query_idx, ref_idx) in enumerate(groups):
-        nearest = torch.from_numpy(np.stack(found[g * num_frames : (g + 1) * num_frames]))
-        nearest_idx = ref_idx[nearest]  # (T, N) vertex index of each query's nearest reference
-        queries = vertices[:, query_idx]
-        # phi = (e_r − e) · n_r exactly as penetration_depth forms it; calling it with one
-        # candidate per query costs as much as the search itself (measured), and the test
-        # suite checks that both searches count the same phi > 0.
-        phi = ((vertices[frames, nearest_idx] - queries) * normals[frames, nearest_idx]).sum(-1)
+    counts = torch.zeros(vertices.shape[0], dtype=torch.int64)
+    for query_idx, ref_idx in limb_groups:
+        if query_idx.numel() == 0:
+            continue
+        if ref_idx.numel() == 0:
+            raise ValueError("a limb has query vertices but no reference vertices")
+        phi = penetration_depth(
+            vertices[:, query_idx], vertices[:, ref_idx], normals[:, ref_idx], search=search
+        )  # (T, N)
         counts += (phi > 0).sum(dim=-1)
     return counts
 
@@ -112,8 +78,7 @@ def penetration_rate(
     vertices: Tensor,
     normals: Tensor,
     limb_groups: Sequence[LimbGroup],
-    search: Literal["kdtree", "brute"] = "kdtree",
-    num_threads: int = 2,
+    search: Search = "kdtree",
 ) -> Tensor:
     """Per-frame penetration rate Σ_l #{phi > 0} / Σ_l |E_l| (a fraction, not percent).
 
@@ -128,5 +93,5 @@ def penetration_rate(
     num_queries = sum(int(q.numel()) for q, _ in limb_groups)
     if num_queries == 0:
         raise ValueError("no limb has a query vertex: the penetration rate is undefined")
-    counts = penetration_counts(vertices, normals, limb_groups, search, num_threads)
+    counts = penetration_counts(vertices, normals, limb_groups, search)
     return counts.to(torch.float64) / num_queries
