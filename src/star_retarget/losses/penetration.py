@@ -70,7 +70,9 @@ class LimbSamples:
         if min(self.reference_counts, default=1) < 1:
             raise ValueError("every limb needs at least one reference vertex")
 
-    def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None):
+    def to(
+        self, device: torch.device | str | None = None, dtype: torch.dtype | None = None
+    ) -> LimbSamples:
         """A copy with every tensor moved to ``device`` and cast to ``dtype``."""
         return LimbSamples(
             self.limb_names,
