@@ -54,7 +54,8 @@ def write_plots(
     result, index = chosen
     start = result.methods[methods[0]][index].start
     pair = result.pair
-    source_name = f"{pair.source_motion.parent.name}/{pair.source_motion.name}"
+    clip = pair.source_motion.name.removesuffix(".gz").removesuffix(".bvh")
+    source_name = f"{pair.source_motion.parent.name}/{clip}"
     label = f"{source_name} -> {pair.target_character.stem}, frames {start}+"
     out = Path(out_dir)
     written = []
