@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -203,3 +205,19 @@ def test_every_shared_mixamo_file(shared_data: Path, capsys: pytest.CaptureFixtu
     for path in paths:
         report = inspect_json(path, capsys)
         assert report["canonical_joints_mapped"] == 22, path
+
+
+def test_inspect_animation_only_fbx_exits_cleanly(shared_data: Path) -> None:
+    """An FBX clip is tried as a character first; that failure must not crash the process later
+    (ufbx wrappers outliving their scene segfaulted here, exit 139, before the reader was
+    isolated in a child process). Run in a subprocess so a crash is an exit code, not a dead
+    test run."""
+    clip = shared_data / "mixamo" / "fbx" / "clips" / "Ortiz" / "Situp To Idle.fbx"
+    done = subprocess.run(
+        [sys.executable, "-m", "star_retarget", "inspect", str(clip), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert '"canonical_joints_mapped": 22' in done.stdout

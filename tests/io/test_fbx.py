@@ -38,8 +38,15 @@ def _fk(motion: Motion) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def _ufbx_skinned(path: Path, time_s: float | None) -> np.ndarray:
-    """ufbx's own skinning of every skinned mesh (V, 3), cm: at the node pose or a time."""
-    with fbx._Scene(open_binary(path), path, evaluate_skinning=True) as scene:
+    """ufbx's own skinning of every skinned mesh (V, 3), cm: at the node pose or a time.
+
+    Runs in a child process like the reader itself (ufbx's wrappers can crash a process).
+    """
+    return fbx._isolated(_ufbx_skinned_in_child, open_binary(path).read(), path, time_s)
+
+
+def _ufbx_skinned_in_child(data: bytes, path: Path, time_s: float | None) -> np.ndarray:
+    with fbx._Scene(data, path, evaluate_skinning=True) as scene:
         evaluated = None
         if time_s is not None:
             stacks = {s.name: s for s in scene.items(scene.scene.anim_stacks)}

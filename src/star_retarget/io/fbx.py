@@ -13,12 +13,22 @@ See ``rig`` for the conversion to identity-rest local rotations.
 ufbx 0.0.5's Python lists return elements without taking a reference (each ``list[i]``
 steals one from ufbx's wrapper cache, which then crashes the interpreter once the wrapper
 is freed), so every element is fetched through ``_Scene.items`` exactly once, and the extra
-references are dropped only after the scene is freed.
+references are dropped only after the scene is freed. That is not enough: an element still
+referenced elsewhere when the scene is freed (by a traceback's frames after an error, for
+example) crashes the process later (seen: ``star inspect`` on an animation-only FBX, exit
+139). So every ufbx call runs in a short-lived child process (``_isolated``) that sends back
+plain arrays and leaves with ``os._exit``, skipping the destructors; nothing of ufbx ever
+reaches the caller's process. The child does no torch work (fork safety): the rig
+conversion (``rig``) runs in the caller.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import sys
+import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -51,11 +61,10 @@ def _matrix(m: Any) -> np.ndarray:
 class _Scene:
     """A loaded ufbx scene with reference-safe element access; use as a context manager."""
 
-    def __init__(self, stream: BinaryIO, source: Path, **options: Any) -> None:
+    def __init__(self, data: bytes, source: Path, **options: Any) -> None:
         """Load the scene in our axes and unit; ``options`` are further ufbx ``LoadOpts``."""
         ufbx = _ufbx()
         self.source, self.ufbx, self._refs = source, ufbx, []
-        data = stream.read()
         try:
             self.scene = ufbx.load_memory(
                 data,
@@ -146,7 +155,24 @@ def read_character(
             canonical joint.
     """
     source = Path(source)
-    with _Scene(stream, source) as scene:
+    names, parents, bind_world, vertices, faces, weights, unit_m = _isolated(
+        _parse_character, stream.read(), source
+    )
+    skeleton, _ = bind_skeleton(names, parents, bind_world, 1.0)
+    character = Character(
+        source.name.split(".")[0],
+        skeleton,
+        vertices,
+        faces,
+        weights,
+        {"source_unit": f"{unit_m:g} m"},
+    )
+    return fold_character(character, source) if canonical else character
+
+
+def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
+    """In the child: the rig and every skinned mesh merged, as plain arrays."""
+    with _Scene(data, source) as scene:
         rig = _Rig(scene)
         ids = {n.element_id: i for i, n in enumerate(scene.nodes)}
         rig_index = {n: j for j, n in enumerate(rig.nodes)}
@@ -181,17 +207,11 @@ def read_character(
             count += len(v)
         if not vertices:
             raise scene.error("no skinned mesh")
-        unit_m = scene.scene.settings.original_unit_meters
-        skeleton, _ = bind_skeleton(rig.names, rig.parents, rig.bind_world, 1.0)
-    character = Character(
-        source.name.split(".")[0],
-        skeleton,
-        np.concatenate(vertices),
-        np.concatenate(faces),
-        np.concatenate(weights),
-        {"source_unit": f"{unit_m:g} m"},
-    )
-    return fold_character(character, source) if canonical else character
+        unit_m = float(scene.scene.settings.original_unit_meters)
+        return (
+            rig.names, rig.parents, rig.bind_world, np.concatenate(vertices),
+            np.concatenate(faces), np.concatenate(weights), unit_m,
+        )  # fmt: skip
 
 
 def _triangles(scene: _Scene, mesh: Any) -> np.ndarray:
@@ -215,8 +235,12 @@ def _stacks(scene: _Scene) -> list[Any]:
 
 def clip_names(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> list[str]:
     """The file's animation stacks (takes), in file order."""
-    with _Scene(stream, Path(source)) as scene:
-        return [stack.name for stack in _stacks(scene)]
+    return _isolated(_parse_clip_names, stream.read(), Path(source))
+
+
+def _parse_clip_names(data: bytes, source: Path) -> list[str]:
+    with _Scene(data, source) as scene:
+        return [str(stack.name) for stack in _stacks(scene)]
 
 
 def read_motion(
@@ -238,7 +262,14 @@ def read_motion(
         StarInputError: for an unreadable file or an unknown clip.
     """
     source = Path(source)
-    with _Scene(stream, source) as scene:
+    names, parents, bind_world, world, fps = _isolated(_parse_motion, stream.read(), source, clip)
+    skeleton, bind_rotations = bind_skeleton(names, parents, bind_world, 1.0)
+    return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
+
+
+def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[Any, ...]:
+    """In the child: the rig and the stack's world transforms of every frame, as arrays."""
+    with _Scene(data, source) as scene:
         stacks = _stacks(scene)
         names = [s.name for s in stacks]
         if not stacks:
@@ -270,5 +301,49 @@ def read_motion(
         world[:, 0] = rig.above_root @ local[:, 0]
         for j in range(1, len(nodes)):
             world[:, j] = world[:, rig.parents[j]] @ local[:, j]
-        skeleton, bind_rotations = bind_skeleton(rig.names, rig.parents, rig.bind_world, 1.0)
-    return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
+        return list(rig.names), list(rig.parents), rig.bind_world, world, fps
+
+
+def _child(
+    conn: Any, parse: Callable[..., Any], data: bytes, source: Path, args: tuple[Any, ...]
+) -> None:
+    """The child's whole life: parse, send the result or the error, exit without cleanup."""
+    try:
+        conn.send(("ok", parse(data, source, *args)))
+    except StarInputError as err:
+        conn.send(("input", err.cause))
+    except StarDependencyError as err:
+        conn.send(("dependency", str(err)))
+    except BaseException:  # sent to the caller, which raises it there with the child's trace
+        conn.send(("internal", traceback.format_exc()))
+    finally:
+        conn.close()
+        os._exit(0)  # no destructors: ufbx's wrappers would crash the child on the way out
+
+
+def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) -> Any:
+    """``parse(data, source, *args)`` in a child process; its result, or its error raised here."""
+    _ufbx()  # a missing extra is reported here, before any process starts
+    # fork is instant and safe here (the child does no threaded torch work); spawn elsewhere.
+    context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
+    receive, send = context.Pipe(duplex=False)
+    process = context.Process(target=_child, args=(send, parse, data, source, args), daemon=True)
+    process.start()
+    send.close()
+    try:
+        kind, value = receive.recv()
+    except EOFError:
+        process.join()
+        raise StarInputError(
+            source, f"the FBX reader crashed (exit code {process.exitcode}) on this file"
+        ) from None
+    finally:
+        receive.close()
+    process.join()
+    if kind == "input":
+        raise StarInputError(source, value)
+    if kind == "dependency":
+        raise StarDependencyError("ufbx", "fbx")
+    if kind == "internal":
+        raise RuntimeError(f"FBX reader failed in its child process:\n{value}")
+    return value
