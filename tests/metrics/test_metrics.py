@@ -25,7 +25,8 @@ def test_mse_is_mean_distance_over_height() -> None:
     x = torch.randn(120, 22, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
     shift = torch.tensor([3.0, 4.0, 0.0], dtype=torch.float64)  # |shift| = 5 cm on every joint
     assert mse(x + shift, x, 150.0).item() == pytest.approx(5.0 / 150.0, rel=1e-12)
-    assert mse_sq(x + shift, x, 150.0).item() == pytest.approx(25.0 / 150.0, rel=1e-12)
+    # [C]'s squared form averages over the 3 coordinates too: 25 cm² / 3 per element.
+    assert mse_sq(x + shift, x, 150.0).item() == pytest.approx(25.0 / 3 / 150.0, rel=1e-12)
 
 
 def test_mse_height_normalisation_scales_as_the_formula() -> None:

@@ -7,8 +7,9 @@ divided by the height h (cm / cm, so dimensionless):
 
 with h the Decision 2 bone-length sum of the ground truth's skeleton in cm. ``MSE`` uses world
 positions (``geometry.representation.put_in_world`` of each window); ``MSE_lc`` is the same
-formula on local positions (root x/z translation and facing removed). ``mse_sq`` is the truly
-squared variant, reported for information only.
+formula on local positions (root x/z translation and facing removed). ``mse_sq`` is the
+squared variant of [C] ``train.py`` (an element-wise mean over t, j and the 3 coordinates),
+reported for information only; it gives Appendix A's 0.133 for Copy.
 """
 
 from __future__ import annotations
@@ -46,10 +47,10 @@ def mse(predicted_cm: Tensor, target_cm: Tensor, height_cm: float | Tensor) -> T
 
 
 def mse_sq(predicted_cm: Tensor, target_cm: Tensor, height_cm: float | Tensor) -> Tensor:
-    """The squared variant, mean_{t,j} ‖x̂_tj − x_tj‖₂² / h, in cm (informational only).
+    """The squared variant, mean_{t,j,c} (x̂_tjc − x_tjc)² / h = mean_{t,j} ‖·‖₂² / (3h), in cm.
 
-    Same arguments and shapes as ``mse``; the result is in cm (cm² / cm).
+    [C] ``train.py`` averages the squared error over every element (coordinates included);
+    informational only. Same arguments and shapes as ``mse``; the result is in cm (cm² / cm).
     """
     _check(predicted_cm, target_cm)
-    squared = ((predicted_cm - target_cm) ** 2).sum(dim=-1)  # (..., T, J)
-    return squared.mean(dim=(-2, -1)) / height_cm
+    return ((predicted_cm - target_cm) ** 2).mean(dim=(-3, -2, -1)) / height_cm
