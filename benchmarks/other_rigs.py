@@ -35,8 +35,8 @@ from star_retarget.geometry import (
     quat_angle,
     quat_conjugate,
     quat_mul,
-    skin,
 )
+from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io.joint_maps import match_joint_map
 from star_retarget.io.rest_pose import (
     align_to_canonical,
@@ -72,19 +72,8 @@ def main() -> None:
     drift = alignment_position_error_cm(raw, aligned, joint_map)  # (T, 22)
     result = retarget(aligned, None, character, "copy")
 
-    rotations, positions = forward_kinematics(
-        torch.tensor(result.rotations),
-        torch.tensor(result.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(result.root_positions_cm),
-    )
-    vertices, _ = skin(
-        torch.tensor(character.rest_vertices_cm),
-        torch.tensor(character.skinning_weights),
-        torch.tensor(character.skeleton.rest_positions_cm),
-        rotations,
-        positions,
-    )  # (T, V, 3)
+    rotations, positions = motion_fk(result)
+    vertices, _ = skin_character(character, rotations, positions)  # (T, V, 3)
     mesh_floor = vertices[..., 1].amin(dim=1).numpy()
     joint_floor = positions[:, _FEET, 1].amin(dim=1).numpy()
     local = torch.tensor(result.rotations)

@@ -10,8 +10,8 @@ import torch
 
 import star_retarget.io as star_io
 from star_retarget.cli import ExitStatus, main
-from star_retarget.core import CANONICAL_PARENTS, Motion, Skeleton
-from star_retarget.geometry import forward_kinematics
+from star_retarget.core import Motion, Skeleton
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf, gltf_write, load_motion, save_motion, to_canonical
 from star_retarget.io._stream import open_binary
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
@@ -20,12 +20,7 @@ from ..retarget._files import write_clip, write_npz
 
 
 def _positions(motion: Motion) -> torch.Tensor:
-    return forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(motion.root_positions_cm),
-    )[1]
+    return motion_fk(motion)[1]
 
 
 def _glb_positions(path: Path) -> torch.Tensor:

@@ -9,6 +9,7 @@ from torch.testing import assert_close
 
 from star_retarget.core import CANONICAL_PARENTS
 from star_retarget.geometry import forward_kinematics, quat_rotate
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.geometry.representation import (
     _gaussian_filter_nearest,
     decode_motion,
@@ -22,13 +23,7 @@ from ._synthetic import synthetic_motion, synthetic_offsets
 
 
 def _world_positions(motion) -> torch.Tensor:
-    _, positions = forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(motion.root_positions_cm),
-    )
-    return positions
+    return motion_fk(motion)[1]
 
 
 def test_local_positions_are_fk_of_q_on_the_clip_skeleton() -> None:

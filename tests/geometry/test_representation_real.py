@@ -8,8 +8,7 @@ import numpy as np
 import torch
 from torch.testing import assert_close
 
-from star_retarget.core import CANONICAL_PARENTS
-from star_retarget.geometry import forward_kinematics
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.geometry.representation import decode_motion, encode_motion
 from star_retarget.io import load_motion
 
@@ -35,13 +34,6 @@ def test_mousey_angry_regression_vector(shared_data: Path) -> None:
 def test_real_clip_round_trip(shared_data: Path) -> None:
     motion = load_motion(shared_data / "mixamo/motions/san/Kaya/Baseball Pitching.bvh.gz")
     back = decode_motion(encode_motion(motion), motion.skeleton, motion.fps)
-    offsets = torch.tensor(motion.skeleton.offsets_cm)
-
-    def world(m) -> torch.Tensor:
-        return forward_kinematics(
-            torch.tensor(m.rotations), offsets, CANONICAL_PARENTS, torch.tensor(m.root_positions_cm)
-        )[1]
-
-    error = (world(back) - world(motion)).abs().max()
+    error = (motion_fk(back)[1] - motion_fk(motion)[1]).abs().max()
     assert float(error) < 1e-6, f"round trip error {float(error):.2e} cm"
     assert np.isclose(back.fps, motion.fps)

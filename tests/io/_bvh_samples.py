@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from star_retarget.core import Motion
-from star_retarget.geometry import forward_kinematics
+from star_retarget.geometry.posing import motion_fk
 
 # A Mixamo-like rig in file (depth-first) order: the canonical 22 plus an intermediate
 # Pelvis (zero offset, like SAN's Aj), an intermediate Spine1_split with an offset (like the
@@ -142,10 +142,4 @@ def without_joints(
 
 def world_positions(motion: Motion) -> torch.Tensor:
     """(T, J, 3) float64 world joint positions by FK, cm."""
-    _, positions = forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        motion.skeleton.parents,
-        torch.tensor(motion.root_positions_cm),
-    )
-    return positions
+    return motion_fk(motion)[1]

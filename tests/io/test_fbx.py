@@ -12,7 +12,8 @@ import torch
 
 from star_retarget.core import Motion
 from star_retarget.errors import StarDependencyError, StarInputError
-from star_retarget.geometry import forward_kinematics, skin
+from star_retarget.geometry import skin
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import fbx, load_character, load_motion
 from star_retarget.io._stream import open_binary
 
@@ -29,12 +30,7 @@ ORTIZ_CLIPS = (
 
 
 def _fk(motion: Motion) -> tuple[torch.Tensor, torch.Tensor]:
-    return forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        motion.skeleton.parents,
-        torch.tensor(motion.root_positions_cm),
-    )
+    return motion_fk(motion)
 
 
 def _ufbx_skinned(path: Path, time_s: float | None) -> np.ndarray:

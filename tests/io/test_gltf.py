@@ -15,7 +15,8 @@ from scipy.spatial.transform import Rotation
 
 from star_retarget.core import CANONICAL_JOINTS, Character, Motion
 from star_retarget.errors import StarInputError
-from star_retarget.geometry import forward_kinematics, skin
+from star_retarget.geometry import skin
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf, load_character, load_motion, to_canonical
 from star_retarget.io._gltf_doc import GltfFile, load_document
 from star_retarget.io._stream import open_binary
@@ -110,12 +111,7 @@ def _reference_skinning(file: GltfFile, key: int | None) -> np.ndarray:
 
 
 def _fk(motion: Motion) -> tuple[torch.Tensor, torch.Tensor]:
-    return forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        motion.skeleton.parents,
-        torch.tensor(motion.root_positions_cm),
-    )
+    return motion_fk(motion)
 
 
 @pytest.mark.parametrize("name", GLTF_FILES)

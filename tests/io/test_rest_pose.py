@@ -20,8 +20,8 @@ from star_retarget.geometry import (
     quat_mul,
     quat_normalize,
     quat_rotate,
-    skin,
 )
+from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io.joint_maps import BANDAI, CMU_3DSMAX, CMU_MOTIONBUILDER, MIXAMO, JointMap
 from star_retarget.io.rest_pose import (
     REFERENCE_T_POSE,
@@ -229,19 +229,8 @@ def test_cmu_clip_on_kaya_is_plausible(shared_data: Path) -> None:
     raw = io.load_motion(shared_data / "mocap" / "cmu" / "02_01.bvh", canonical=False)
     aligned = align_to_canonical(raw, CMU_MOTIONBUILDER, t_pose=kaya.skeleton)
     result = retarget(aligned, None, kaya, "copy")
-    world, positions = forward_kinematics(
-        torch.tensor(result.rotations),
-        torch.tensor(result.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(result.root_positions_cm),
-    )
-    vertices, _ = skin(
-        torch.tensor(kaya.rest_vertices_cm),
-        torch.tensor(kaya.skinning_weights),
-        torch.tensor(kaya.skeleton.rest_positions_cm),
-        world,
-        positions,
-    )
+    world, positions = motion_fk(result)
+    vertices, _ = skin_character(kaya, world, positions)
     lowest = vertices[..., 1].amin(dim=1).numpy()  # (T,) lowest mesh point per frame, cm
     # Measured: median 0.1 cm, p5 -3.9, min -6.0 (a walk: one foot is always down).
     assert abs(np.median(lowest)) < 2.0

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 import star_retarget.io as star_io
-from star_retarget.core import CANONICAL_JOINTS, CANONICAL_PARENTS, Character, Motion, Skeleton
+from star_retarget.core import CANONICAL_JOINTS, Character, Motion, Skeleton
 from star_retarget.errors import StarError, StarInputError
-from star_retarget.geometry import forward_kinematics
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import bvh, gltf_write, load_motion
 from star_retarget.retarget import METHODS, retarget, save_result
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
@@ -32,12 +32,7 @@ def clip(slim) -> Motion:
 
 
 def _positions(motion: Motion) -> torch.Tensor:
-    return forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(motion.root_positions_cm),
-    )[1]
+    return motion_fk(motion)[1]
 
 
 def test_copy_keeps_rotations_and_scales_the_root_path(clip, slim, stout) -> None:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from star_retarget.core import CANONICAL_PARENTS, Motion
+from star_retarget.core import Motion
 from star_retarget.errors import StarError
-from star_retarget.geometry import forward_kinematics
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf, load_motion, to_canonical
 from star_retarget.io._stream import open_binary
 from star_retarget.retarget.demo import run_demo, score_motion
@@ -16,12 +16,7 @@ from star_retarget.retarget.humanoid import STOUT, make_humanoid
 
 
 def _positions(motion: Motion) -> torch.Tensor:
-    return forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(motion.root_positions_cm),
-    )[1]
+    return motion_fk(motion)[1]
 
 
 @pytest.fixture(scope="module")

@@ -6,19 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from star_retarget.core import CANONICAL_PARENTS, Skeleton
-from star_retarget.geometry import forward_kinematics, quat_rotate
+from star_retarget.core import Skeleton
+from star_retarget.geometry import quat_rotate
+from star_retarget.geometry.posing import motion_fk
 from star_retarget.retarget.humanoid import SLIM, STOUT, hand_contact_cm, humanoid_skeleton
 from star_retarget.retarget.procedural import walk_and_clap
 
 
 def _world(motion):
-    return forward_kinematics(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(motion.root_positions_cm),
-    )
+    return motion_fk(motion)
 
 
 def test_shape_and_units() -> None:

@@ -2,6 +2,7 @@
 
 from .fk import forward_kinematics, joint_vectors
 from .nearest import DEFAULT_NN_CHUNK_SIZE, nearest_neighbor, penetration_depth
+from .posing import motion_fk, skin_character
 from .quat import (
     EULER_ORDERS,
     axis_angle_to_quat,
@@ -33,6 +34,7 @@ __all__ = [
     "forward_kinematics",
     "joint_vectors",
     "matrix_to_quat",
+    "motion_fk",
     "nearest_neighbor",
     "penetration_depth",
     "quat_angle",
@@ -50,4 +52,5 @@ __all__ = [
     "quat_to_rot6d",
     "rot6d_to_quat",
     "skin",
+    "skin_character",
 ]

@@ -48,6 +48,7 @@ from ..geometry import (
     quat_normalize,
     quat_rotate,
 )
+from ..geometry.posing import motion_fk
 from .canonical import to_canonical
 from .joint_maps import JOINT_MAPS, JointMap, match_joint_map, unmapped_joints
 
@@ -294,12 +295,7 @@ def alignment_position_error_cm(motion: Motion, aligned: Motion, joint_map: Join
     if dropped not in (0, 1):
         raise ValueError(f"{aligned.num_frames} aligned frames for {motion.num_frames} source")
     _, expected = _source_frames(motion.slice(dropped, motion.num_frames), joint_map)
-    _, actual = forward_kinematics(
-        torch.tensor(aligned.rotations),
-        torch.tensor(aligned.skeleton.offsets_cm),
-        CANONICAL_PARENTS,
-        torch.tensor(aligned.root_positions_cm),
-    )
+    _, actual = motion_fk(aligned)
     return torch.linalg.vector_norm(actual - expected, dim=-1).numpy()
 
 

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import torch
 
-from ..core import CANONICAL_PARENTS, Character, Motion
-from ..geometry import forward_kinematics, skin
+from ..core import Character, Motion
+from ..geometry.posing import motion_fk, skin_character
 from ..geometry.representation import encode_motion
 from ..metrics import curvature, mse, penetration_rate
 from .api import retarget, save_result
@@ -87,19 +87,8 @@ def score_motion(
     Returns:
         the clip's ``MotionScores``.
     """
-    rotations = torch.tensor(motion.rotations)
-    offsets = torch.tensor(character.skeleton.offsets_cm)
-    global_rotations, positions = forward_kinematics(
-        rotations, offsets, CANONICAL_PARENTS, torch.tensor(motion.root_positions_cm)
-    )
-    vertices, normals = skin(
-        torch.tensor(character.rest_vertices_cm),
-        torch.tensor(character.skinning_weights),
-        torch.tensor(character.skeleton.rest_positions_cm),
-        global_rotations,
-        positions,
-        rest_normals=torch.tensor(character.rest_vertex_normals),
-    )
+    global_rotations, positions = motion_fk(motion)
+    vertices, normals = skin_character(character, global_rotations, positions, with_normals=True)
     groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
     pen = float(penetration_rate(vertices, normals, groups).mean()) * 100.0
     local = _local_positions(motion)
