@@ -35,19 +35,18 @@ def _positions(seed: int, shape=(2, 7, 4, 3)) -> tuple[torch.Tensor, torch.Tenso
     return b, a
 
 
-@pytest.mark.parametrize("chunk_size", [1, 3, 100])
-def test_tc_matches_the_written_out_formula(chunk_size: int) -> None:
+def test_tc_matches_the_written_out_formula() -> None:
     b, a = _positions(0)
     w = torch.tensor([1.0, 2.0, 1.0, 2.0], dtype=torch.float64)
     ones = torch.ones(2, 7, dtype=torch.float64)
-    got = temporal_consistency_loss(b, a, w, chunk_size=chunk_size)
+    got = temporal_consistency_loss(b, a, w)
     torch.testing.assert_close(got, _naive_tc(b, a, w, ones), rtol=1e-12, atol=0)
     mask = ones.clone()
     mask[1, 5:] = 0.0
     # The scale ignores masked frames; the naive version sees them, so compare on data whose
     # masked frames lie inside the valid frames' box (copies of frame 0).
     b[1, 5:], a[1, 5:] = b[1, 0], a[1, 0]
-    got = temporal_consistency_loss(b, a, w, mask=mask, chunk_size=chunk_size)
+    got = temporal_consistency_loss(b, a, w, mask=mask)
     torch.testing.assert_close(got, _naive_tc(b, a, w, mask), rtol=1e-12, atol=0)
 
 
@@ -55,7 +54,7 @@ def test_tc_gradient_gradcheck_with_detached_parts_held() -> None:
     b, a = _positions(1, (1, 5, 3, 3))
     w = torch.tensor([1.0, 2.0, 1.0], dtype=torch.float64)
     b.requires_grad_(True)
-    (grad,) = torch.autograd.grad(temporal_consistency_loss(b, a, w, chunk_size=2), b)
+    (grad,) = torch.autograd.grad(temporal_consistency_loss(b, a, w), b)
     (want,) = torch.autograd.grad(_naive_tc(b, a, w, torch.ones(1, 5, dtype=torch.float64)), b)
     torch.testing.assert_close(grad, want, rtol=1e-10, atol=1e-12)
     # Decision 11 detaches the scale and the start points, so the loss's gradient is the
@@ -67,7 +66,7 @@ def test_tc_gradient_gradcheck_with_detached_parts_held() -> None:
     start_b, end_a = (b / scale_b).detach(), a / scale_a
 
     def held(x: torch.Tensor) -> torch.Tensor:
-        return _pairwise_sum(x / scale_b, start_b, end_a, end_a, w, None, 2) / 5 / 5
+        return _pairwise_sum(x / scale_b, start_b, end_a, end_a, w, None) / 5 / 5
 
     assert torch.autograd.gradcheck(held, (b,))
     (held_grad,) = torch.autograd.grad(held(b), b)
@@ -92,7 +91,7 @@ def test_tc_fits_a_240_frame_window() -> None:
     b, a = _positions(3, (2, 240, 22, 3))
     b.requires_grad_(True)
     loss = temporal_consistency_loss(b, a, default_joint_weights(dtype=torch.float64))
-    # 2 x 240 x 240 x 22 x 3 = 7.6e6 entries per matrix; chunking keeps peak memory ~16 rows.
+    # 2 x 240 x 240 x 22 x 3 = 7.6e6 entries per matrix, never formed: O(T) memory.
     loss.backward()
     assert torch.isfinite(b.grad).all() and loss.item() > 0
 
@@ -126,3 +125,15 @@ def test_bad_shapes_raise() -> None:
         temporal_consistency_loss(torch.zeros(1, 7, 4, 3), torch.zeros(1, 6, 4, 3), w)
     with pytest.raises(ValueError, match="joint_weights"):
         smoothness_loss(torch.zeros(1, 7, 4, 3), torch.zeros(1, 7, 4, 3), torch.ones(3))
+
+
+def test_tc_in_float32_near_copy_has_no_cancellation() -> None:
+    """A result that barely differs from the source (Copy, the optimisation's start): the
+    float32 loss must keep its small value, not the rounding of two large sums."""
+    b, a = _positions(5, (2, 120, 22, 3))
+    b = a + 1e-3 * (b - a)
+    w = default_joint_weights(dtype=torch.float64)
+    want = _naive_tc(b, a, w, torch.ones(2, 120, dtype=torch.float64))
+    got = temporal_consistency_loss(b.float(), a.float(), w.float())
+    # float32 rounding of positions (~1e-7 relative to 30 cm) bounds the agreement.
+    torch.testing.assert_close(got.double(), want, rtol=1e-3, atol=0)

@@ -16,9 +16,6 @@ __all__ = ["trajectory_scale", "temporal_consistency_loss", "smoothness_loss"]
 
 # Decision 11: added to the longest side so a still joint (the root) does not divide by 0.
 _SCALE_EPS_CM = 0.01
-# Start rows i per chunk of the T × T matrices: 16 × 16 items × 240 frames × 22 joints × 3
-# floats = 32 MB per intermediate at T = 240.
-DEFAULT_TC_CHUNK_SIZE = 16
 
 
 def trajectory_scale(positions: Tensor, mask: Tensor | None = None) -> Tensor:
@@ -56,33 +53,27 @@ def temporal_consistency_loss(
     source_positions: Tensor,
     joint_weights: Tensor,
     mask: Tensor | None = None,
-    chunk_size: int = DEFAULT_TC_CHUNK_SIZE,
 ) -> Tensor:
     """L_tc of Decision 11: Σ_k w_k Σ_{b,i,j,xyz} (m_i m_j (M_B − M_A))² / N_frames / T.
 
-    T is the window length (the code's hard-coded 60, Decision 11). Memory is bounded by
-    chunking over the start frame i: peak about 4 · B · chunk_size · T · J · 3 floats.
+    T is the window length (the code's hard-coded 60, Decision 11). The T × T matrices are
+    never formed (``_pairwise_sum``): time and memory are O(B · T · J), so any T fits.
 
     Args:
         positions: (B, T, J, 3) local positions of the result, cm, with gradient.
         source_positions: (B, T, J, 3) local positions of the source, cm.
         joint_weights: (J,) weights (Decision 7).
         mask: optional (B, T) frame weights (1 valid, 0 padded); N_frames = max(Σ mask, 1).
-        chunk_size: start frames i per chunk.
     Returns:
         () loss, unitless.
     Raises:
-        ValueError: on mismatched shapes or chunk_size < 1.
+        ValueError: on mismatched shapes.
     """
     _check(positions, source_positions, joint_weights)
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     end_b = positions / trajectory_scale(positions, mask)  # end points x_j, with gradient
     end_a = source_positions / trajectory_scale(source_positions, mask)
     # Start points x_i are detached (Decision 11).
-    total = _pairwise_sum(
-        end_b, end_b.detach(), end_a, end_a.detach(), joint_weights, mask, chunk_size
-    )
+    total = _pairwise_sum(end_b, end_b.detach(), end_a, end_a.detach(), joint_weights, mask)
     num_frames = positions.shape[1]
     valid = positions.new_tensor(positions.shape[0] * num_frames) if mask is None else mask.sum()
     return total / valid.clamp_min(1.0) / num_frames
@@ -95,21 +86,27 @@ def _pairwise_sum(
     start_a: Tensor,
     joint_weights: Tensor,
     mask: Tensor | None,
-    chunk_size: int,
 ) -> Tensor:
-    """Σ_k w_k Σ_{b,i,j,xyz} (m_i m_j ((e^B_j − s^B_i) − (e^A_j − s^A_i)))², chunked over i.
+    """Σ_k w_k Σ_{b,i,j,xyz} (m_i m_j ((e^B_j − s^B_i) − (e^A_j − s^A_i)))², in O(T).
+
+    With d_j = e^B_j − e^A_j, c_i = s^B_i − s^A_i, ω = m², Ω = Σ ω and μ = Σ_i ω_i c_i / Ω:
+
+        Σ_{i,j} ω_i ω_j (d_j − c_i)² = Ω Σ_j ω_j (d_j − μ)² + Ω Σ_i ω_i (c_i − μ)²
+
+    (expand d_j − c_i = (d_j − μ) − (c_i − μ); the cross term vanishes since
+    Σ_i ω_i (c_i − μ) = 0). The value is the T × T sum's, and so is the gradient when the
+    starts are detached: 2 Ω ω_j (d_j − μ) = Σ_i 2 ω_i ω_j (d_j − c_i). Centring on μ also
+    keeps float32 free of the cancellation of the plain expansion.
 
     All inputs (B, T, J, 3) already divided by their scale; the caller detaches the starts.
     """
-    total = end_b.new_zeros(())
-    for i in range(0, end_b.shape[1], chunk_size):
-        rows = slice(i, i + chunk_size)
-        # (B, i, j, J, 3): m_ij = x_j − x_i for the chunk's start frames i.
-        diff = (end_b[:, None] - start_b[:, rows, None]) - (end_a[:, None] - start_a[:, rows, None])
-        if mask is not None:
-            diff = diff * (mask[:, rows, None] * mask[:, None, :])[..., None, None]
-        total = total + ((diff**2).sum(-1) * joint_weights).sum()
-    return total
+    d = end_b - end_a
+    c = start_b - start_a
+    omega = torch.ones_like(d[..., :1, :1]) if mask is None else (mask**2)[:, :, None, None]
+    total_weight = omega.sum(1, keepdim=True)  # (B, 1, 1, 1)
+    mu = (omega * c).sum(1, keepdim=True) / total_weight.clamp_min(torch.finfo(d.dtype).tiny)
+    per_axis = total_weight[:, 0] * (omega * ((d - mu) ** 2 + (c - mu) ** 2)).sum(1)  # (B, J, 3)
+    return (per_axis.sum(-1) * joint_weights).sum()
 
 
 def smoothness_loss(
