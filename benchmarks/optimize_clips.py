@@ -73,7 +73,11 @@ def select_clips() -> list[dict]:
             best = max(result.methods["copy"], key=lambda w: w.pen)
             scored.append((best.pen, pair, best.start))
         scored.sort(key=lambda item: -item[0])
-        for pen, pair, start in scored[:PER_FAMILY]:
+        motions: set[str] = set()
+        for pen, pair, start in scored:
+            if pair.source_motion.name in motions or len(motions) == PER_FAMILY:
+                continue
+            motions.add(pair.source_motion.name)
             chosen.append(
                 {
                     "family": family,

@@ -49,6 +49,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--checkpoint", type=Path, help="trained model, for --method star")
     parser.add_argument(
+        "--option",
+        dest="options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a method setting, e.g. --option w_lp=30 for --method optimize (repeat for several)",
+    )
+    parser.add_argument(
         "--format",
         dest="formats",
         action="append",
@@ -63,7 +71,18 @@ def _say(args: argparse.Namespace, line: str) -> None:
         print(line)
 
 
+def _options(items: list[str]) -> dict[str, str]:
+    options = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise StarError(f"--option {item!r}: expected KEY=VALUE")
+        options[key] = value
+    return options
+
+
 def run(args: argparse.Namespace) -> int:
+    options = _options(args.options)
     target = io.load_character(args.target)
     source = None if args.source is None else io.load_character(args.source)
     if args.motion.is_dir():
@@ -76,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
             source=source,
             method=args.method,
             checkpoint=args.checkpoint,
+            options=options,
             formats=tuple(args.formats or ("bvh",)),
             progress=not args.quiet,
         )
@@ -93,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
     motion = io.load_motion(args.motion)
-    result = retarget(motion, source, target, method=args.method, checkpoint=args.checkpoint)
+    result = retarget(motion, source, target, args.method, args.checkpoint, options)
     for path in args.output:
         save_result(result, target, path)
         _say(args, f"wrote {path} ({result.num_frames} frames, {target.name}, {args.method})")

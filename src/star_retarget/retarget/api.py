@@ -17,6 +17,7 @@ source's first frame, copied onto gamma_B, sits as high above the floor as the s
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import torch
@@ -75,6 +76,7 @@ def retarget(
     target: Character,
     method: str = "copy",
     checkpoint: str | os.PathLike | None = None,
+    options: Mapping[str, object] | None = None,
 ) -> Motion:
     """Retarget a clip onto a target character.
 
@@ -88,6 +90,8 @@ def retarget(
         method: a name in ``METHODS``: "copy" (Q_B = Q_A), "star" (needs ``checkpoint``),
             or any registered method.
         checkpoint: a trained model file for the methods that need one.
+        options: method settings, e.g. ``{"w_lp": 30, "steps": 60}`` for "optimize"
+            (``OptimizeConfig``'s fields); strings are converted to the field's type.
     Returns:
         The retargeted clip on ``target.skeleton``: rotations (T, 22, 4) local, joint 0's
         in world; root positions (T, 3) world cm; the source's fps and name. Save it with
@@ -105,7 +109,7 @@ def retarget(
     run = get_method(method)
     clip = encode_motion(motion)
     offsets = target_offsets(clip, target)
-    request = RetargetRequest(clip, source, target, offsets, checkpoint)
+    request = RetargetRequest(clip, source, target, offsets, checkpoint, dict(options or {}))
     rotations = run(request)
     displacement = scale_displacement(clip.displacement, clip.height_cm, target.height_cm)
     return decode_motion(

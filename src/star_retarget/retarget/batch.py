@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,6 +81,7 @@ def retarget_folder(
     source: Character | None = None,
     method: str = "copy",
     checkpoint: str | os.PathLike | None = None,
+    options: Mapping[str, object] | None = None,
     formats: tuple[str, ...] = ("bvh",),
     progress: bool = True,
 ) -> list[BatchItem]:
@@ -92,6 +94,7 @@ def retarget_folder(
         source: the source character shared by all clips, or None (mesh-less rig).
         method: a registered method name.
         checkpoint: a trained model file, for the methods that need one.
+        options: method settings (see ``retarget``).
         formats: output formats per clip, from ``OUTPUT_FORMATS``.
         progress: show a tqdm bar on stderr (only when stderr is a terminal).
     Returns:
@@ -119,7 +122,7 @@ def retarget_folder(
     with logging_redirect_tqdm():
         for path in tqdm(files, desc="retarget", unit="clip", disable=None if progress else True):
             try:
-                result = retarget(io.load_motion(path), source, target, method, checkpoint)
+                result = retarget(io.load_motion(path), source, target, method, checkpoint, options)
                 outputs = tuple(
                     save_result(result, target, out_dir / f"{_clip_stem(path)}.{fmt}")
                     for fmt in formats

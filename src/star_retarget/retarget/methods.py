@@ -9,8 +9,8 @@ Register a new method with ``@register_method("name")``.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 from torch import Tensor
 
@@ -31,6 +31,8 @@ class RetargetRequest:
         target_character: the target's skinned mesh (canonical skeleton).
         target_offsets: (22, 3) gamma_B, the target skeleton for FK, row 0 = (0, y0_B, 0), cm.
         checkpoint: a trained model file, for methods that need one.
+        options: method settings by name (e.g. ``{"w_lp": "30"}`` for "optimize"); values
+            may be strings, as typed on the command line.
     """
 
     source: MotionTensors
@@ -38,6 +40,7 @@ class RetargetRequest:
     target_character: Character
     target_offsets: Tensor
     checkpoint: str | os.PathLike | None = None
+    options: Mapping[str, object] = field(default_factory=dict)
 
 
 RetargetMethod = Callable[[RetargetRequest], Tensor]
@@ -69,6 +72,8 @@ def get_method(name: str) -> RetargetMethod:
 @register_method("copy")
 def copy_rotations(request: RetargetRequest) -> Tensor:
     """Copy: Q_B = Q_A (the target moves its joints exactly as the source does)."""
+    if request.options:
+        raise StarError(f"method 'copy' takes no options, got {', '.join(request.options)}")
     return request.source.rotations.clone()
 
 

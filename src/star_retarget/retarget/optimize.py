@@ -18,8 +18,11 @@ metrics always use the exact search (``metrics``).
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
@@ -27,6 +30,7 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from ..core import CANONICAL_PARENTS
+from ..errors import StarError
 from ..geometry import forward_kinematics, quat_identity, quat_mul, skin
 from ..geometry.nearest import nearest_neighbor_idx_kdtree
 from ..losses import (
@@ -75,6 +79,34 @@ class OptimizeConfig:
             raise ValueError("refresh_every, patience must be >= 1 and window_frames >= 3")
         if min(self.w_lp, self.w_tc, self.w_con, self.w_j, self.lr) < 0:
             raise ValueError("loss weights and lr must be >= 0")
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, object]) -> OptimizeConfig:
+        """A config from settings by name; strings (command-line values) are converted.
+
+        Raises:
+            StarError: for an unknown key (with a suggestion) or a value of the wrong type.
+        """
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        values: dict[str, object] = {}
+        for key, value in options.items():
+            if key not in fields:
+                close = difflib.get_close_matches(key, fields, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(fields)}"
+                raise StarError(f"unknown optimize option {key!r}{hint}")
+            kind = int if fields[key].type in (int, "int") else float
+            try:
+                values[key] = kind(value)
+            except (TypeError, ValueError):
+                raise StarError(
+                    f"optimize option {key}: {value!r} is not {kind.__name__}"
+                ) from None
+            if kind is int and isinstance(value, float) and not value.is_integer():
+                raise StarError(f"optimize option {key}: {value!r} is not an integer")
+        try:
+            return cls(**values)
+        except ValueError as err:
+            raise StarError(f"optimize options: {err}") from err
 
 
 def spline_basis(num_frames: int, num_knots: int, dtype: torch.dtype = torch.float64) -> Tensor:
@@ -254,5 +286,5 @@ def _nearest_references(
 
 @register_method("optimize")
 def optimize(request: RetargetRequest) -> Tensor:
-    """Test-time optimisation with the default ``OptimizeConfig`` (warm start: Copy)."""
-    return optimize_rotations(request)
+    """Test-time optimisation; ``request.options`` are ``OptimizeConfig`` fields."""
+    return optimize_rotations(request, OptimizeConfig.from_options(request.options))

@@ -1,0 +1,100 @@
+"""Test-time optimisation: the spline residual, what it may change, options, and that it helps."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch.testing import assert_close
+
+from star_retarget.errors import StarError
+from star_retarget.geometry.posing import motion_fk, skin_character
+from star_retarget.metrics import penetration_rate
+from star_retarget.retarget import retarget
+from star_retarget.retarget.humanoid import SLIM, STOUT, humanoid_skeleton, make_humanoid
+from star_retarget.retarget.optimize import (
+    LIMB_JOINTS,
+    OptimizeConfig,
+    _exp_map,
+    spline_basis,
+)
+from star_retarget.retarget.procedural import walk_and_clap
+
+
+def test_spline_basis_is_a_smooth_partition_of_unity() -> None:
+    basis = spline_basis(120, 16)
+    assert basis.shape == (120, 16)
+    assert_close(basis.sum(1), torch.ones(120, dtype=torch.float64))
+    assert (basis >= 0).all()
+    # C2: the third difference of a cubic B-spline is bounded by its knot spacing, so the
+    # second difference (acceleration) of any curve changes by O(h^3) per frame, no jumps.
+    curve = basis @ torch.randn(16, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    accel = curve[2:] - 2 * curve[1:-1] + curve[:-2]
+    assert (accel[1:] - accel[:-1]).abs().max() < 0.05 * curve.abs().max()
+    with pytest.raises(ValueError, match=">= 4"):
+        spline_basis(10, 3)
+
+
+def test_exp_map_is_identity_at_zero_with_a_finite_gradient() -> None:
+    zero = torch.zeros(5, 3, dtype=torch.float64, requires_grad=True)
+    q = _exp_map(zero)
+    assert_close(q, torch.tensor([1.0, 0, 0, 0], dtype=torch.float64).expand(5, 4))
+    q[:, 1:].sum().backward()
+    # d(sin(θ/2) · axis)/dr = 1/2 at 0; the 1e-12 under the sqrt shifts it by ~1e-13.
+    assert_close(zero.grad, torch.full((5, 3), 0.5, dtype=torch.float64), atol=1e-9, rtol=0)
+    half_turn = _exp_map(torch.tensor([[torch.pi, 0.0, 0.0]], dtype=torch.float64))
+    assert_close(
+        half_turn, torch.tensor([[0.0, 1.0, 0, 0]], dtype=torch.float64), atol=1e-6, rtol=0
+    )
+
+
+def test_options_are_typed_and_checked() -> None:
+    config = OptimizeConfig.from_options({"w_lp": "30", "steps": "12"})
+    assert config.w_lp == 30.0 and config.steps == 12
+    with pytest.raises(StarError, match="did you mean 'w_lp'"):
+        OptimizeConfig.from_options({"w_pl": 1})
+    with pytest.raises(StarError, match="steps: 'ten' is not int"):
+        OptimizeConfig.from_options({"steps": "ten"})
+    with pytest.raises(StarError, match="must be >= 1"):
+        OptimizeConfig.from_options({"steps": 0})
+
+
+@pytest.fixture(scope="module")
+def stout_clap():
+    slim, stout = make_humanoid(SLIM), make_humanoid(STOUT)
+    motion = walk_and_clap(humanoid_skeleton(SLIM), fps=20.0, walk_s=0.5, clap_s=1.5)
+    return motion, slim, stout
+
+
+def test_optimize_changes_only_limb_joints(stout_clap) -> None:
+    motion, slim, stout = stout_clap
+    copy = retarget(motion, slim, stout, "copy")
+    optimized = retarget(motion, slim, stout, "optimize", options={"steps": 3, "w_lp": 30})
+    others = [j for j in range(22) if j not in LIMB_JOINTS]
+    # Decision 3 (a): the 12 joints without a residual keep Q_A exactly (root: same world path).
+    assert_close(
+        torch.tensor(optimized.rotations[:, others]), torch.tensor(copy.rotations[:, others])
+    )
+    assert_close(torch.tensor(optimized.root_positions_cm), torch.tensor(copy.root_positions_cm))
+    assert not torch.equal(torch.tensor(optimized.rotations), torch.tensor(copy.rotations))
+
+
+@pytest.mark.slow
+def test_optimize_reduces_penetration(stout_clap) -> None:
+    motion, slim, stout = stout_clap
+
+    def pen(result) -> float:
+        vertices, normals = skin_character(stout, *motion_fk(result), with_normals=True)
+        groups = [(torch.tensor(q), torch.tensor(r)) for q, r in stout.limb_vertex_idx.values()]
+        return float(penetration_rate(vertices, normals, groups).mean())
+
+    copy = retarget(motion, slim, stout, "copy")
+    optimized = retarget(motion, slim, stout, "optimize", options={"steps": 40, "w_lp": 30})
+    # Measured: Copy 1.05 %, 40 steps of optimize 0.81 % (0.77 x) on this 2 s clip.
+    assert pen(copy) > 0.005  # the stout build's arms meet its belly and each other
+    assert pen(optimized) < 0.9 * pen(copy)
+
+
+def test_copy_rejects_options(stout_clap) -> None:
+    motion, slim, stout = stout_clap
+    with pytest.raises(StarError, match="'copy' takes no options"):
+        retarget(motion, slim, stout, "copy", options={"w_lp": 1})
