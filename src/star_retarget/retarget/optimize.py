@@ -58,7 +58,9 @@ class OptimizeConfig:
     steps: int = 100  # Adam steps at most
     lr: float = 0.01
     knots_per_120_frames: int = 16  # B-spline control points per 120 frames
-    w_lp: float = 0.3  # limb penetration L_lp (cm)
+    # Limb penetration L_lp (cm). Measured on benchmarks/optimize_clips.py's 10 GT clips:
+    # w_lp 5 / 10 / 30 give Pen 0.53 / 0.41 / 0.29 x Copy, MSE_lc 1.06 / 1.09 / 1.16 x Copy.
+    w_lp: float = 10.0
     w_tc: float = 1.0  # temporal consistency L_tc
     w_con: float = 0.05  # constraint L_con to Copy (cm² + quaternion term)
     w_j: float = 0.0  # joint orientation L_j
