@@ -1,5 +1,6 @@
 """The retargeting benchmark: a versioned definition, pairs, windows, a runner and reports."""
 
+from ..geometry.representation import window_starts
 from .definition import (
     DEFAULT_BENCHMARK,
     Benchmark,
@@ -20,7 +21,6 @@ from .report import (
     write_windows_csv,
 )
 from .runner import GT_METHOD, PairResult, Runner, WindowResult
-from .windows import window_starts
 
 __all__ = [
     "DEFAULT_BENCHMARK",

@@ -19,8 +19,8 @@ import numpy as np
 import yaml
 
 from ..errors import StarInputError
+from ..geometry.representation import window_starts
 from ..io._atomic import atomic_write
-from .windows import window_starts
 
 __all__ = [
     "DEFAULT_BENCHMARK",

@@ -42,12 +42,12 @@ from ..geometry.representation import (
     height_cm,
     put_in_world,
     scale_displacement,
+    window_starts,
 )
 from ..io import load_character, load_motion
 from ..metrics import joint_curvature, mse, mse_sq, penetration_rate
 from ..retarget.methods import RetargetRequest, get_method
 from .definition import Pair
-from .windows import window_starts
 
 __all__ = ["GT_METHOD", "TRAJECTORY_JOINT", "PairResult", "Runner", "WindowResult"]
 

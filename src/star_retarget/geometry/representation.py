@@ -37,6 +37,7 @@ __all__ = [
     "height_cm",
     "put_in_world",
     "scale_displacement",
+    "window_starts",
 ]
 
 _FOOT_JOINTS = (8, 9, 12, 13)  # LeftFoot, LeftToeBase, RightFoot, RightToeBase
@@ -303,3 +304,28 @@ def decode_motion(
         tensors.floor_cm,
     )
     return Motion(skeleton, world_rotations.numpy(), root.numpy(), fps, name)
+
+
+def window_starts(num_frames: int, window_frames: int = 120) -> list[int]:
+    """First frames of the 120-frame test windows of a clip (Decision 12, [C] ``test_set.py``).
+
+    Non-overlapping windows [w·s, w·(s+1)) plus, when the length is not a multiple of w, one
+    more window of the last w frames (it overlaps the previous one). A clip shorter than w
+    has no window.
+
+    Args:
+        num_frames: frames in the clip.
+        window_frames: window length w.
+    Returns:
+        ascending start frames; window i covers [starts[i], starts[i] + w).
+    Raises:
+        ValueError: if window_frames < 1.
+    """
+    if window_frames < 1:
+        raise ValueError(f"window_frames must be >= 1, got {window_frames}")
+    if num_frames < window_frames:
+        return []
+    starts = list(range(0, num_frames - window_frames + 1, window_frames))
+    if num_frames % window_frames:
+        starts.append(num_frames - window_frames)
+    return starts

@@ -33,6 +33,7 @@ from ..core import CANONICAL_PARENTS
 from ..errors import StarError
 from ..geometry import forward_kinematics, quat_identity, quat_mul, skin
 from ..geometry.nearest import nearest_neighbor_idx_kdtree
+from ..geometry.representation import window_starts
 from ..losses import (
     LimbSamples,
     constraint_loss,
@@ -141,16 +142,6 @@ def _exp_map(axis_angle: Tensor) -> Tensor:
     return torch.cat((torch.cos(0.5 * angle), half_sinc * axis_angle), dim=-1)
 
 
-def _windows(num_frames: int, length: int) -> list[int]:
-    """Start frames of non-overlapping windows plus the last ``length`` frames (Decision 12)."""
-    if num_frames <= length:
-        return [0]
-    starts = list(range(0, num_frames - length + 1, length))
-    if starts[-1] + length < num_frames:
-        starts.append(num_frames - length)
-    return starts
-
-
 def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None = None) -> Tensor:
     """Q_B of one clip by test-time optimisation of a time-smooth limb residual.
 
@@ -190,7 +181,7 @@ def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None =
         copy_positions = forward_kinematics(q_a, gamma_b, CANONICAL_PARENTS)[1]
         source_rotations = forward_kinematics(q_a, source.offsets.to(dtype), CANONICAL_PARENTS)[0]
     source_positions = source.local_positions.to(dtype)
-    starts = _windows(num_frames, config.window_frames)
+    starts = window_starts(num_frames, config.window_frames) or [0]  # short: one window
     length = min(num_frames, config.window_frames)
 
     def window_stack(x: Tensor) -> Tensor:  # (T, 22, 3) -> (W, length, 22, 3)
