@@ -18,15 +18,14 @@ referenced elsewhere when the scene is freed (by a traceback's frames after an e
 example) crashes the process later (seen: ``star inspect`` on an animation-only FBX, exit
 139). So every ufbx call runs in a short-lived child process (``_isolated``) that sends back
 plain arrays and leaves with ``os._exit``, skipping the destructors; nothing of ufbx ever
-reaches the caller's process. The child does no torch work (fork safety): the rig
-conversion (``rig``) runs in the caller.
+reaches the caller's process. The child is spawned (a fresh interpreter, about a second to
+start) and does no torch work: the rig conversion (``rig``) runs in the caller.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
-import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -324,8 +323,9 @@ def _child(
 def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) -> Any:
     """``parse(data, source, *args)`` in a child process; its result, or its error raised here."""
     _ufbx()  # a missing extra is reported here, before any process starts
-    # fork is instant and safe here (the child does no threaded torch work); spawn elsewhere.
-    context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
+    # spawn, never fork: a child forked from a process with running threads (torch, the k-d
+    # tree pool) can inherit a held lock and hang forever (seen in the test suite).
+    context = multiprocessing.get_context("spawn")
     receive, send = context.Pipe(duplex=False)
     process = context.Process(target=_child, args=(send, parse, data, source, args), daemon=True)
     process.start()
