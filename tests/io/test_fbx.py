@@ -12,8 +12,7 @@ import torch
 
 from star_retarget.core import Motion
 from star_retarget.errors import StarDependencyError, StarInputError
-from star_retarget.geometry import skin
-from star_retarget.geometry.posing import motion_fk
+from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import fbx, load_character, load_motion
 from star_retarget.io._stream import open_binary
 
@@ -79,13 +78,7 @@ def test_samba_frame_matches_ufbx_skinning(shared_data: Path) -> None:
     motion = fbx.read_motion(open_binary(path), path)
     assert motion.fps == 30.0 and motion.num_frames == 547
     rotations, positions = _fk(motion.slice(100, 101))
-    posed, _ = skin(
-        torch.tensor(character.rest_vertices_cm),
-        torch.tensor(character.skinning_weights),
-        torch.tensor(character.skeleton.rest_positions_cm),
-        rotations[0],
-        positions[0],
-    )
+    posed, _ = skin_character(character, rotations[0], positions[0])
     # Same float64 maths on the same matrices: measured 1.1e-13 cm.
     np.testing.assert_allclose(posed.numpy(), _ufbx_skinned(path, 100 / 30.0), atol=1e-6)
 

@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from star_retarget.core import CANONICAL_JOINTS, Character, Motion
 from star_retarget.errors import StarInputError
 from star_retarget.geometry import skin
-from star_retarget.geometry.posing import motion_fk
+from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import gltf, load_character, load_motion, to_canonical
 from star_retarget.io._gltf_doc import GltfFile, load_document
 from star_retarget.io._stream import open_binary
@@ -146,13 +146,7 @@ def test_posed_frame_matches_the_files_own_skinning(loaded, name: str) -> None:
     character, motion = loaded(name).full, loaded(name).motion
     assert motion.skeleton.joint_names == character.skeleton.joint_names
     rotations, positions = _fk(motion.slice(5, 6))
-    posed, _ = skin(
-        torch.tensor(character.rest_vertices_cm),
-        torch.tensor(character.skinning_weights),
-        torch.tensor(character.skeleton.rest_positions_cm),
-        rotations[0],
-        positions[0],
-    )
+    posed, _ = skin_character(character, rotations[0], positions[0])
     # 1e-4 m as above (measured <= 9e-7 m): the clips keep their bones' bind lengths, so
     # rigid FK is exact.
     np.testing.assert_allclose(
