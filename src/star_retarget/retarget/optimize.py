@@ -12,8 +12,8 @@ improvement over ``patience`` steps falls below ``tolerance`` or ``steps`` run o
 
 Speed: the nearest reference of every limb query is searched among all sampled references
 every ``refresh_every`` steps; in between, each query keeps its reference and only that one
-is skinned. The assignment changes little per step at this learning rate, and the reported
-metrics always use the exact search (``metrics``).
+is skinned. A stale assignment only changes which surface point a query is compared with
+for a few steps; the reported metrics always use the exact search (``metrics``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from tqdm.auto import tqdm
 
 from ..core import CANONICAL_PARENTS
 from ..errors import StarError
-from ..geometry import forward_kinematics, quat_identity, quat_mul, skin
+from ..geometry import forward_kinematics, quat_mul, skin
 from ..geometry.nearest import nearest_neighbor_idx_kdtree
 from ..geometry.representation import window_starts
 from ..losses import (
@@ -152,7 +152,7 @@ def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None =
         (T, 22, 4) Q_B, float64 like the source, detached.
     """
     config = config or OptimizeConfig()
-    dtype = torch.float32  # measured ~2x faster than float64 here; metrics are recomputed exactly
+    dtype = torch.float32  # enough for a loss; the metrics recompute everything themselves
     source = request.source
     q_a = source.rotations.to(dtype)  # (T, 22, 4)
     num_frames = q_a.shape[0]
@@ -171,9 +171,7 @@ def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None =
         config.num_reference,
         dtype=dtype,
     )
-    _, bind = forward_kinematics(
-        quat_identity((22,), like=mesh_offsets), mesh_offsets, CANONICAL_PARENTS
-    )
+    bind = torch.tensor(target.skeleton.rest_positions_cm, dtype=dtype)  # identity rest pose
     # Each limb's references are a block of the concatenated samples: offsets into it.
     ref_start = torch.tensor([0, *samples.reference_counts[:-1]]).cumsum(0)
 
