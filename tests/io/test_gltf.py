@@ -15,7 +15,6 @@ from scipy.spatial.transform import Rotation
 
 from star_retarget.core import CANONICAL_JOINTS, Character, Motion
 from star_retarget.errors import StarInputError
-from star_retarget.geometry import skin
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import gltf, load_character, load_motion, to_canonical
 from star_retarget.io._gltf_doc import GltfFile, load_document
@@ -128,13 +127,7 @@ def test_character_maps_to_canonical_and_keeps_its_bind_mesh(loaded, name: str) 
     rest = torch.tensor(character.skeleton.rest_positions_cm)
     identity = torch.zeros(22, 4, dtype=torch.float64)
     identity[:, 0] = 1.0
-    posed, _ = skin(
-        torch.tensor(character.rest_vertices_cm),
-        torch.tensor(character.skinning_weights),
-        rest,
-        identity,
-        rest,
-    )
+    posed, _ = skin_character(character, identity, rest)
     np.testing.assert_allclose(posed.numpy() / 100.0, reference, atol=1e-4)
     # Finger weights went to the hands: both hands carry vertices on all three meshes.
     assert (character.vertex_part == CANONICAL_JOINTS.index("LeftHand")).any()

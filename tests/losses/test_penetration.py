@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from star_retarget.core import CANONICAL_PARENTS
-from star_retarget.geometry import euler_to_quat, forward_kinematics, quat_identity, skin
+from star_retarget.geometry import euler_to_quat, forward_kinematics, quat_identity
+from star_retarget.geometry.posing import skin_character
 from star_retarget.losses import (
     limb_penetration_depths,
     limb_penetration_loss,
@@ -203,16 +204,8 @@ def test_matches_the_penetration_metric_on_real_frames(shared_data: Path) -> Non
         and limb_penetration_loss(rotations, offsets, CANONICAL_PARENTS, samples).item() > 0.1
     )
 
-    _, bind = forward_kinematics(quat_identity((22,), like=offsets), offsets, CANONICAL_PARENTS)
     g_rot, g_pos = forward_kinematics(rotations, offsets, CANONICAL_PARENTS)
-    vertices, normals = skin(
-        torch.tensor(character.rest_vertices_cm),
-        torch.tensor(character.skinning_weights),
-        bind,
-        g_rot,
-        g_pos,
-        rest_normals=torch.tensor(character.rest_vertex_normals),
-    )
+    vertices, normals = skin_character(character, g_rot, g_pos, with_normals=True)
     groups = [
         (torch.as_tensor(q), torch.as_tensor(r)) for q, r in character.limb_vertex_idx.values()
     ]
