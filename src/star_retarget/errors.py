@@ -22,11 +22,20 @@ class StarInputError(StarError):
         self.path, self.cause = Path(path), cause
         super().__init__(f"{self.path}: {cause}")
 
+    def __reduce__(self) -> tuple[type, tuple[Path, str]]:
+        # Rebuilt from (path, cause), not from the message: errors cross process boundaries
+        # (``star evaluate``'s workers) by pickle.
+        return type(self), (self.path, self.cause)
+
 
 class StarDependencyError(StarError):
     """An optional dependency is missing; the message names the extra to install."""
 
     def __init__(self, package: str, extra: str) -> None:
+        self.package, self.extra = package, extra
         super().__init__(
             f"this needs the optional package '{package}': pip install 'star-retarget[{extra}]'"
         )
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        return type(self), (self.package, self.extra)

@@ -1,0 +1,19 @@
+"""The error family crosses process boundaries (``star evaluate``'s workers) intact."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+from star_retarget.errors import StarDependencyError, StarInputError
+
+
+def test_errors_survive_pickling() -> None:
+    error = pickle.loads(pickle.dumps(StarInputError("clips/a.bvh", "line 3: bad value")))
+    assert (error.path, error.cause, str(error)) == (
+        Path("clips/a.bvh"),
+        "line 3: bad value",
+        f"{Path('clips/a.bvh')}: line 3: bad value",
+    )
+    dependency = pickle.loads(pickle.dumps(StarDependencyError("ufbx", "fbx")))
+    assert str(dependency) == str(StarDependencyError("ufbx", "fbx"))
