@@ -290,6 +290,18 @@ class Character:
         length = np.linalg.norm(normals, axis=1, keepdims=True)
         return _readonly(np.divide(normals, length, out=np.zeros_like(normals), where=length > 0))
 
+    @cached_property
+    def first_of_coincident(self) -> np.ndarray:
+        """(V,) bool: False where a vertex repeats a lower-index vertex's position and weights.
+
+        Such vertices (UV seams: 20 each on Big_Vegas and Sporty_Granny) are one point in
+        every pose, so as nearest references they tie exactly.
+        """
+        rows = np.concatenate((self.rest_vertices_cm, self.skinning_weights), axis=1)
+        first = np.zeros(self.num_vertices, dtype=bool)
+        first[np.unique(rows, axis=0, return_index=True)[1]] = True
+        return _readonly(first)
+
     def part_vertex_idx(self, parts: tuple[int, ...]) -> np.ndarray:
         """(N,) int64 indices of the vertices whose part is in ``parts``, ascending."""
         return np.flatnonzero(np.isin(self.vertex_part, parts)).astype(np.int64)
@@ -299,15 +311,19 @@ class Character:
         """Per limb of ``LIMBS``: (query vertex idx, reference vertex idx) (Decision 4).
 
         References are the vertices of every part outside the limb's excluded parts, the
-        other limbs included (limb-limb penetration). Only for canonical characters.
+        other limbs included (limb-limb penetration); of coincident vertices only the lowest
+        index is a reference. That settles their exact tie as brute force settles ties (lowest
+        index), whatever the search: their normals differ, so the choice changes phi's sign,
+        and two k-d tree libraries chose differently. Only for canonical characters.
         """
         if not self.skeleton.is_canonical:
             raise ValueError("vertex groups are defined on the canonical 22-joint skeleton")
         all_parts = tuple(range(self.skeleton.num_joints))
-        return {
-            limb.name: (
+        groups = {}
+        for limb in LIMBS:
+            refs = self.part_vertex_idx(tuple(p for p in all_parts if p not in limb.excluded_parts))
+            groups[limb.name] = (
                 self.part_vertex_idx(limb.query_parts),
-                self.part_vertex_idx(tuple(p for p in all_parts if p not in limb.excluded_parts)),
+                refs[self.first_of_coincident[refs]],
             )
-            for limb in LIMBS
-        }
+        return groups
