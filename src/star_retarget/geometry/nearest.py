@@ -1,20 +1,20 @@
-"""Nearest neighbours and signed penetration depth, in pure torch.
+"""Nearest neighbours and signed penetration depth.
 
 Shared by the limb penetration loss and the penetration metric (Decisions 4 and 5), so the
-metric's count of phi > 0 is exactly the loss's. The search is brute force: a matrix product
-gives all query-reference distances of a chunk, argmin picks the nearest; no compiled
-extension, so the same code runs on CPU and CUDA. The argmin carries no gradient; distances
-and depths are recomputed from the gathered neighbours, so they are differentiable.
+metric's count of phi > 0 is exactly the loss's. Two searches: brute force in pure torch (a
+matrix product gives all query-reference distances of a chunk, argmin picks the nearest; the
+same code on CPU and CUDA) and a k-d tree per frame on the CPU (pykdtree). The search carries
+no gradient; distances and depths are recomputed from the gathered neighbours, so they are
+differentiable.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
+from pykdtree.kdtree import KDTree
 from torch import Tensor
 
 from ._checks import check_last_dims
@@ -29,6 +29,10 @@ __all__ = [
 # 2**20 float32 scores = 4 MB per chunk: on CPU measured 0.77 s vs 3.2 s for 2**24 and
 # 1.0 s for 2**18 at 960 frames x 400 queries x 4000 references (the loss_speed sizes).
 DEFAULT_NN_CHUNK_SIZE = 2**20
+
+# pykdtree points per leaf: 16 and 32 tie on Ortiz and Man, 8 is slower on AJ
+# (benchmarks/nearest_speed.py).
+_LEAF_SIZE = 16
 
 
 def _check_pair(queries: Tensor, references: Tensor) -> tuple[torch.Size, int, int]:
@@ -93,9 +97,10 @@ def nearest_neighbor(
             chunk_size · itemsize bytes (4 MB in float32 at the default) plus the (..., N)
             outputs.
         search: "brute" (all distances, pure torch, any device), "kdtree"
-            (``nearest_neighbor_idx_kdtree``: exact in float64 up to ties, CPU; measured
-            6.6x faster than brute at 400 queries x 4000 references per frame on this
-            2-core CPU, 1.9 vs 12.4 ms) or "auto" (kdtree for CPU tensors, else brute).
+            (``nearest_neighbor_idx_kdtree``: exact in float64 up to ties, CPU; on one
+            thread 4.5x faster than brute on AJ's limb sets, 15x on Ortiz's: 16 vs 244 ms
+            per frame, ``benchmarks/nearest_speed.py``) or "auto" (kdtree for CPU tensors,
+            else brute).
     Returns:
         idx (..., N) int64 into the M axis (no gradient) and sq_dist (..., N) = ‖q − r_idx‖²,
         differentiable with respect to both inputs. Ties go to the lowest index up to
@@ -155,36 +160,29 @@ def penetration_depth(
     return ((_gather(references, idx) - queries) * _gather(normals, idx)).sum(-1)
 
 
-def nearest_neighbor_idx_kdtree(
-    queries: Tensor, references: Tensor, num_threads: int = 2
-) -> Tensor:
-    """Index of each query's nearest reference by one scipy k-d tree per item (CPU).
+def nearest_neighbor_idx_kdtree(queries: Tensor, references: Tensor) -> Tensor:
+    """Index of each query's nearest reference by one k-d tree per item (CPU).
 
     The same neighbours as ``nearest_neighbor`` up to ties, far faster on the CPU for large
-    sets (a tree per frame instead of every query-reference distance); scipy releases the
-    GIL, so items run in a thread pool. No gradient: gather the neighbours and recompute.
+    sets (a tree per frame instead of every query-reference distance). The trees are
+    pykdtree's: on real limb sets they return scipy cKDTree's neighbours exactly, in 0.61-0.63x
+    its time (``benchmarks/nearest_speed.py``). Queries run on pykdtree's OpenMP threads (all
+    cores unless OMP_NUM_THREADS says otherwise). No gradient: gather the neighbours and
+    recompute.
 
     Args:
         queries: (..., N, 3) points.
         references: (..., M, 3) points, M >= 1, same leading axes as queries.
-        num_threads: worker threads.
     Returns:
         (..., N) int64 indices into the M axis, on the queries' device.
     """
     batch, num_queries, num_refs = _check_pair(queries, references)
-    q = queries.detach().expand(batch + (num_queries, 3)).reshape(-1, num_queries, 3)
-    r = references.detach().expand(batch + (num_refs, 3)).reshape(-1, num_refs, 3)
-    q_np = q.to("cpu", torch.float64).numpy()
-    r_np = r.to("cpu", torch.float64).numpy()
-
-    def search(item: int) -> np.ndarray:
-        tree = cKDTree(r_np[item], balanced_tree=False, compact_nodes=False)
-        return tree.query(q_np[item], k=1)[1]
-
-    with ThreadPoolExecutor(max(1, num_threads)) as pool:
-        found = np.stack(list(pool.map(search, range(q_np.shape[0])))) if len(q_np) else None
-    if found is None:
-        return torch.zeros(batch + (num_queries,), dtype=torch.int64, device=queries.device)
-    return (
-        torch.from_numpy(found.astype(np.int64)).reshape(batch + (num_queries,)).to(queries.device)
-    )
+    q = queries.detach().expand(batch + (num_queries, 3)).reshape(-1, num_queries, 3).cpu()
+    r = references.detach().expand(batch + (num_refs, 3)).reshape(-1, num_refs, 3).cpu()
+    found = np.zeros((q.shape[0], num_queries), dtype=np.int64)
+    if num_queries:
+        for item, (q_item, r_item) in enumerate(zip(q.numpy(), r.numpy(), strict=True)):
+            # float64 keeps the search exact for float32 inputs.
+            tree = KDTree(np.ascontiguousarray(r_item, dtype=np.float64), leafsize=_LEAF_SIZE)
+            found[item] = tree.query(np.ascontiguousarray(q_item, dtype=np.float64))[1]
+    return torch.from_numpy(found).reshape(batch + (num_queries,)).to(queries.device)

@@ -15,9 +15,11 @@ uses, so both count the same phi > 0. The rate of a window is
 
 Nearest-neighbour search. The definition is the exact Euclidean nearest reference. Brute
 force over (frames × queries × references) costs 2.7e10 distances per 120-frame window on
-Ortiz (24,798 vertices), so the default is ``penetration_depth``'s k-d tree search (one scipy
-tree per frame and limb, float64, exact up to ties; 8x faster than brute force on AJ,
-measured); ``search="brute"`` forms every distance.
+Ortiz (24,798 vertices), so the default is ``penetration_depth``'s k-d tree search (one
+pykdtree tree per frame and limb, float64, exact up to ties; 15x faster than brute force on
+Ortiz, 4.5x on AJ, measured by benchmarks/nearest_speed.py); ``search="brute"`` forms every
+distance. Coincident vertices, the exact ties seen on real meshes, are a single reference
+(``Character.limb_vertex_idx``).
 """
 
 from __future__ import annotations
@@ -68,7 +70,10 @@ def penetration_counts(
         if ref_idx.numel() == 0:
             raise ValueError("a limb has query vertices but no reference vertices")
         phi = penetration_depth(
-            vertices[:, query_idx], vertices[:, ref_idx], normals[:, ref_idx], search=search
+            vertices.index_select(1, query_idx),  # index_select: 1.9x faster than [:, idx]
+            vertices.index_select(1, ref_idx),
+            normals.index_select(1, ref_idx),
+            search=search,
         )  # (T, N)
         counts += (phi > 0).sum(dim=-1)
     return counts
