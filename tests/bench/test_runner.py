@@ -46,7 +46,18 @@ def test_self_pair_has_zero_error_and_copy_equals_gt(shared_data: Path) -> None:
     np.testing.assert_allclose(
         result.methods["copy"][0].curv_joints, result.source[0].curv_joints, atol=1e-9
     )
-    assert len(runner._pen) == 2  # Copy reused GT's penetration: bitwise identical inputs
+    # One Pen value per distinct frame: the windows share 119 frames and Copy reused GT's
+    # (bitwise identical inputs).
+    assert len(runner._pen) == 121
+
+
+def test_a_reused_frame_has_the_rate_a_fresh_window_computes(shared_data: Path) -> None:
+    pair = _pair(shared_data, "Kaya", "Kaya", "Big_Vegas", None)
+    shared = Runner(["copy"], fps=60.0).run(pair).methods["copy"]  # window 1 reuses 119 frames
+    fresh = Runner(["copy"], fps=60.0).run(pair, starts=[1]).methods["copy"][0]
+    assert shared[1].start == fresh.start == 1
+    np.testing.assert_array_equal(shared[1].pen_per_frame, fresh.pen_per_frame)
+    assert fresh.pen_per_frame.max() > 0
 
 
 def test_cross_pair_copy_differs_from_gt_and_excluded_target_has_no_pen(shared_data: Path) -> None:

@@ -14,9 +14,9 @@ motion), every 120-frame window is an independent sample:
   zeroed (penetration is invariant to a rigid move); characters in ``exclude_from_pen`` skip it.
 
 Speed: each file is read and encoded once per runner (its caches live on the instance);
-vertices are skinned in float32; a penetration result is reused when the same target is
-skinned with bitwise identical rotations and skeleton (e.g. one GT clip driven from several
-sources), which changes no definition.
+vertices are skinned in float32; a frame's penetration is reused when the same target is
+skinned with bitwise identical frame rotations and skeleton (e.g. overlapping windows, or one
+GT clip driven from several sources), which changes no definition.
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ class Runner:
         self._clips: dict[Path, _Clip] = {}
         self._characters: dict[Path, Character] = {}
         self._targets: dict[Path, _Target] = {}
-        self._pen: dict[tuple[Path, bytes], np.ndarray] = {}
+        self._pen: dict[tuple[Path, bytes, bytes], float] = {}  # per frame
 
     # -- cached inputs -------------------------------------------------------------------
     def _clip(self, path: Path) -> _Clip:
@@ -197,8 +197,32 @@ class Runner:
         return self._targets[path]
 
     # -- metrics -------------------------------------------------------------------------
+    def _skin(self, target: _Target, rotations: Tensor, lbs: Tensor) -> tuple[Tensor, Tensor]:
+        """(F, V, 3) float32 vertices and normals of the target posed by (F, 22, 4) rotations
+        on the (22, 3) LBS offsets."""
+        bind = torch.tensor(Skeleton.canonical(lbs.numpy()).rest_positions_cm)
+        global_rotations, positions = forward_kinematics(
+            rotations.to(torch.float64), lbs, CANONICAL_PARENTS
+        )
+        vertices, normals = skin(
+            target.rest_vertices,
+            target.weights,
+            bind.to(torch.float32),
+            global_rotations.to(torch.float32),
+            positions.to(torch.float32),
+            target.rest_normals,
+        )
+        assert normals is not None  # rest normals were given
+        return vertices, normals
+
     def _penetration(self, target_path: Path, rotations: Tensor, offsets: Tensor) -> np.ndarray:
-        """(T,) per-frame penetration rate of the target posed by rotations on offsets."""
+        """(T,) per-frame penetration rate of the target posed by rotations on offsets.
+
+        A frame's rate depends only on its pose, so it is computed once per distinct
+        (target, LBS skeleton, frame rotations): 17 % of the full benchmark's window frames
+        repeat (a clip's last window overlaps the one before, one GT clip serves several
+        sources, Copy can equal GT).
+        """
         target = self._target(target_path)
         if self.lbs_skeleton == "motion":
             lbs = offsets.to(torch.float64).clone()
@@ -206,20 +230,15 @@ class Runner:
             lbs = torch.tensor(target.character.skeleton.offsets_cm, dtype=torch.float64)
         lbs[0] = 0.0  # root zeroed as in [C]'s LBS: a rigid move changes no penetration
         rotations = rotations.to(torch.float64)
-        key = (target_path, _digest(rotations, lbs))
-        if key not in self._pen:
-            bind = torch.tensor(Skeleton.canonical(lbs.numpy()).rest_positions_cm)
-            global_rotations, positions = forward_kinematics(rotations, lbs, CANONICAL_PARENTS)
-            vertices, normals = skin(
-                target.rest_vertices,
-                target.weights,
-                bind.to(torch.float32),
-                global_rotations.to(torch.float32),
-                positions.to(torch.float32),
-                target.rest_normals,
-            )
-            self._pen[key] = penetration_rate(vertices, normals, target.limb_groups).numpy()
-        return self._pen[key]
+        skeleton_key = _digest(lbs)
+        keys = [(target_path, skeleton_key, _digest(frame)) for frame in rotations]
+        todo = {key: t for t, key in enumerate(keys) if key not in self._pen}
+        if todo:
+            frames = torch.tensor(list(todo.values()))
+            vertices, normals = self._skin(target, rotations[frames], lbs)
+            rates = penetration_rate(vertices, normals, target.limb_groups).tolist()
+            self._pen.update(zip(todo, rates, strict=True))
+        return np.array([self._pen[key] for key in keys])
 
     def _evaluate(
         self,
