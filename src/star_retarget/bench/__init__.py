@@ -10,6 +10,7 @@ from .definition import (
     read_pairs_csv,
     write_pairs_csv,
 )
+from .parallel import run_pairs
 from .plots import write_plots
 from .report import (
     PAPER_TABLE_1,
@@ -37,6 +38,7 @@ __all__ = [
     "load_benchmark",
     "read_pairs_csv",
     "report_json",
+    "run_pairs",
     "summarize",
     "window_starts",
     "write_pairs_csv",

@@ -10,12 +10,13 @@ report_NAME.json per ``--baseline``, pairs.csv (re-runnable with ``--pairs``), w
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
+import os
 import time
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..bench import (
@@ -25,6 +26,7 @@ from ..bench import (
     benchmark_pairs,
     load_benchmark,
     read_pairs_csv,
+    run_pairs,
     write_pairs_csv,
     write_plots,
     write_report,
@@ -73,7 +75,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="motion",
         help="skeleton that skins the target for Pen (Decision 5; default motion = gamma_B)",
     )
-    parser.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=2,
+        help="CPU cores to use (default 2): as many single-threaded worker processes",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.set_defaults(run=run)
@@ -100,6 +107,12 @@ def _select(pairs: list, subsets: str | None, max_pairs: int | None) -> list:
     return pairs
 
 
+def _cpu_seconds() -> float:
+    """CPU time of this process and its finished children (the worker processes)."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
+
+
 def run(args: argparse.Namespace) -> int:
     methods = list(dict.fromkeys([args.method, *args.baseline]))
     for name in methods:
@@ -123,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
     pairs = _select(pairs, args.subsets, args.max_pairs)
     if not pairs:
         raise StarError("no pairs to evaluate")
-    runner = Runner(
+    make_runner = functools.partial(
+        Runner,
         methods,
         checkpoint=args.checkpoint,
         exclude_from_pen=benchmark.exclude_from_pen,
@@ -131,13 +145,11 @@ def run(args: argparse.Namespace) -> int:
         fps=fps,
         lbs_skeleton=args.lbs_skeleton,
     )
-    started, cpu_started = time.perf_counter(), time.process_time()
-    results = []
+    started, cpu_started = time.perf_counter(), _cpu_seconds()
     with logging_redirect_tqdm():
-        for pair in tqdm(pairs, desc="evaluate", unit="pair", disable=None):
-            results.append(runner.run(pair))
+        results = run_pairs(pairs, make_runner, workers=args.threads)
     elapsed = time.perf_counter() - started
-    cpu = time.process_time() - cpu_started
+    cpu = _cpu_seconds() - cpu_started
     counts = {}
     for pair in pairs:
         counts[pair.subset] = counts.get(pair.subset, 0) + 1
@@ -145,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         f"Methods: {', '.join(methods)}. Pairs: "
         + ", ".join(f"{s} {n}" for s, n in counts.items())
         + f". LBS skeleton: {args.lbs_skeleton}. {elapsed:.0f} s wall, {cpu:.0f} s CPU,"
-        f" {args.threads} threads.",
+        f" {args.threads} cores.",
     ]
     args.out.mkdir(parents=True, exist_ok=True)
     written = write_report(results, methods, args.out, title, notes)

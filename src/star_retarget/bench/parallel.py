@@ -1,0 +1,108 @@
+"""Evaluate many pairs on every CPU core: worker processes, one ``Runner`` each.
+
+Processes, not threads: much of a window's time is single-threaded work (k-d tree builds,
+gathers, BVH parsing), and two threads kept only 1.7 of 2 cores busy on the benchmark. Pairs
+that share a target and a clip go to one worker as one task, so that worker's per-frame
+Penetration cache serves all of them (one GT clip driven from several sources). Workers are
+spawned, not forked: a fork of a process whose torch and ufbx threads are running can hang.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+
+import torch
+from tqdm import tqdm
+
+from .definition import Pair
+from .runner import PairResult, Runner
+
+__all__ = ["run_pairs"]
+
+_worker_runner: Runner | None = None  # each worker process's own, with its caches
+
+
+def _start_worker(make_runner: Callable[[], Runner]) -> None:
+    global _worker_runner
+    # One torch thread per worker: the workers are the parallelism. pykdtree's queries keep
+    # their OpenMP threads (all cores), which use a core the other worker leaves idle: 1 OpenMP
+    # thread per worker took 83 and 96 s against 78 s on a 16-pair slice.
+    torch.set_num_threads(1)
+    _worker_runner = make_runner()
+
+
+def _run_task(pairs: list[Pair]) -> list[PairResult]:
+    assert _worker_runner is not None, "_start_worker runs first in every worker"
+    return [_worker_runner.run(pair) for pair in pairs]
+
+
+def _tasks(pairs: Sequence[Pair]) -> list[list[int]]:
+    """Indices of the pairs, grouped by (target, GT clip or source clip), largest first."""
+    groups: dict[tuple, list[int]] = {}
+    for i, pair in enumerate(pairs):
+        clip = pair.gt_motion if pair.gt_motion is not None else pair.source_motion
+        groups.setdefault((pair.target_character, clip), []).append(i)
+
+    def cost(indices: list[int]) -> int:
+        # Longest first, so the last tasks are short and no core idles at the end. A window
+        # costs about the target's vertex count; file sizes stand in for both.
+        pair = pairs[indices[0]]
+        return (
+            len(indices)
+            * os.path.getsize(pair.source_motion)
+            * os.path.getsize(pair.target_character)
+        )
+
+    return sorted(groups.values(), key=cost, reverse=True)
+
+
+def run_pairs(
+    pairs: Sequence[Pair],
+    make_runner: Callable[[], Runner],
+    workers: int = 1,
+    progress: bool = True,
+) -> list[PairResult]:
+    """Every pair's result, in the order of ``pairs``.
+
+    Args:
+        pairs: the pairs to evaluate.
+        make_runner: builds a configured ``Runner`` (picklable, e.g. a ``functools.partial``
+            of ``Runner``); called once per worker process, or once here when ``workers`` is 1.
+        workers: processes; 1 runs in this process on torch's current thread count.
+        progress: show a progress bar (pairs done).
+    Raises:
+        StarInputError: as ``Runner.run``, from whichever pair failed first.
+    """
+    bar = tqdm(total=len(pairs), desc="evaluate", unit="pair", disable=None if progress else True)
+    tasks = _tasks(pairs)
+    if workers <= 1 or len(tasks) <= 1:
+        runner = make_runner()
+        results = []
+        for pair in pairs:
+            results.append(runner.run(pair))
+            bar.update()
+        bar.close()
+        return results
+    results_by_index: dict[int, PairResult] = {}
+    pool = ProcessPoolExecutor(
+        min(workers, len(tasks)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(make_runner,),
+    )
+    try:
+        futures: dict[Future, list[int]] = {
+            pool.submit(_run_task, [pairs[i] for i in task]): task for task in tasks
+        }
+        for future in as_completed(futures):
+            for i, result in zip(futures[future], future.result(), strict=True):
+                results_by_index[i] = result
+            bar.update(len(futures[future]))
+    finally:
+        # On an error, drop the queued tasks instead of finishing them first.
+        pool.shutdown(wait=True, cancel_futures=True)
+        bar.close()
+    return [results_by_index[i] for i in range(len(pairs))]

@@ -1,0 +1,66 @@
+"""run_pairs: worker processes give the in-process results, in order; errors come back."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from star_retarget.bench import Pair, Runner, run_pairs
+from star_retarget.errors import StarInputError
+
+CLIP = "Injured Walk Left Turn"  # 121 frames on every SAN rig: two windows
+
+
+def _pairs(data: Path) -> list[Pair]:
+    mixamo = data / "mixamo"
+
+    def pair(source_rig: str, target: str, gt_rig: str | None) -> Pair:
+        return Pair(
+            "test",
+            mixamo / "motions/san" / source_rig / f"{CLIP}.bvh.gz",
+            None,
+            mixamo / f"characters/{target}.npz",
+            None if gt_rig is None else mixamo / "motions/san" / gt_rig / f"{CLIP}.bvh.gz",
+        )
+
+    # Three tasks: two pairs share Kaya's GT clip (one task), two other targets.
+    return [
+        pair("Aj", "Kaya", "Kaya"),
+        pair("Aj", "Castle_Guard", None),
+        pair("BigVegas", "Kaya", "Kaya"),
+        pair("Kaya", "AJ", "Aj"),
+    ]
+
+
+def test_workers_reproduce_the_in_process_results_in_order(shared_data: Path) -> None:
+    pairs = _pairs(shared_data)
+    make_runner = functools.partial(Runner, ["gt", "copy"], fps=60.0)
+    alone = run_pairs(pairs, make_runner, workers=1, progress=False)
+    pooled = run_pairs(pairs, make_runner, workers=2, progress=False)
+    assert [r.pair for r in pooled] == pairs
+    for a, b in zip(alone, pooled, strict=True):
+        assert a.methods.keys() == b.methods.keys()
+        for name in a.methods:
+            for wa, wb in zip(a.methods[name], b.methods[name], strict=True):
+                assert (wa.start, wa.mse, wa.mse_lc, wa.pen) == (
+                    wb.start,
+                    wb.mse,
+                    wb.mse_lc,
+                    wb.pen,
+                )
+                np.testing.assert_array_equal(wa.pen_per_frame, wb.pen_per_frame)
+                np.testing.assert_array_equal(wa.curv_joints, wb.curv_joints)
+    assert any(w.pen > 0 for r in pooled for w in r.methods["copy"])
+
+
+def test_a_bad_file_in_a_worker_raises_its_error_here(shared_data: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "truncated.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n")
+    pairs = _pairs(shared_data)[:2]
+    pairs.append(Pair("test", bad, None, pairs[0].target_character, None))
+    with pytest.raises(StarInputError) as caught:
+        run_pairs(pairs, functools.partial(Runner, ["copy"]), workers=2, progress=False)
+    assert caught.value.path == bad
