@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from star_retarget.bench import Pair, Runner, run_pairs
 from star_retarget.errors import StarInputError
@@ -38,19 +39,22 @@ def _pairs(data: Path) -> list[Pair]:
 def test_workers_reproduce_the_in_process_results_in_order(shared_data: Path) -> None:
     pairs = _pairs(shared_data)
     make_runner = functools.partial(Runner, ["gt", "copy"], fps=60.0)
-    alone = run_pairs(pairs, make_runner, workers=1, progress=False)
+    # Workers run one torch thread; so does the reference here, because a float64 mean over
+    # 2 threads sums in another order (MSE then differs in the 11th digit).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        alone = run_pairs(pairs, make_runner, workers=1, progress=False)
+    finally:
+        torch.set_num_threads(threads)
     pooled = run_pairs(pairs, make_runner, workers=2, progress=False)
     assert [r.pair for r in pooled] == pairs
+    numbers = ("start", "mse", "mse_lc", "mse_sq", "pen")
     for a, b in zip(alone, pooled, strict=True):
         assert a.methods.keys() == b.methods.keys()
         for name in a.methods:
             for wa, wb in zip(a.methods[name], b.methods[name], strict=True):
-                assert (wa.start, wa.mse, wa.mse_lc, wa.pen) == (
-                    wb.start,
-                    wb.mse,
-                    wb.mse_lc,
-                    wb.pen,
-                )
+                assert [getattr(wa, n) for n in numbers] == [getattr(wb, n) for n in numbers]
                 np.testing.assert_array_equal(wa.pen_per_frame, wb.pen_per_frame)
                 np.testing.assert_array_equal(wa.curv_joints, wb.curv_joints)
     assert any(w.pen > 0 for r in pooled for w in r.methods["copy"])

@@ -67,6 +67,9 @@ def run_pairs(
 ) -> list[PairResult]:
     """Every pair's result, in the order of ``pairs``.
 
+    The numbers equal an in-process run on one torch thread, bit for bit; on more threads
+    torch sums float64 means in another order, so MSE can differ in the 11th digit.
+
     Args:
         pairs: the pairs to evaluate.
         make_runner: builds a configured ``Runner`` (picklable, e.g. a ``functools.partial``
