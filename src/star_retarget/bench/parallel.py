@@ -3,7 +3,7 @@
 Processes, not threads: much of a window's time is single-threaded work (k-d tree builds,
 gathers, BVH parsing), and two threads kept only 1.7 of 2 cores busy on the benchmark. Pairs
 that share a target and a clip go to one worker as one task, so that worker's per-frame
-Penetration cache serves all of them (one GT clip driven from several sources). Workers are
+penetration cache serves all of them (one GT clip driven from several sources). Workers are
 spawned, not forked: a fork of a process whose torch and ufbx threads are running can hang.
 """
 

@@ -219,9 +219,9 @@ class Runner:
         """(T,) per-frame penetration rate of the target posed by rotations on offsets.
 
         A frame's rate depends only on its pose, so it is computed once per distinct
-        (target, LBS skeleton, frame rotations): 17 % of the full benchmark's window frames
-        repeat (a clip's last window overlaps the one before, one GT clip serves several
-        sources, Copy can equal GT).
+        (target, LBS skeleton, frame rotations): a clip's last window overlaps the one before
+        it (17 % of the full benchmark's window frames), one GT clip serves several sources,
+        and Copy can equal GT.
         """
         target = self._target(target_path)
         if self.lbs_skeleton == "motion":

@@ -79,7 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--threads",
         type=int,
         default=2,
-        help="CPU cores to use (default 2): as many single-threaded worker processes",
+        help="CPU cores to use (default 2): as many worker processes of one torch thread each"
+        " (k-d tree queries add OpenMP threads; OMP_NUM_THREADS caps them)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
