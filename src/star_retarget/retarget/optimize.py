@@ -60,7 +60,7 @@ class OptimizeConfig:
     lr: float = 0.01
     knots_per_120_frames: int = 16  # B-spline control points per 120 frames
     # Limb penetration L_lp (cm). Measured on benchmarks/optimize_clips.py's 10 GT clips:
-    # w_lp 5 / 10 / 30 give Pen 0.53 / 0.41 / 0.29 x Copy, MSE_lc 1.06 / 1.09 / 1.16 x Copy.
+    # w_lp 5 / 10 / 30 give Pen 0.54 / 0.41 / 0.29 x Copy, MSE_lc 1.06 / 1.09 / 1.16 x Copy.
     w_lp: float = 10.0
     w_tc: float = 1.0  # temporal consistency L_tc
     w_con: float = 0.05  # constraint L_con to Copy (cm² + quaternion term)
