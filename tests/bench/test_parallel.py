@@ -60,9 +60,13 @@ def test_workers_reproduce_the_in_process_results_in_order(shared_data: Path) ->
     assert any(w.pen > 0 for r in pooled for w in r.methods["copy"])
 
 
-def test_a_bad_file_in_a_worker_raises_its_error_here(shared_data: Path, tmp_path: Path) -> None:
-    bad = tmp_path / "truncated.bvh"
-    bad.write_text("HIERARCHY\nROOT Hips\n{\n")
+@pytest.mark.parametrize("problem", ["truncated", "missing"])
+def test_a_bad_file_in_a_worker_raises_its_error_here(
+    shared_data: Path, tmp_path: Path, problem: str
+) -> None:
+    bad = tmp_path / "clip.bvh"
+    if problem == "truncated":
+        bad.write_text("HIERARCHY\nROOT Hips\n{\n")
     pairs = _pairs(shared_data)[:2]
     pairs.append(Pair("test", bad, None, pairs[0].target_character, None))
     with pytest.raises(StarInputError) as caught:

@@ -10,9 +10,9 @@ spawned, not forked: a fork of a process whose torch and ufbx threads are runnin
 from __future__ import annotations
 
 import multiprocessing
-import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from pathlib import Path
 
 import torch
 from tqdm import tqdm
@@ -46,15 +46,14 @@ def _tasks(pairs: Sequence[Pair]) -> list[list[int]]:
         clip = pair.gt_motion if pair.gt_motion is not None else pair.source_motion
         groups.setdefault((pair.target_character, clip), []).append(i)
 
+    def size(path: Path) -> int:
+        return path.stat().st_size if path.is_file() else 0  # a missing file fails in run()
+
     def cost(indices: list[int]) -> int:
         # Longest first, so the last tasks are short and no core idles at the end. A window
         # costs about the target's vertex count; file sizes stand in for both.
         pair = pairs[indices[0]]
-        return (
-            len(indices)
-            * os.path.getsize(pair.source_motion)
-            * os.path.getsize(pair.target_character)
-        )
+        return len(indices) * size(pair.source_motion) * size(pair.target_character)
 
     return sorted(groups.values(), key=cost, reverse=True)
 
