@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from star_retarget.bench import Pair, Runner, run_pairs
-from star_retarget.errors import StarInputError
+from star_retarget.errors import StarError, StarInputError
 
 CLIP = "Injured Walk Left Turn"  # 121 frames on every SAN rig: two windows
 
@@ -72,3 +72,8 @@ def test_a_bad_file_in_a_worker_raises_its_error_here(
     with pytest.raises(StarInputError) as caught:
         run_pairs(pairs, functools.partial(Runner, ["copy"]), workers=2, progress=False)
     assert caught.value.path == bad
+
+
+def test_a_bad_runner_configuration_fails_before_any_worker_starts(shared_data: Path) -> None:
+    with pytest.raises(StarError, match="unknown method 'nope'"):
+        run_pairs(_pairs(shared_data), functools.partial(Runner, ["nope"]), workers=2)

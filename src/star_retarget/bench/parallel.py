@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import torch
@@ -34,9 +33,10 @@ def _start_worker(make_runner: Callable[[], Runner]) -> None:
     _worker_runner = make_runner()
 
 
-def _run_task(pairs: list[Pair]) -> list[PairResult]:
+def _run_task(job: tuple[list[int], list[Pair]]) -> tuple[list[int], list[PairResult]]:
     assert _worker_runner is not None, "_start_worker runs first in every worker"
-    return [_worker_runner.run(pair) for pair in pairs]
+    indices, pairs = job
+    return indices, [_worker_runner.run(pair) for pair in pairs]
 
 
 def _tasks(pairs: Sequence[Pair]) -> list[list[int]]:
@@ -88,23 +88,17 @@ def run_pairs(
             bar.update()
         bar.close()
         return results
+    make_runner()  # a bad configuration fails here: a Pool respawns a failing initializer
     results_by_index: dict[int, PairResult] = {}
-    pool = ProcessPoolExecutor(
-        min(workers, len(tasks)),
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=_start_worker,
-        initargs=(make_runner,),
-    )
+    jobs = [(task, [pairs[i] for i in task]) for task in tasks]
+    context = multiprocessing.get_context("spawn")
     try:
-        futures: dict[Future, list[int]] = {
-            pool.submit(_run_task, [pairs[i] for i in task]): task for task in tasks
-        }
-        for future in as_completed(futures):
-            for i, result in zip(futures[future], future.result(), strict=True):
-                results_by_index[i] = result
-            bar.update(len(futures[future]))
+        # Leaving the block terminates the workers: on an error or Ctrl-C nothing waits for
+        # the running tasks (concurrent.futures' executor would finish them first).
+        with context.Pool(min(workers, len(tasks)), _start_worker, (make_runner,)) as pool:
+            for indices, results in pool.imap_unordered(_run_task, jobs):
+                results_by_index.update(zip(indices, results, strict=True))
+                bar.update(len(indices))
     finally:
-        # On an error, drop the queued tasks instead of finishing them first.
-        pool.shutdown(wait=True, cancel_futures=True)
         bar.close()
     return [results_by_index[i] for i in range(len(pairs))]
