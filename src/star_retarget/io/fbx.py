@@ -35,7 +35,14 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
-from .rig import bind_skeleton, depth_first_order, fold_character, rig_motion, trs_matrices
+from .rig import (
+    bind_skeleton,
+    clip_index,
+    depth_first_order,
+    fold_character,
+    rig_motion,
+    trs_matrices,
+)
 
 __all__ = ["read_character", "read_motion", "clip_names"]
 
@@ -275,13 +282,7 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
             raise scene.error("no animation stack")
         if clip is None:
             clip = names.index("mixamo.com") if "mixamo.com" in names else 0
-        if isinstance(clip, str):
-            if clip not in names:
-                raise scene.error(f"no animation stack {clip!r}; the file has {names}")
-            clip = names.index(clip)
-        if not 0 <= clip < len(stacks):
-            raise scene.error(f"stack index {clip} out of range; the file has {len(stacks)}")
-        stack = stacks[clip]
+        stack = stacks[clip_index(clip, names, "animation stack", scene.error)]
         fps = float(scene.scene.settings.frames_per_second)
         first, last = round(stack.time_begin * fps), round(stack.time_end * fps)
         rig = _Rig(scene)

@@ -31,7 +31,14 @@ from ..core import Character, Motion
 from ..geometry import quat_normalize, quat_slerp
 from ._gltf_doc import GltfFile, JsonObject, load_document
 from .canonical import strip_namespace
-from .rig import bind_skeleton, depth_first_order, fold_character, rig_motion, trs_matrices
+from .rig import (
+    bind_skeleton,
+    clip_index,
+    depth_first_order,
+    fold_character,
+    rig_motion,
+    trs_matrices,
+)
 
 __all__ = ["CM_PER_METRE", "read_character", "read_motion", "clip_names"]
 
@@ -314,12 +321,7 @@ def read_motion(
     file = load_document(stream, source)
     gltf = file.gltf
     names = [a.name or f"animation{k}" for k, a in enumerate(gltf.animations)]
-    if isinstance(clip, str):
-        if clip not in names:
-            raise file.error(f"no animation {clip!r}; the file has {names}")
-        clip = names.index(clip)
-    if not 0 <= clip < len(names):
-        raise file.error(f"animation index {clip} out of range; the file has {len(names)}")
+    clip = clip_index(clip, names, "animation", file.error)
     animation = gltf.animations[clip]
     _, rig = _rest(file)
     times, fps = _frame_times(file, animation)

@@ -17,7 +17,7 @@ when the file's bones keep their bind lengths (local translations equal to the b
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,7 @@ __all__ = [
     "rig_motion",
     "fold_character",
     "depth_first_order",
+    "clip_index",
 ]
 
 
@@ -171,3 +172,23 @@ def fold_character(character: Character, source: str | os.PathLike) -> Character
         weights / sums,
         dict(character.metadata),
     )
+
+
+def clip_index(
+    clip: int | str, names: Sequence[str], kind: str, error: Callable[[str], Exception]
+) -> int:
+    """Index of ``clip``, given as an index or a name, among a file's clip ``names``.
+
+    Args:
+        kind: what the file calls a clip, for the messages ("animation", "animation stack").
+        error: builds the exception to raise from a message (the file's own, naming it).
+    Raises:
+        error("no {kind} 'NAME'; ...") or error("{kind} index N out of range; ...").
+    """
+    if isinstance(clip, str):
+        if clip not in names:
+            raise error(f"no {kind} {clip!r}; the file has {list(names)}")
+        clip = list(names).index(clip)
+    if not 0 <= clip < len(names):
+        raise error(f"{kind} index {clip} out of range; the file has {len(names)}")
+    return clip
