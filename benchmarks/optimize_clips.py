@@ -13,13 +13,12 @@ optimisation) and the acceptance ratios, and with --sweep the Pen / MSE_lc / Cur
 grid of penetration weights (the trade-off curve), also saved as OUT/sweep.png.
 
     python benchmarks/optimize_clips.py --out runs/optimize [--clips runs/optimize/clips.json]
-        [--sweep 3,10,30,100] [--set w_lp=30 --set steps=100]
+        [--sweep 3,10,30,100] [--set lambda_lp=30 --set steps=100] [--method star_optimize]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -29,10 +28,11 @@ import torch
 
 from star_retarget.bench.definition import Pair
 from star_retarget.bench.runner import Runner
+from star_retarget.config import parse_overrides
+from star_retarget.core import CURVATURE_JOINTS
 from star_retarget.errors import StarInputError
-from star_retarget.metrics import CURV_JOINTS
-from star_retarget.retarget.methods import METHODS, RetargetRequest
-from star_retarget.retarget.optimize import OptimizeConfig, optimize_rotations
+from star_retarget.retarget.methods import METHODS, RetargetRequest, build_method
+from star_retarget.retarget.optimize import OptimizeConfig
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mixamo"
 PER_FAMILY = 5
@@ -102,19 +102,20 @@ def _pair(clip: dict) -> Pair:
     )
 
 
-def evaluate(clips: list[dict], config: OptimizeConfig) -> list[dict]:
-    """Copy, GT and optimize metrics (and seconds) per clip."""
+def evaluate(clips: list[dict], method: str, options: dict[str, object]) -> list[dict]:
+    """Copy, GT and the method's metrics (and its seconds per clip) on each clip."""
     timings: list[float] = []
+    run = build_method(method, options=options)
 
     def timed(request: RetargetRequest) -> torch.Tensor:
         t0 = time.perf_counter()
-        rotations = optimize_rotations(request, config)
+        rotations = run(request)
         timings.append(time.perf_counter() - t0)
         return rotations
 
-    METHODS["_optimize_timed"] = timed  # a temporary name, removed below
+    METHODS["_timed"] = lambda checkpoint, options, device: timed  # removed below
     try:
-        runner = Runner(["copy", "gt", "_optimize_timed"], fps=60.0)
+        runner = Runner(["copy", "gt", "_timed"], fps=60.0)
         rows = []
         for clip in clips:
             result = runner.run(_pair(clip), starts=[clip["start"]])
@@ -123,21 +124,21 @@ def evaluate(clips: list[dict], config: OptimizeConfig) -> list[dict]:
                 "family": clip["family"],
                 "seconds": timings[-1],
             }
-            for name, key in (("copy", "copy"), ("gt", "gt"), ("_optimize_timed", "opt")):
+            for name, key in (("copy", "copy"), ("gt", "gt"), ("_timed", "opt")):
                 w = result.methods[name][0]
                 row[key] = {
                     "Pen": 100 * w.pen,
                     "MSE_lc": w.mse_lc,
-                    "Curv": float(np.mean(w.curv_joints[list(CURV_JOINTS)])),
+                    "Curv": float(np.mean(w.curv_joints[list(CURVATURE_JOINTS)])),
                 }
             rows.append(row)
         return rows
     finally:
-        del METHODS["_optimize_timed"]
+        del METHODS["_timed"]
 
 
-def _print_table(rows: list[dict], config: OptimizeConfig) -> dict[str, float]:
-    print(f"\nconfig: {config}")
+def _print_table(rows: list[dict], label: str) -> dict[str, float]:
+    print(f"\n{label}")
     print(f"{'clip':<34} {'Pen% copy/gt/opt':>20} {'MSE_lc copy/opt':>17} ", end="")
     print(f"{'Curv gt/opt':>12} {'s':>6}")
     for r in rows:
@@ -175,23 +176,13 @@ def _print_table(rows: list[dict], config: OptimizeConfig) -> dict[str, float]:
     return mean
 
 
-def _parse_set(items: list[str]) -> dict[str, object]:
-    fields = {f.name: f.type for f in dataclasses.fields(OptimizeConfig)}
-    values: dict[str, object] = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        if key not in fields:
-            raise SystemExit(f"unknown OptimizeConfig field {key!r}; known: {', '.join(fields)}")
-        values[key] = int(value) if fields[key] in (int, "int") else float(value)
-    return values
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/optimize"))
     parser.add_argument("--clips", type=Path, help="a clips.json of an earlier run")
+    parser.add_argument("--method", default="optimize", help="optimize or star_optimize")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--sweep", help="comma-separated w_lp values for the trade-off curve")
+    parser.add_argument("--sweep", help="comma-separated lambda_lp values for the trade-off curve")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -201,13 +192,14 @@ def main() -> None:
     else:
         clips = select_clips()
         (args.out / "clips.json").write_text(json.dumps(clips, indent=1))
-    base = OptimizeConfig(**_parse_set(args.set))
-    weights = [float(w) for w in args.sweep.split(",")] if args.sweep else [base.w_lp]
+    options = parse_overrides(args.set)
+    weights = [float(w) for w in args.sweep.split(",")] if args.sweep else [None]
     curve = []
-    for w_lp in weights:
-        config = dataclasses.replace(base, w_lp=w_lp)
-        rows = evaluate(clips, config)
-        curve.append({"w_lp": w_lp, **_print_table(rows, config), "rows": rows})
+    for lambda_lp in weights:
+        run_options = options if lambda_lp is None else {**options, "lambda_lp": lambda_lp}
+        rows = evaluate(clips, args.method, run_options)
+        label = f"{args.method} {OptimizeConfig.from_options(run_options, '--set')}"
+        curve.append({"lambda_lp": lambda_lp, **_print_table(rows, label), "rows": rows})
         (args.out / "results.json").write_text(json.dumps(curve, indent=1))
     if len(curve) > 1:
         import matplotlib
@@ -216,7 +208,7 @@ def main() -> None:
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
-        w = [c["w_lp"] for c in curve]
+        w = [c["lambda_lp"] for c in curve]
         for ax, (key, ref, label) in zip(
             axes,
             (
@@ -228,7 +220,7 @@ def main() -> None:
         ):
             ax.plot(w, [c[key] / c[ref] for c in curve], "o-")
             ax.set_xscale("log")
-            ax.set_xlabel("w_lp")
+            ax.set_xlabel("lambda_lp")
             ax.set_title(label)
             ax.axhline(
                 {"Pen % / Copy": 0.5, "MSE_lc / Copy": 1.5, "Curv / GT": 1.1}[label], ls="--", c="r"
@@ -236,10 +228,10 @@ def main() -> None:
         fig.tight_layout()
         fig.savefig(args.out / "sweep.png", dpi=100)
         print(f"\ntrade-off curve: {args.out / 'sweep.png'}")
-        print(f"{'w_lp':>6} {'Pen/Copy':>9} {'MSE_lc/Copy':>12} {'Curv/GT':>8} {'mean s':>7}")
+        print(f"{'λ_lp':>6} {'Pen/Copy':>9} {'MSE_lc/Copy':>12} {'Curv/GT':>8} {'mean s':>7}")
         for c in curve:
             print(
-                f"{c['w_lp']:>6g} {c['pen_opt'] / c['pen_copy']:>9.3f} "
+                f"{c['lambda_lp']:>6g} {c['pen_opt'] / c['pen_copy']:>9.3f} "
                 f"{c['mse_opt'] / c['mse_copy']:>12.3f} {c['curv_opt'] / c['curv_gt']:>8.3f} "
                 f"{c['seconds']:>7.1f}"
             )

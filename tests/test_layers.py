@@ -8,29 +8,23 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "star_retarget"
 
 # layer -> the layers it may import (besides itself).
+# Tensors-in, tensors-out layers (losses, metrics, model) may take constants from core.
+_BELOW_TRAIN = {"core", "config", "errors", "geometry", "io", "losses", "metrics", "model", "data"}
 ALLOWED: dict[str, set[str]] = {
     "core": set(),
     "errors": set(),
+    "config": {"errors"},
     "geometry": {"core"},
-    "io": {"core", "errors", "geometry"},
-    "losses": {"geometry"},
-    "metrics": {"geometry"},
-    "model": {"geometry"},
-    "train": {"core", "errors", "geometry", "io", "losses", "metrics", "model"},
-    "retarget": {"core", "errors", "geometry", "io", "losses", "metrics", "model", "train"},
-    "bench": {"core", "errors", "geometry", "io", "losses", "metrics", "model", "retarget"},
-    "cli": {
-        "core",
-        "errors",
-        "geometry",
-        "io",
-        "losses",
-        "metrics",
-        "model",
-        "train",
-        "retarget",
-        "bench",
-    },
+    "io": {"core", "config", "errors", "geometry"},
+    "losses": {"core", "config", "errors", "geometry"},
+    "metrics": {"core", "geometry"},
+    "model": {"core", "config", "errors", "geometry"},
+    "data": {"core", "config", "errors", "geometry", "io", "metrics"},
+    "train": _BELOW_TRAIN,
+    "retarget": _BELOW_TRAIN | {"train"},
+    "bench": _BELOW_TRAIN | {"train", "retarget"},
+    "render": _BELOW_TRAIN | {"train", "retarget", "bench"},
+    "cli": _BELOW_TRAIN | {"train", "retarget", "bench", "render"},
 }
 
 

@@ -13,18 +13,29 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+if TYPE_CHECKING:  # torch is imported on use, so that `star --help` does not load it
+    import torch
+    from torch import Tensor
+
 __all__ = [
+    "ATTENTION_JOINTS",
     "CANONICAL_JOINTS",
-    "HEIGHT_JOINTS",
     "CANONICAL_PARENTS",
+    "CURVATURE_JOINTS",
+    "FOOT_JOINTS",
+    "HEIGHT_JOINTS",
+    "LIMB_JOINTS",
     "LIMBS",
-    "Limb",
-    "Skeleton",
-    "Motion",
     "Character",
+    "CharacterTensors",
+    "Limb",
+    "Motion",
+    "ClipTensors",
+    "Skeleton",
 ]
 
 # Decision 1: the 22 canonical joints and their parents, in this order everywhere.
@@ -40,7 +51,18 @@ CANONICAL_PARENTS: tuple[int, ...] = (
 )  # fmt: skip
 
 # Decision 2: the bones whose lengths sum to the character height h.
-HEIGHT_JOINTS = (1, 2, 3, 4, 5, 7, 8, 9)
+HEIGHT_JOINTS: tuple[int, ...] = (1, 2, 3, 4, 5, 7, 8, 9)
+# Decision 2: feet and toes, whose lowest point defines the floor.
+FOOT_JOINTS: tuple[int, ...] = (8, 9, 12, 13)
+# Decision 3: the joints that receive a residual ΔQ (thighs, shins, clavicles, upper arms,
+# forearms); every other joint keeps Q_A exactly.
+LIMB_JOINTS: tuple[int, ...] = (6, 7, 10, 11, 14, 15, 16, 18, 19, 20)
+# Decision 5: the 12 limb joints whose mean curvature is Table 1's Curv (shins, feet, toes,
+# upper arms, forearms, hands).
+CURVATURE_JOINTS: tuple[int, ...] = (7, 8, 9, 11, 12, 13, 15, 16, 17, 19, 20, 21)
+# Decision 7: joints weighted x2 in every position, vector and temporal term (shins, feet,
+# upper arms, forearms; [C]'s ``attention_list``).
+ATTENTION_JOINTS: tuple[int, ...] = (7, 8, 11, 12, 15, 16, 19, 20)
 
 
 @dataclass(frozen=True)
@@ -65,6 +87,47 @@ LIMBS: tuple[Limb, ...] = (
     Limb("left_leg", (7, 8, 9), (6, 7, 8, 9)),
     Limb("right_leg", (11, 12, 13), (10, 11, 12, 13)),
 )
+
+
+class ClipTensors(NamedTuple):
+    """A motion as tensors (``Motion.to_tensors``).
+
+    Attributes:
+        rotations: (T, J, 4) local rotations (w, x, y, z); joint 0's is its world rotation.
+        root_positions_cm: (T, 3) world root positions, cm.
+        offsets_cm: (J, 3) the skeleton's rest offsets, cm.
+    """
+
+    rotations: Tensor
+    root_positions_cm: Tensor
+    offsets_cm: Tensor
+
+
+class CharacterTensors(NamedTuple):
+    """A character as tensors (``Character.to_tensors``), bind pose, world cm.
+
+    Attributes:
+        rest_vertices_cm: (V, 3) bind-pose vertices.
+        rest_normals: (V, 3) area-weighted outward unit normals (Decision 4).
+        skinning_weights: (V, J) weights, rows sum to 1.
+        faces: (F, 3) int64 triangles.
+        bind_positions_cm: (J, 3) world joint positions of the bind pose.
+        offsets_cm: (J, 3) the bind skeleton's rest offsets.
+    """
+
+    rest_vertices_cm: Tensor
+    rest_normals: Tensor
+    skinning_weights: Tensor
+    faces: Tensor
+    bind_positions_cm: Tensor
+    offsets_cm: Tensor
+
+
+def _tensor(array: np.ndarray, dtype: torch.dtype | None, device: torch.device | str | None):
+    import torch
+
+    # A copy: the arrays are read-only, and a tensor sharing their memory would warn.
+    return torch.tensor(array, dtype=dtype or torch.float64, device=device)
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -205,6 +268,16 @@ class Motion:
         """Time of the last frame: (T - 1) / fps, since frame 0 is at t = 0."""
         return (self.num_frames - 1) / self.fps
 
+    def to_tensors(
+        self, dtype: torch.dtype | None = None, device: torch.device | str | None = None
+    ) -> ClipTensors:
+        """Rotations, root positions and skeleton offsets as tensors (float64 by default)."""
+        return ClipTensors(
+            _tensor(self.rotations, dtype, device),
+            _tensor(self.root_positions_cm, dtype, device),
+            _tensor(self.skeleton.offsets_cm, dtype, device),
+        )
+
     def slice(self, start: int, stop: int) -> Motion:
         """Frames [start, stop) as a new motion."""
         if not 0 <= start < stop <= self.num_frames:
@@ -301,6 +374,22 @@ class Character:
         first = np.zeros(self.num_vertices, dtype=bool)
         first[np.unique(rows, axis=0, return_index=True)[1]] = True
         return _readonly(first)
+
+    def to_tensors(
+        self, dtype: torch.dtype | None = None, device: torch.device | str | None = None
+    ) -> CharacterTensors:
+        """The mesh, its normals, weights and bind skeleton as tensors (float64 by default;
+        faces stay int64)."""
+        import torch
+
+        return CharacterTensors(
+            _tensor(self.rest_vertices_cm, dtype, device),
+            _tensor(self.rest_vertex_normals, dtype, device),
+            _tensor(self.skinning_weights, dtype, device),
+            torch.tensor(self.faces, device=device),
+            _tensor(self.skeleton.rest_positions_cm, dtype, device),
+            _tensor(self.skeleton.offsets_cm, dtype, device),
+        )
 
     def part_vertex_idx(self, parts: tuple[int, ...]) -> np.ndarray:
         """(N,) int64 indices of the vertices whose part is in ``parts``, ascending."""

@@ -54,6 +54,38 @@ def test_unknown_key_is_rejected(tmp_path: Path) -> None:
         load_benchmark(_write(tmp_path, lambda raw: raw.update(windows=60)))
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda raw: raw.update(version="one"),
+            r"bench\.yaml: version: expected an integer, got 'one'",
+        ),
+        (
+            lambda raw: raw["motion_sets"]["san"]["rigs"]["Aj"].pop("character"),
+            r"missing key 'motion_sets\.san\.rigs\.Aj\.character'",
+        ),
+        (
+            lambda raw: raw.update(subsets=list(raw["subsets"].values())),
+            r"subsets: expected a mapping, got \[",
+        ),
+        (lambda raw: raw.update(fps="nan"), r"fps: expected a finite number, got 'nan'"),
+        (
+            lambda raw: raw["subsets"]["SC+SM"][0].update(split="XM"),
+            r"subsets\.SC\+SM\[0\]\.split: expected one of 'SM', 'UM'",
+        ),
+        (
+            lambda raw: raw["subsets"]["SC+SM"][0].update(motions="cmu"),
+            r"unknown motion set 'cmu'",
+        ),
+    ],
+)
+def test_bad_values_are_one_line_naming_the_file_and_key(tmp_path: Path, edit, message) -> None:
+    with pytest.raises(StarInputError, match=message) as caught:
+        load_benchmark(_write(tmp_path, edit))
+    assert "\n" not in str(caught.value)
+
+
 def test_csv_round_trip_and_relative_paths(tmp_path: Path) -> None:
     for name in ("a.bvh", "b.npz", "c.npz", "gt.bvh"):
         (tmp_path / name).write_bytes(b"")

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from star_retarget.losses import LossConfig, load_loss_config, loss_config_from_dict, loss_preset
+from star_retarget.config import config_from_dict
+from star_retarget.errors import StarInputError
+from star_retarget.losses import LossConfig, load_loss_config, loss_preset
 
 
 def test_code_preset_is_the_dataclass_default() -> None:
@@ -31,7 +33,7 @@ def test_unknown_key_is_rejected_with_a_suggestion(tmp_path: Path) -> None:
     path = tmp_path / "losses.yaml"
     path.write_text("lambda_lpp: 3.0\n")
     with pytest.raises(
-        ValueError, match=r"losses\.yaml: unknown key 'lambda_lpp'; did you mean 'lambda_lp'\?"
+        StarInputError, match=r"losses\.yaml: unknown key 'lambda_lpp'; did you mean 'lambda_lp'\?"
     ):
         load_loss_config(path)
 
@@ -42,12 +44,14 @@ def test_values_are_converted_or_rejected_by_type(tmp_path: Path) -> None:
     config = load_loss_config(path)
     assert config.lambda_lp == 3.0 and isinstance(config.lambda_lp, float)
     assert config.num_limb_vertices == 50 and config.sdf_with_limb is True
-    with pytest.raises(ValueError, match="num_limb_vertices must be int"):
-        loss_config_from_dict({"num_limb_vertices": 50.5})
-    with pytest.raises(ValueError, match="sdf_with_limb must be bool"):
-        loss_config_from_dict({"sdf_with_limb": 1})
-    with pytest.raises(ValueError, match="lambda_tc must be float"):
-        loss_config_from_dict({"lambda_tc": "1.0"})
+    with pytest.raises(StarInputError, match=r"x\.yaml: num_limb_vertices: expected an integer"):
+        config_from_dict(LossConfig, {"num_limb_vertices": 50.5}, "x.yaml")
+    with pytest.raises(StarInputError, match="sdf_with_limb: expected true or false"):
+        config_from_dict(LossConfig, {"sdf_with_limb": 1}, "x.yaml")
+    with pytest.raises(StarInputError, match="lambda_tc: expected a finite number, got 'nan'"):
+        config_from_dict(LossConfig, {"lambda_tc": "nan"}, "x.yaml")
+    # Command-line strings are converted to the field's type.
+    assert config_from_dict(LossConfig, {"lambda_tc": "2"}, "--option").lambda_tc == 2.0
 
 
 def test_invalid_values_and_presets() -> None:
@@ -55,5 +59,5 @@ def test_invalid_values_and_presets() -> None:
         LossConfig(lambda_j=-1.0)
     with pytest.raises(ValueError, match="num_limb_vertices"):
         LossConfig(num_limb_vertices=0)
-    with pytest.raises(ValueError, match="unknown loss preset 'papr'"):
+    with pytest.raises(StarInputError, match="unknown loss preset 'papr'"):
         loss_preset("papr")

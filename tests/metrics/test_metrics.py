@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from star_retarget.core import CURVATURE_JOINTS
 from star_retarget.metrics import (
-    CURV_JOINTS,
     curvature,
     joint_curvature,
     mse,
@@ -73,7 +73,7 @@ def test_curvature_averages_the_twelve_limb_joints_only() -> None:
     positions_cm = torch.zeros(10, 22, 3, dtype=torch.float64)
     positions_cm[:, 16, 1] = 100.0 * 0.5 * 2.0 * time_s[:, 0] ** 2  # 2 m/s² on LeftForeArm only
     positions_cm[:, 0, 1] = 100.0 * 0.5 * 50.0 * time_s[:, 0] ** 2  # the root is not in the set
-    assert CURV_JOINTS == (7, 8, 9, 11, 12, 13, 15, 16, 17, 19, 20, 21)
+    assert CURVATURE_JOINTS == (7, 8, 9, 11, 12, 13, 15, 16, 17, 19, 20, 21)
     assert curvature(positions_cm, fps).item() == pytest.approx(2.0 / 12, rel=1e-9)
 
 

@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 import torch
 from torch.testing import assert_close
 
-from star_retarget.errors import StarError
+from star_retarget.core import LIMB_JOINTS
+from star_retarget.errors import StarError, StarInputError
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.metrics import penetration_rate
 from star_retarget.retarget import retarget
 from star_retarget.retarget.humanoid import SLIM, STOUT, humanoid_skeleton, make_humanoid
 from star_retarget.retarget.optimize import (
-    LIMB_JOINTS,
     OptimizeConfig,
+    _cross_fade,
     _exp_map,
     spline_basis,
+    window_spans,
 )
 from star_retarget.retarget.procedural import walk_and_clap
 
@@ -48,14 +52,39 @@ def test_exp_map_is_identity_at_zero_with_a_finite_gradient() -> None:
 
 
 def test_options_are_typed_and_checked() -> None:
-    config = OptimizeConfig.from_options({"w_lp": "30", "steps": "12"})
-    assert config.w_lp == 30.0 and config.steps == 12
-    with pytest.raises(StarError, match="did you mean 'w_lp'"):
-        OptimizeConfig.from_options({"w_pl": 1})
-    with pytest.raises(StarError, match="steps: 'ten' is not int"):
+    config = OptimizeConfig.from_options({"lambda_lp": "30", "steps": "12"})
+    assert config.lambda_lp == 30.0 and config.steps == 12
+    with pytest.raises(StarInputError, match="--option: unknown key 'lambda_pl'; did you mean"):
+        OptimizeConfig.from_options({"lambda_pl": 1})
+    with pytest.raises(StarInputError, match="steps: expected an integer, got 'ten'"):
         OptimizeConfig.from_options({"steps": "ten"})
-    with pytest.raises(StarError, match="must be >= 1"):
+    with pytest.raises(StarInputError, match="lambda_lp: expected a finite number, got 'nan'"):
+        OptimizeConfig.from_options({"lambda_lp": "nan"})
+    with pytest.raises(StarInputError, match="must be >= 1"):
         OptimizeConfig.from_options({"steps": 0})
+
+
+@pytest.mark.parametrize("num_frames", [50, 120, 121, 250, 1151])
+def test_window_spans_cover_the_clip_and_overlap(num_frames: int) -> None:
+    spans = window_spans(num_frames, 120, 20)
+    assert spans[0][0] == 0 and spans[-1][1] == num_frames
+    assert all(stop - start == min(120, num_frames) for start, stop in spans)
+    assert all(a[1] - b[0] >= 20 for a, b in itertools.pairwise(spans))
+
+
+def test_cross_fade_is_exact_where_windows_agree_and_blends_between() -> None:
+    q_start = torch.zeros(250, 22, 4, dtype=torch.float64)
+    q_start[..., 0] = 1.0
+    spans = window_spans(250, 120, 20)
+    turn = torch.tensor([0.0, 1.0, 0.0, 0.0], dtype=torch.float64)  # 180° about x
+    same = [turn.expand(stop - start, 10, 4) for start, stop in spans]
+    assert_close(_cross_fade(q_start, spans, same)[:, list(LIMB_JOINTS)], turn.expand(250, 10, 4))
+    identity = q_start[0, 0]
+    half = [(turn if i == 0 else identity).expand(b - a, 10, 4) for i, (a, b) in enumerate(spans)]
+    blended = _cross_fade(q_start, spans, half)[:, LIMB_JOINTS[0], 1]
+    assert blended[0] == 1.0 and blended[-1] == 0.0  # each window's own residual at its core
+    overlap = blended[spans[1][0] : spans[0][1]]
+    assert (overlap[1:] < overlap[:-1]).all()  # the first window's residual fades out
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +97,9 @@ def stout_clap():
 def test_optimize_changes_only_limb_joints(stout_clap) -> None:
     motion, slim, stout = stout_clap
     copy = retarget(motion, slim, stout, "copy")
-    optimized = retarget(motion, slim, stout, "optimize", options={"steps": 3, "w_lp": 30})
+    optimized = retarget(
+        motion, slim, stout, "optimize", options={"steps": 3, "lambda_lp": 30, "guard": False}
+    )
     others = [j for j in range(22) if j not in LIMB_JOINTS]
     # Decision 3 (a): the 12 joints without a residual keep Q_A exactly (root: same world path).
     assert_close(
@@ -88,7 +119,7 @@ def test_optimize_reduces_penetration(stout_clap) -> None:
         return float(penetration_rate(vertices, normals, groups).mean())
 
     copy = retarget(motion, slim, stout, "copy")
-    optimized = retarget(motion, slim, stout, "optimize", options={"steps": 40, "w_lp": 30})
+    optimized = retarget(motion, slim, stout, "optimize", options={"steps": 40, "lambda_lp": 30})
     # Measured: Copy 1.05 %, 40 steps of optimize 0.81 % (0.77 x) on this 2 s clip.
     assert pen(copy) > 0.005  # the stout build's arms meet its belly and each other
     assert pen(optimized) < 0.9 * pen(copy)
@@ -97,4 +128,4 @@ def test_optimize_reduces_penetration(stout_clap) -> None:
 def test_copy_rejects_options(stout_clap) -> None:
     motion, slim, stout = stout_clap
     with pytest.raises(StarError, match="'copy' takes no options"):
-        retarget(motion, slim, stout, "copy", options={"w_lp": 1})
+        retarget(motion, slim, stout, "copy", options={"lambda_lp": 1})

@@ -1,8 +1,9 @@
-"""The benchmark definition file and the pairs it yields (Decision 12).
+"""The pairs a benchmark definition yields (Decision 12).
 
-A ``Benchmark`` is read from a versioned YAML file (``mixamo_v1.yaml`` beside this module);
-``benchmark_pairs`` enumerates every valid (source rig, clip, target) triple of each subset on
-the data and draws the subset's pairs with a fixed seed. A pair names files only, so any list
+A ``Benchmark`` is read from a versioned YAML file (``mixamo_v1.yaml`` beside this module) by
+``data.protocol``, which training shares; ``benchmark_pairs`` enumerates every valid
+(source rig, clip, target) triple of each subset on the data and draws the subset's pairs
+with a fixed seed. A pair names files only, so any list
 of pairs (``read_pairs_csv``) runs through the same evaluation.
 """
 
@@ -13,13 +14,12 @@ import gzip
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 
+from ..data.protocol import DEFAULT_BENCHMARK, Benchmark, load_benchmark
+from ..data.windows import window_starts
 from ..errors import StarInputError
-from ..geometry.representation import window_starts
 from ..io._atomic import atomic_write
 
 __all__ = [
@@ -32,7 +32,6 @@ __all__ = [
     "write_pairs_csv",
 ]
 
-DEFAULT_BENCHMARK = Path(__file__).with_name("mixamo_v1.yaml")
 CUSTOM_SUBSET = "pairs"  # subset name of a CSV row without a ``subset`` column
 _CSV_COLUMNS = ("source_motion", "source_character", "target_character", "gt_motion")
 _GZIP_MAGIC = b"\x1f\x8b"
@@ -55,167 +54,6 @@ class Pair:
     source_character: Path | None
     target_character: Path
     gt_motion: Path | None = None
-
-
-@dataclass(frozen=True)
-class RigSpec:
-    """A rig folder of a motion set: its character name (or None) and whether it is GT."""
-
-    character: str | None
-    ground_truth: bool
-
-
-@dataclass(frozen=True)
-class MotionSet:
-    """A folder of rigs sharing clip names, split into seen and unseen motions."""
-
-    dir: str
-    names: tuple[str, ...]
-    names_file: str | None
-    rigs: dict[str, RigSpec]
-    unseen_motions: frozenset[str]
-
-    def clip_names(self, data_root: Path, source: Path) -> tuple[str, ...]:
-        """The clip names: listed inline, or read from ``names_file`` under ``data_root``.
-
-        Raises:
-            StarInputError: if the names file is unreadable, or the listed unseen motions
-                are not every 5th sorted name (Decision 12).
-        """
-        names = self.names
-        if self.names_file is not None:
-            names_path = data_root / self.names_file
-            try:
-                text = names_path.read_text(encoding="utf-8")
-            except OSError as err:
-                raise StarInputError(names_path, f"cannot read clip names: {err}") from err
-            names = tuple(Path(line.strip()).stem for line in text.splitlines() if line.strip())
-        _check_split(names, self.unseen_motions, source)
-        return names
-
-
-def _check_split(names: tuple[str, ...], unseen: frozenset[str], source: Path) -> None:
-    # Decision 12: sorted names, every 5th (indices 4, 9, ...) unseen; the file lists them.
-    rule = {n for i, n in enumerate(sorted(names)) if i % 5 == 4}
-    if rule != unseen:
-        wrong = sorted(rule ^ unseen)
-        raise StarInputError(source, f"unseen_motions disagree with the every-5th rule: {wrong}")
-
-
-@dataclass(frozen=True)
-class PairGroup:
-    """One row of Decision 12's table: candidate pairs of a subset."""
-
-    motions: str
-    split: str
-    sources: tuple[str, ...]
-    targets: tuple[str, ...]
-    ground_truth: bool
-
-
-@dataclass(frozen=True)
-class Benchmark:
-    """A fixed benchmark: characters, motion splits and subset rules (see mixamo_v1.yaml)."""
-
-    name: str
-    version: int
-    seed: int
-    fps: float
-    window_frames: int
-    pairs_per_subset: int
-    characters_dir: str
-    seen_characters: tuple[str, ...]
-    unseen_characters: tuple[str, ...]
-    exclude_from_pen: frozenset[str]
-    motion_sets: dict[str, MotionSet]
-    subsets: dict[str, tuple[PairGroup, ...]]
-    source: Path
-
-
-def _take(mapping: dict[str, Any], keys: tuple[str, ...], where: str, path: Path) -> dict:
-    if not isinstance(mapping, dict):
-        raise StarInputError(path, f"{where}: expected a mapping")
-    unknown = sorted(set(mapping) - set(keys))
-    if unknown:
-        raise StarInputError(path, f"{where}: unknown key {unknown[0]!r}; expected {keys}")
-    return mapping
-
-
-def _motion_set(raw: dict, where: str, path: Path) -> MotionSet:
-    raw = _take(raw, ("dir", "names", "names_file", "rigs", "unseen_motions"), where, path)
-    if ("names" in raw) == ("names_file" in raw):
-        raise StarInputError(path, f"{where}: needs exactly one of 'names' and 'names_file'")
-    rigs = {
-        str(rig): RigSpec(spec["character"], bool(spec["ground_truth"]))
-        for rig, spec in raw["rigs"].items()
-    }
-    names = tuple(str(n) for n in raw.get("names", ()))
-    unseen = frozenset(str(n) for n in raw["unseen_motions"])
-    if names:
-        _check_split(names, unseen, path)
-    return MotionSet(str(raw["dir"]), names, raw.get("names_file"), rigs, unseen)
-
-
-def load_benchmark(path: str | os.PathLike = DEFAULT_BENCHMARK) -> Benchmark:
-    """Read and check a benchmark definition.
-
-    Args:
-        path: the YAML file; default the packaged mixamo_v1.yaml.
-    Returns:
-        the benchmark; its ``source`` is ``path``.
-    Raises:
-        StarInputError: on a missing file, an unknown key or an inconsistent split.
-    """
-    path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as err:
-        raise StarInputError(path, f"cannot read benchmark: {err}") from err
-    keys = tuple(f for f in Benchmark.__dataclass_fields__ if f != "source")
-    raw = _take(raw, keys, "top level", path)
-    missing = [k for k in keys if k not in raw]
-    if missing:
-        raise StarInputError(path, f"missing key {missing[0]!r}")
-    sets = {
-        name: _motion_set(spec, f"motion_sets.{name}", path)
-        for name, spec in raw["motion_sets"].items()
-    }
-    subsets: dict[str, tuple[PairGroup, ...]] = {}
-    for subset, groups in raw["subsets"].items():
-        parsed = []
-        for i, group in enumerate(groups):
-            where = f"subsets.{subset}[{i}]"
-            group = _take(
-                group, ("motions", "split", "sources", "targets", "ground_truth"), where, path
-            )
-            if group["motions"] not in sets or group["split"] not in ("SM", "UM"):
-                raise StarInputError(path, f"{where}: unknown motion set or split (SM / UM)")
-            motion_set = sets[group["motions"]]
-            parsed.append(
-                PairGroup(
-                    group["motions"],
-                    group["split"],
-                    tuple(group.get("sources", motion_set.rigs)),
-                    tuple(group["targets"]),
-                    bool(group["ground_truth"]),
-                )
-            )
-        subsets[str(subset)] = tuple(parsed)
-    return Benchmark(
-        name=str(raw["name"]),
-        version=int(raw["version"]),
-        seed=int(raw["seed"]),
-        fps=float(raw["fps"]),
-        window_frames=int(raw["window_frames"]),
-        pairs_per_subset=int(raw["pairs_per_subset"]),
-        characters_dir=str(raw["characters_dir"]),
-        seen_characters=tuple(raw["seen_characters"]),
-        unseen_characters=tuple(raw["unseen_characters"]),
-        exclude_from_pen=frozenset(raw["exclude_from_pen"]),
-        motion_sets=sets,
-        subsets=subsets,
-        source=path,
-    )
 
 
 def _bvh_header(path: Path) -> tuple[int, float] | None:
@@ -277,7 +115,7 @@ def benchmark_pairs(benchmark: Benchmark, data_root: str | os.PathLike) -> dict[
         without_gt: list[Pair] = []
         for group in groups:
             motion_set = benchmark.motion_sets[group.motions]
-            names = motion_set.clip_names(root, benchmark.source)
+            names = motion_set.clip_names(root)
             unseen = group.split == "UM"
             clips = sorted(n for n in names if (n in motion_set.unseen_motions) == unseen)
             gt_rigs = {
@@ -285,7 +123,7 @@ def benchmark_pairs(benchmark: Benchmark, data_root: str | os.PathLike) -> dict[
                 for rig, spec in motion_set.rigs.items()
                 if spec.ground_truth and spec.character is not None
             }
-            for rig in group.sources:
+            for rig in benchmark.sources_of(group):
                 character = motion_set.rigs[rig].character
                 for clip in clips:
                     source = root / motion_set.dir / rig / f"{clip}.bvh.gz"

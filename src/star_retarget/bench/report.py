@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core import CURVATURE_JOINTS
 from ..io._atomic import atomic_write
-from ..metrics import CURV_JOINTS
 from .runner import PairResult, WindowResult
 
 __all__ = [
@@ -80,7 +80,7 @@ def _summary(windows: Sequence[WindowResult], pairs: int) -> Summary:
         mse_lc=_mean([w.mse_lc for w in has_gt]),
         mse_sq=_mean([w.mse_sq for w in has_gt]),
         pen_pct=None if pen is None else 100.0 * pen,
-        curv=float(joints[list(CURV_JOINTS)].mean()) if windows else None,
+        curv=float(joints[list(CURVATURE_JOINTS)].mean()) if windows else None,
         curv_joints=tuple(float(c) for c in joints),
         pairs=pairs,
         windows=len(windows),
@@ -185,7 +185,7 @@ def _markdown(
     lines += ["", "## Per-joint curvature (pooled, m/s²)", ""]
     lines.append("| joint | " + " | ".join(rows) + " |")
     lines.append("|---" * (len(rows) + 1) + "|")
-    for j in CURV_JOINTS:
+    for j in CURVATURE_JOINTS:
         values = " | ".join(_fmt(summaries[m][1].curv_joints[j], 2) for m in rows)
         lines.append(f"| {j} | {values} |")
     lines += [
@@ -246,7 +246,7 @@ def write_windows_csv(
         for method in [SOURCE_ROW, *methods]:
             for result in results:
                 for w in _windows_of(result, method):
-                    curv = float(np.asarray(w.curv_joints)[list(CURV_JOINTS)].mean())
+                    curv = float(np.asarray(w.curv_joints)[list(CURVATURE_JOINTS)].mean())
                     writer.writerow(
                         (method, result.pair.subset, result.pair.source_motion,
                          result.pair.target_character, w.start, text(w.mse), text(w.mse_lc),

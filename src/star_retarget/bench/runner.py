@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -33,20 +33,21 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ..core import CANONICAL_PARENTS, Character, Skeleton
+from ..core import CANONICAL_PARENTS, Character
+from ..data.scoring import PenetrationScorer
+from ..data.windows import window_starts
 from ..errors import StarInputError
-from ..geometry import forward_kinematics, skin
+from ..geometry import forward_kinematics
 from ..geometry.representation import (
     MotionTensors,
     encode_motion,
     height_cm,
     put_in_world,
     scale_displacement,
-    window_starts,
 )
 from ..io import load_character, load_motion
-from ..metrics import joint_curvature, mse, mse_sq, penetration_rate
-from ..retarget.methods import RetargetRequest, get_method
+from ..metrics import joint_curvature, mse, mse_sq
+from ..retarget.methods import RetargetRequest, build_method
 from .definition import Pair
 
 __all__ = ["GT_METHOD", "TRAJECTORY_JOINT", "PairResult", "Runner", "WindowResult"]
@@ -100,15 +101,6 @@ class _Clip:
     fps: float
 
 
-@dataclass(frozen=True, eq=False)
-class _Target:
-    character: Character
-    rest_vertices: Tensor  # (V, 3) float32, hips-relative (the root is zeroed for LBS)
-    rest_normals: Tensor  # (V, 3) float32
-    weights: Tensor  # (V, 22) float32
-    limb_groups: list[tuple[Tensor, Tensor]]
-
-
 def _window(clip: MotionTensors, start: int, length: int) -> MotionTensors:
     frames = slice(start, start + length)
     return dataclasses.replace(
@@ -130,8 +122,10 @@ class Runner:
     """Runs methods on pairs; holds the per-run caches of clips, characters and Pen.
 
     Args:
-        methods: names of registered methods (``retarget.methods``) or ``"gt"``.
-        checkpoint: passed to the methods that need a trained model.
+        methods: names of registered methods (``retarget.methods``) or ``"gt"``; each is
+            built once, here.
+        checkpoint: passed to the methods that use a trained model.
+        options: method name -> its settings (e.g. ``{"optimize": {"lambda_lp": "30"}}``).
         exclude_from_pen: target character names (file stems) without a Pen value.
         window_frames: window length (Decision 12: 120).
         fps: required frame rate of every clip, or None to accept any (source and GT
@@ -143,6 +137,7 @@ class Runner:
         self,
         methods: Sequence[str],
         checkpoint: str | os.PathLike | None = None,
+        options: Mapping[str, Mapping[str, object]] | None = None,
         exclude_from_pen: frozenset[str] = frozenset(),
         window_frames: int = 120,
         fps: float | None = None,
@@ -150,15 +145,18 @@ class Runner:
     ) -> None:
         if lbs_skeleton not in ("motion", "npz"):
             raise ValueError(f"lbs_skeleton must be 'motion' or 'npz', got {lbs_skeleton!r}")
-        self.methods = {name: None if name == GT_METHOD else get_method(name) for name in methods}
-        self.checkpoint = checkpoint
+        options = options or {}
+        self.methods = {
+            name: None if name == GT_METHOD else build_method(name, checkpoint, options.get(name))
+            for name in methods
+        }
         self.exclude_from_pen = exclude_from_pen
         self.window_frames = window_frames
         self.fps = fps
         self.lbs_skeleton = lbs_skeleton
         self._clips: dict[Path, _Clip] = {}
         self._characters: dict[Path, Character] = {}
-        self._targets: dict[Path, _Target] = {}
+        self._targets: dict[Path, PenetrationScorer] = {}
         self._pen: dict[tuple[Path, bytes, bytes], float] = {}  # per frame
 
     # -- cached inputs -------------------------------------------------------------------
@@ -180,41 +178,12 @@ class Runner:
             self._characters[path] = character
         return self._characters[path]
 
-    def _target(self, path: Path) -> _Target:
+    def _target(self, path: Path) -> PenetrationScorer:
         if path not in self._targets:
-            character = self._character(path)
-            hips = character.skeleton.offsets_cm[0]
-            self._targets[path] = _Target(
-                character,
-                torch.tensor(character.rest_vertices_cm - hips, dtype=torch.float32),
-                torch.tensor(character.rest_vertex_normals, dtype=torch.float32),
-                torch.tensor(character.skinning_weights, dtype=torch.float32),
-                [
-                    (torch.from_numpy(q), torch.from_numpy(r))
-                    for q, r in character.limb_vertex_idx.values()
-                ],
-            )
+            self._targets[path] = PenetrationScorer(self._character(path))
         return self._targets[path]
 
     # -- metrics -------------------------------------------------------------------------
-    def _skin(self, target: _Target, rotations: Tensor, lbs: Tensor) -> tuple[Tensor, Tensor]:
-        """(F, V, 3) float32 vertices and normals of the target posed by (F, 22, 4) rotations
-        on the (22, 3) LBS offsets."""
-        bind = torch.tensor(Skeleton.canonical(lbs.numpy()).rest_positions_cm)
-        global_rotations, positions = forward_kinematics(
-            rotations.to(torch.float64), lbs, CANONICAL_PARENTS
-        )
-        vertices, normals = skin(
-            target.rest_vertices,
-            target.weights,
-            bind.to(torch.float32),
-            global_rotations.to(torch.float32),
-            positions.to(torch.float32),
-            target.rest_normals,
-        )
-        assert normals is not None  # rest normals were given
-        return vertices, normals
-
     def _penetration(self, target_path: Path, rotations: Tensor, offsets: Tensor) -> np.ndarray:
         """(T,) per-frame penetration rate of the target posed by rotations on offsets.
 
@@ -223,20 +192,17 @@ class Runner:
         it (17 % of the full benchmark's window frames), one GT clip serves several sources,
         and Copy can equal GT.
         """
-        target = self._target(target_path)
-        if self.lbs_skeleton == "motion":
-            lbs = offsets.to(torch.float64).clone()
-        else:
-            lbs = torch.tensor(target.character.skeleton.offsets_cm, dtype=torch.float64)
-        lbs[0] = 0.0  # root zeroed as in [C]'s LBS: a rigid move changes no penetration
+        scorer = self._target(target_path)
+        if self.lbs_skeleton == "npz":
+            offsets = torch.tensor(scorer.character.skeleton.offsets_cm, dtype=torch.float64)
+        lbs = scorer.lbs_offsets(offsets)
         rotations = rotations.to(torch.float64)
         skeleton_key = _digest(lbs)
         keys = [(target_path, skeleton_key, _digest(frame)) for frame in rotations]
         todo = {key: t for t, key in enumerate(keys) if key not in self._pen}
         if todo:
             frames = torch.tensor(list(todo.values()))
-            vertices, normals = self._skin(target, rotations[frames], lbs)
-            rates = penetration_rate(vertices, normals, target.limb_groups).tolist()
+            rates = scorer(rotations[frames], lbs).tolist()
             self._pen.update(zip(todo, rates, strict=True))
         return np.array([self._pen[key] for key in keys])
 
@@ -343,9 +309,7 @@ class Runner:
                     rotations = window_b.rotations
                 else:
                     rotations = method(
-                        RetargetRequest(
-                            window_a, source_character, target, offsets, self.checkpoint
-                        )
+                        RetargetRequest(window_a, source_character, target, offsets)
                     ).detach()
                 method_windows[name].append(
                     self._evaluate(pair, rotations, window_a, offsets, source.fps, window_b, start)

@@ -32,6 +32,7 @@ from ..bench import (
     write_report,
     write_windows_csv,
 )
+from ..config import parse_overrides
 from ..errors import StarError, StarInputError
 from ..retarget.methods import METHODS
 
@@ -55,6 +56,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="another method to run beside it (repeatable), e.g. --baseline gt --baseline copy",
     )
     parser.add_argument("--checkpoint", type=Path, help="trained model, for methods that need one")
+    parser.add_argument(
+        "--option",
+        dest="options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a setting of --method (not of the baselines), e.g. --option lambda_lp=30",
+    )
     parser.add_argument("--pairs", type=Path, help="CSV of pairs instead of the benchmark")
     parser.add_argument(
         "--benchmark", type=Path, default=DEFAULT_BENCHMARK, help="benchmark definition (YAML)"
@@ -141,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         Runner,
         methods,
         checkpoint=args.checkpoint,
+        options={args.method: parse_overrides(args.options, "--option")},
         exclude_from_pen=benchmark.exclude_from_pen,
         window_frames=benchmark.window_frames,
         fps=fps,

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from .. import io
+from ..config import parse_overrides
 from ..errors import StarError
 from ..retarget import METHODS, retarget, retarget_folder, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
@@ -54,7 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a method setting, e.g. --option w_lp=30 for --method optimize (repeat for several)",
+        help="a method setting, e.g. --option lambda_lp=30 for optimize (repeatable)",
     )
     parser.add_argument(
         "--format",
@@ -71,18 +72,8 @@ def _say(args: argparse.Namespace, line: str) -> None:
         print(line)
 
 
-def _options(items: list[str]) -> dict[str, str]:
-    options = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise StarError(f"--option {item!r}: expected KEY=VALUE")
-        options[key] = value
-    return options
-
-
 def run(args: argparse.Namespace) -> int:
-    options = _options(args.options)
+    options = parse_overrides(args.options, "--option")
     target = io.load_character(args.target)
     source = None if args.source is None else io.load_character(args.source)
     if args.motion.is_dir():

@@ -18,12 +18,8 @@ def motion_fk(motion: Motion, dtype: torch.dtype = torch.float64) -> tuple[Tenso
     Returns:
         global rotations (T, J, 4) and positions (T, J, 3), cm, in ``dtype``.
     """
-    return forward_kinematics(
-        torch.tensor(motion.rotations, dtype=dtype),
-        torch.tensor(motion.skeleton.offsets_cm, dtype=dtype),
-        motion.skeleton.parents,
-        torch.tensor(motion.root_positions_cm, dtype=dtype),
-    )
+    rotations, root_positions, offsets = motion.to_tensors(dtype)
+    return forward_kinematics(rotations, offsets, motion.skeleton.parents, root_positions)
 
 
 def skin_character(
@@ -45,17 +41,13 @@ def skin_character(
     Returns:
         vertices (..., V, 3), cm, and unit normals (..., V, 3) or None; dtype of the pose.
     """
-    dtype = global_rotations.dtype
-
-    def tensor(array) -> Tensor:
-        return torch.tensor(array, dtype=dtype, device=global_rotations.device)
-
+    mesh = character.to_tensors(global_rotations.dtype, global_rotations.device)
     return skin(
-        tensor(character.rest_vertices_cm),
-        tensor(character.skinning_weights),
-        tensor(character.skeleton.rest_positions_cm),
+        mesh.rest_vertices_cm,
+        mesh.skinning_weights,
+        mesh.bind_positions_cm,
         global_rotations,
         global_positions,
-        tensor(character.rest_vertex_normals) if with_normals else None,
+        mesh.rest_normals if with_normals else None,
         chunk_size,
     )

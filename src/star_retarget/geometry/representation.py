@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..core import CANONICAL_PARENTS, HEIGHT_JOINTS, Motion, Skeleton
+from ..core import CANONICAL_PARENTS, FOOT_JOINTS, HEIGHT_JOINTS, Motion, Skeleton
 from ._checks import check_last_dims
 from .fk import forward_kinematics
 from .quat import axis_angle_to_quat, quat_conjugate, quat_mul, quat_normalize, quat_rotate
@@ -37,10 +37,8 @@ __all__ = [
     "height_cm",
     "put_in_world",
     "scale_displacement",
-    "window_starts",
 ]
 
-_FOOT_JOINTS = (8, 9, 12, 13)  # LeftFoot, LeftToeBase, RightFoot, RightToeBase
 _LEFT_SHOULDER, _RIGHT_SHOULDER, _LEFT_UP_LEG, _RIGHT_UP_LEG = 14, 18, 6, 10
 _FACING_SIGMA_FRAMES = 20.0  # [C] direction_filterwidth
 _SOFTMIN_SOFTNESS = 0.5
@@ -132,7 +130,7 @@ def encode(rotations: Tensor, root_positions: Tensor, offsets: Tensor) -> Motion
     positions = torch.cat((positions, positions[-1:]), dim=0)  # [C] duplicates the last frame
 
     # 1. Floor: [C]'s softmin of the per-frame lowest foot joint.
-    feet = positions[:, list(_FOOT_JOINTS), 1].amin(dim=1)
+    feet = positions[:, list(FOOT_JOINTS), 1].amin(dim=1)
     lo, hi = feet.min(), feet.max()
     floor = lo - torch.log(_SOFTMIN_SOFTNESS + torch.exp(-(hi - lo)))
     positions = positions - torch.stack((torch.zeros_like(floor), floor, torch.zeros_like(floor)))
@@ -148,11 +146,13 @@ def encode(rotations: Tensor, root_positions: Tensor, offsets: Tensor) -> Motion
         positions[:, _LEFT_UP_LEG] - positions[:, _RIGHT_UP_LEG]
     )
     across = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True)
-    up = torch.tensor([0.0, 1.0, 0.0], dtype=across.dtype)
+    up = torch.tensor([0.0, 1.0, 0.0], dtype=across.dtype, device=across.device)
     forward = torch.linalg.cross(across, up.expand_as(across))
     forward = _gaussian_filter_nearest(forward, _FACING_SIGMA_FRAMES)
     forward = forward / torch.linalg.vector_norm(forward, dim=-1, keepdim=True)
-    target = torch.tensor([0.0, 0.0, 1.0], dtype=forward.dtype).expand_as(forward)
+    target = torch.tensor([0.0, 0.0, 1.0], dtype=forward.dtype, device=forward.device).expand_as(
+        forward
+    )
     facing = quat_normalize(
         torch.cat(
             ((forward * target).sum(-1, keepdim=True) + 1.0, torch.linalg.cross(forward, target)),
@@ -190,11 +190,7 @@ def encode_motion(motion: Motion) -> MotionTensors:
     """
     if not motion.skeleton.is_canonical:
         raise ValueError("encode_motion needs a canonical 22-joint motion (io.load_motion)")
-    return encode(
-        torch.tensor(motion.rotations),
-        torch.tensor(motion.root_positions_cm),
-        torch.tensor(motion.skeleton.offsets_cm),
-    )
+    return encode(*motion.to_tensors(torch.float64))
 
 
 def scale_displacement(displacement: Tensor, from_height_cm: float, to_height_cm: float) -> Tensor:
@@ -304,28 +300,3 @@ def decode_motion(
         tensors.floor_cm,
     )
     return Motion(skeleton, world_rotations.numpy(), root.numpy(), fps, name)
-
-
-def window_starts(num_frames: int, window_frames: int = 120) -> list[int]:
-    """First frames of the 120-frame test windows of a clip (Decision 12, [C] ``test_set.py``).
-
-    Non-overlapping windows [w·s, w·(s+1)) plus, when the length is not a multiple of w, one
-    more window of the last w frames (it overlaps the previous one). A clip shorter than w
-    has no window.
-
-    Args:
-        num_frames: frames in the clip.
-        window_frames: window length w.
-    Returns:
-        ascending start frames; window i covers [starts[i], starts[i] + w).
-    Raises:
-        ValueError: if window_frames < 1.
-    """
-    if window_frames < 1:
-        raise ValueError(f"window_frames must be >= 1, got {window_frames}")
-    if num_frames < window_frames:
-        return []
-    starts = list(range(0, num_frames - window_frames + 1, window_frames))
-    if num_frames % window_frames:
-        starts.append(num_frames - window_frames)
-    return starts

@@ -23,7 +23,7 @@ from typing import BinaryIO, Literal
 
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
-from . import bvh, fbx, gltf, npz
+from . import bvh, fbx, gltf, gltf_write, npz
 from ._atomic import atomic_write
 from ._stream import open_binary
 from .canonical import (
@@ -38,6 +38,7 @@ from .rest_pose import canonicalize_motion
 
 __all__ = [
     "CanonicalMapping",
+    "atomic_write",
     "canonical_mapping",
     "file_kind",
     "file_kinds",
@@ -46,6 +47,7 @@ __all__ = [
     "load",
     "load_character",
     "load_motion",
+    "save",
     "save_motion",
     "strip_namespace",
     "supported_suffixes",
@@ -55,6 +57,7 @@ __all__ = [
 MotionReader = Callable[[BinaryIO, Path], Motion]
 CharacterReader = Callable[[BinaryIO, Path], Character]
 MotionWriter = Callable[..., None]  # (motion, stream, *, rig: Skeleton | None) -> None
+ResultWriter = Callable[[Motion, "Character | None", BinaryIO], None]
 
 _MOTION_READERS: dict[str, MotionReader] = {
     ".bvh": bvh.read,
@@ -73,6 +76,24 @@ _CHARACTER_READERS: dict[str, CharacterReader] = {
 _MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
 
 
+def _write_glb(motion: Motion, character: Character | None, stream: BinaryIO) -> None:
+    if character is None:
+        raise ValueError("a GLB output needs the character whose mesh the motion animates")
+    gltf_write.write(character, motion, stream)
+
+
+# Every output a retargeted clip can be saved as (``save``): a motion writer writes the
+# skeleton and motion, the GLB writer the character's skinned mesh animated by the motion.
+_RESULT_WRITERS: dict[str, ResultWriter] = {
+    # Looked up when called, so that the motion writers stay the one table of BVH writers.
+    **{
+        suffix: lambda m, c, s, suffix=suffix: _MOTION_WRITERS[suffix](m, s, rig=None)
+        for suffix in _MOTION_WRITERS
+    },
+    ".glb": _write_glb,
+}
+
+
 def _suffix(path: Path, table: dict[str, object]) -> str | None:
     """The longest of the path's last two suffixes found in ``table`` (".bvh.gz" > ".gz")."""
     suffixes = [s.lower() for s in path.suffixes]
@@ -88,6 +109,7 @@ def supported_suffixes() -> dict[str, tuple[str, ...]]:
         "motion": tuple(_MOTION_READERS),
         "character": tuple(_CHARACTER_READERS),
         "motion_writer": tuple(_MOTION_WRITERS),
+        "output": tuple(_RESULT_WRITERS),
     }
 
 
@@ -189,3 +211,34 @@ def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None
                 writer(motion, zipped, rig=rig)
         else:
             writer(motion, stream, rig=rig)
+
+
+def save(motion: Motion, path: str | os.PathLike, character: Character | None = None) -> Path:
+    """Write a clip atomically, in the format its suffix names (``supported_suffixes()["output"]``).
+
+    ``.bvh`` / ``.bvh.gz``: the motion's skeleton and motion; ``.glb``: ``character``'s skinned
+    mesh animated by the motion. The one writer path of the project: the CLI, the API, the
+    renderer and the viewer all save through it.
+
+    Args:
+        motion: the clip (on ``character.skeleton`` for a GLB).
+        path: destination; its folder is created. A ".gz" suffix is gzipped.
+        character: the character the motion animates, needed for a GLB.
+    Returns:
+        ``path`` as a ``Path``.
+    Raises:
+        StarInputError: for an unsupported suffix, or a GLB without a character.
+    """
+    path = Path(path)
+    if (suffix := _suffix(path, _RESULT_WRITERS)) is None:
+        raise _unsupported(path, _RESULT_WRITERS)
+    if suffix == ".glb" and character is None:
+        raise StarInputError(path, "a GLB output needs the character the motion animates")
+    writer = _RESULT_WRITERS[suffix]
+    with atomic_write(path, "wb") as stream:
+        if suffix.endswith(".gz"):
+            with gzip.GzipFile(fileobj=stream, mode="wb", mtime=0) as zipped:
+                writer(motion, character, zipped)
+        else:
+            writer(motion, character, stream)
+    return path

@@ -2,21 +2,22 @@
 
 Two presets ship in ``star_retarget/configs`` (Decision 7): ``losses_code.yaml`` (default, the
 released code's values) and ``losses_paper.yaml`` (the paper's printed λ). The loader rejects
-unknown keys with a suggestion and converts each value to its field's type.
+unknown keys with a suggestion and converts each value to its field's type (``config``).
 """
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import yaml
 
-__all__ = ["LossConfig", "loss_config_from_dict", "load_loss_config", "loss_preset"]
+from ..config import config_from_dict, load_config
+from ..errors import StarInputError
+
+__all__ = ["LossConfig", "load_loss_config", "loss_preset"]
 
 PRESETS = ("code", "paper")
 
@@ -42,6 +43,9 @@ class LossConfig:
     num_reference_vertices: int = 4000  # N_l^r per limb
     sdf_with_limb: bool = False
     sdf_thresholds: bool = True
+    # Not in [C]: phi beyond this depth counts as this depth, so deep crossings give no
+    # gradient (test-time optimisation; see retarget/optimize.py). None: Eq. 7 exactly.
+    lp_max_depth_cm: float | None = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -52,52 +56,28 @@ class LossConfig:
             raise ValueError("num_limb_vertices and num_reference_vertices must be >= 1")
         if not 0 < self.twist_limit_deg <= 180:
             raise ValueError(f"twist_limit_deg must be in (0, 180], got {self.twist_limit_deg}")
+        if self.lp_max_depth_cm is not None and not self.lp_max_depth_cm > 0:
+            raise ValueError(f"lp_max_depth_cm must be > 0 or None, got {self.lp_max_depth_cm}")
 
-
-def _convert(name: str, kind: type, value: Any, source: str) -> Any:
-    # bool is an int subclass: "true" must not pass as a count, nor 1 as a switch.
-    is_bool = isinstance(value, bool)
-    if kind is bool and is_bool:
-        return value
-    if kind is int and isinstance(value, int) and not is_bool:
-        return value
-    if kind is float and isinstance(value, int | float) and not is_bool:
-        return float(value)
-    raise ValueError(f"{source}: {name} must be {kind.__name__}, got {value!r}")
-
-
-def loss_config_from_dict(values: dict[str, Any], source: str = "<dict>") -> LossConfig:
-    """A LossConfig from a mapping of field values; missing fields keep their defaults.
-
-    Raises:
-        ValueError: on an unknown key (with the closest field name) or a wrong type,
-            naming ``source``.
-    """
-    types = {f.name: f.type for f in fields(LossConfig)}
-    kinds = {"float": float, "int": int, "bool": bool}
-    kwargs = {}
-    for key, value in values.items():
-        if key not in types:
-            close = difflib.get_close_matches(str(key), list(types), n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise ValueError(f"{source}: unknown key '{key}'{hint}")
-        kwargs[key] = _convert(key, kinds[str(types[key])], value, source)
-    return LossConfig(**kwargs)
+    def weight(self, term: str) -> float:
+        """λ of a term of L_all by its short name ("lp", "tc", "con", ...)."""
+        return getattr(self, f"lambda_{term}")
 
 
 def load_loss_config(path: str | Path) -> LossConfig:
-    """Read a loss config YAML file (a flat mapping of LossConfig fields)."""
-    path = Path(path)
-    values = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    if not isinstance(values, dict):
-        raise ValueError(f"{path}: expected a mapping of loss settings")
-    return loss_config_from_dict(values, str(path))
+    """Read a loss config YAML file (a flat mapping of LossConfig fields).
+
+    Raises:
+        StarInputError: one line naming the file and the key, as ``config.load_config``.
+    """
+    return load_config(LossConfig, path)
 
 
 def loss_preset(name: str = "code") -> LossConfig:
     """The shipped preset ``code`` or ``paper`` (Decision 7)."""
     if name not in PRESETS:
-        raise ValueError(f"unknown loss preset '{name}'; expected one of {', '.join(PRESETS)}")
+        raise StarInputError(
+            "--losses", f"unknown loss preset '{name}'; expected one of {', '.join(PRESETS)}"
+        )
     text = resources.files("star_retarget").joinpath(f"configs/losses_{name}.yaml").read_text()
-    values = yaml.safe_load(text) or {}
-    return loss_config_from_dict(values, f"losses_{name}.yaml")
+    return config_from_dict(LossConfig, yaml.safe_load(text), f"losses_{name}.yaml")

@@ -14,6 +14,7 @@ import math
 import torch
 from torch import Tensor
 
+from ..core import ATTENTION_JOINTS
 from ..geometry import joint_vectors, quat_normalize
 
 __all__ = [
@@ -24,10 +25,6 @@ __all__ = [
     "joint_vector_loss",
     "twist_loss",
 ]
-
-# Decision 7 ([C] `attention_list`): LeftLeg, LeftFoot, RightLeg, RightFoot, LeftArm,
-# LeftForeArm, RightArm, RightForeArm, canonical indices (Decision 1).
-ATTENTION_JOINTS: tuple[int, ...] = (7, 8, 11, 12, 15, 16, 19, 20)
 
 
 def default_joint_weights(

@@ -8,7 +8,10 @@ Lengths are cm. The vertex groups come from the caller (``Character.limb_vertex_
 losses never see a Character.
 
 The vertex samples are drawn once per character (``sample_limb_vertices``) and reused for
-every frame and item of a batch, as [C] does once per epoch.
+every frame and item of a batch, as [C] does once per epoch. The loss is split in two: the
+exact nearest-reference assignment (``nearest_references``, no autograd) and the depth of each
+query below its assigned reference (``limb_penetration_loss``), so a caller can reuse an
+assignment for a few steps.
 """
 
 from __future__ import annotations
@@ -22,13 +25,14 @@ import torch
 from torch import Tensor
 
 from ..geometry import forward_kinematics, quat_identity, skin
-from ..geometry.nearest import DEFAULT_NN_CHUNK_SIZE, Search, penetration_depth
+from ..geometry.nearest import DEFAULT_NN_CHUNK_SIZE, Search, nearest_neighbor
 
 __all__ = [
     "LimbSamples",
     "sample_limb_vertices",
     "limb_penetration_depths",
     "limb_penetration_loss",
+    "nearest_references",
 ]
 
 
@@ -73,8 +77,16 @@ class LimbSamples:
     def to(
         self, device: torch.device | str | None = None, dtype: torch.dtype | None = None
     ) -> LimbSamples:
-        """A copy with every tensor moved to ``device`` and cast to ``dtype``."""
-        return LimbSamples(
+        """A copy with every tensor moved to ``device`` and cast to ``dtype``.
+
+        The distinct-vertex tables are computed here, before the move, and moved with the
+        rest: ``torch.unique`` has no result shape on the meta device.
+        """
+
+        def move(t: Tensor) -> Tensor:
+            return t.to(device, dtype) if t.is_floating_point() else t.to(device)
+
+        moved = LimbSamples(
             self.limb_names,
             self.query_vertices.to(device, dtype),
             self.query_weights.to(device, dtype),
@@ -86,6 +98,20 @@ class LimbSamples:
             None if self.query_vertex_idx is None else self.query_vertex_idx.to(device),
             None if self.reference_vertex_idx is None else self.reference_vertex_idx.to(device),
         )
+        # cached_property stores in the instance dict, which a frozen dataclass allows.
+        moved.__dict__["distinct"] = tuple(move(t) for t in self.distinct)
+        moved.__dict__["reference_slots"] = tuple(
+            (move(u), move(f)) for u, f in self.reference_slots
+        )
+        return moved
+
+    @cached_property
+    def reference_slots(self) -> tuple[tuple[Tensor, Tensor], ...]:
+        """Per limb: its distinct reference vertices (positions into ``distinct``'s U) and,
+        for each, the first slot of the limb's references that holds it. A repeated
+        reference is the same point: the search looks at each once."""
+        reference_pos = self.distinct[4]
+        return tuple(_first_slots(part) for part in reference_pos.split(self.reference_counts))
 
     @cached_property
     def distinct(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
@@ -194,56 +220,114 @@ def sample_limb_vertices(
     )
 
 
-def limb_penetration_depths(
+def _pose(
+    local_rotations: Tensor, offsets: Tensor, parents: Sequence[int]
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Bind joint positions (J, 3) and posed global rotations / positions of the mesh skeleton.
+
+    The bind pose has identity rotations (spec §0.1): its joints are the cumulative offsets.
+    """
+    _, bind_positions = forward_kinematics(
+        quat_identity(tuple(offsets.shape[:-1]), like=offsets), offsets, parents
+    )
+    global_rotations, global_positions = forward_kinematics(local_rotations, offsets, parents)
+    return bind_positions, global_rotations, global_positions
+
+
+@torch.no_grad()
+def nearest_references(
     local_rotations: Tensor,
     offsets: Tensor,
     parents: Sequence[int],
     samples: LimbSamples,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
     search: Search = "auto",
+) -> Tensor:
+    """The exact nearest reference of every limb query among its limb's references.
+
+    The assignment half of L_lp, without autograd: ``limb_penetration_loss`` takes it, so a
+    caller may search once and reuse it for a few steps (test-time optimisation) or search
+    every step (training).
+
+    Args:
+        local_rotations: (..., J, 4) local rotations posing the mesh, e.g. (B, T, J, 4).
+        offsets: (J, 3) the mesh's bind skeleton offsets, cm.
+        parents: J parent indices.
+        samples: the character's ``LimbSamples``, same device as the rotations.
+        chunk_size, search: of ``geometry.nearest.nearest_neighbor``.
+    Returns:
+        (..., Nq) int64 index into the concatenated references (``samples.reference_*``)
+        of each query's nearest one of its own limb.
+    """
+    bind, rotations, positions = _pose(local_rotations, offsets, parents)
+    vertices, weights, _, query_pos, _ = samples.distinct
+    posed, _ = skin(vertices, weights, bind, rotations, positions)  # (..., U, 3)
+    idx = []
+    first_reference = 0
+    query_parts = query_pos.split(samples.query_counts)
+    for query_idx, (unique, slot), count in zip(
+        query_parts, samples.reference_slots, samples.reference_counts, strict=True
+    ):
+        found, _ = nearest_neighbor(
+            posed[..., query_idx, :], posed[..., unique, :], chunk_size, search
+        )
+        idx.append(slot[found] + first_reference)
+        first_reference += count
+    return torch.cat(idx, dim=-1)
+
+
+def _first_slots(positions: Tensor) -> tuple[Tensor, Tensor]:
+    """Distinct values of ``positions`` and, for each, the first slot holding it."""
+    unique, inverse = torch.unique(positions, return_inverse=True)
+    slots = torch.arange(positions.shape[0], device=positions.device)
+    first = torch.full_like(unique, positions.shape[0]).scatter_reduce(
+        0, inverse, slots, reduce="amin"
+    )
+    return unique, first
+
+
+def limb_penetration_depths(
+    local_rotations: Tensor,
+    offsets: Tensor,
+    parents: Sequence[int],
+    samples: LimbSamples,
+    reference_idx: Tensor | None = None,
+    chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
+    search: Search = "auto",
 ) -> list[Tensor]:
     """Signed depth phi of every limb query (Decision 4), posed by ``local_rotations``.
 
-    Skins only the sampled vertices. The root stays at its rest position: penetration does
-    not depend on translation.
+    phi = (e_r − e) · n_r against each query's assigned reference e_r, skinned at the same
+    pose with its normal n_r; references and normals are constants (detached). The root
+    stays at its rest position: penetration does not depend on translation.
 
     Args:
         local_rotations: (..., J, 4) local joint rotations (w, x, y, z), e.g. (B, T, J, 4).
         offsets: (J, 3) the mesh's bind skeleton offsets, cm (row 0: root rest position).
         parents: J parent indices.
         samples: the character's ``LimbSamples``, same dtype and device as the rotations.
-        chunk_size: of the brute-force nearest-neighbour search (``geometry.nearest``).
-        search: "auto" (k-d tree on CPU, brute force on CUDA), "brute" or "kdtree"; the
-            same nearest vertex up to exact ties.
+        reference_idx: (..., Nq) assignment from ``nearest_references`` (possibly of an
+            earlier pose); None searches the exact nearest references of this pose.
+        chunk_size, search: of the search when ``reference_idx`` is None.
     Returns:
         One (..., N_l) tensor of phi per limb, cm; phi > 0 inside.
     """
-    # Bind pose = identity rotations (spec §0.1): joint positions are the cumulative offsets.
-    _, bind_positions = forward_kinematics(
-        quat_identity(tuple(offsets.shape[:-1]), like=offsets), offsets, parents
-    )
-    global_rotations, global_positions = forward_kinematics(local_rotations, offsets, parents)
-    vertices, weights, rest_normals, query_pos, reference_pos = samples.distinct
-    posed, normals = skin(
-        vertices, weights, bind_positions, global_rotations, global_positions, rest_normals
-    )  # (..., U, 3)
-    posed_refs, normals = posed.detach(), normals.detach()  # constants (Decision 4)
-    depths = []
-    query_parts = query_pos.split(samples.query_counts)
-    reference_parts = reference_pos.split(samples.reference_counts)
-    for query_idx, reference_idx in zip(query_parts, reference_parts, strict=True):
-        # A repeated reference is the same point: searching each once gives the same phi.
-        reference_idx = torch.unique(reference_idx)
-        depths.append(
-            penetration_depth(
-                posed[..., query_idx, :],
-                posed_refs[..., reference_idx, :],
-                normals[..., reference_idx, :],
-                chunk_size,
-                search,
-            )
+    if reference_idx is None:
+        reference_idx = nearest_references(
+            local_rotations, offsets, parents, samples, chunk_size, search
         )
-    return depths
+    bind, rotations, positions = _pose(local_rotations, offsets, parents)
+    vertices, weights, normals, query_pos, reference_pos = samples.distinct
+    queries, _ = skin(
+        vertices[query_pos], weights[query_pos], bind, rotations, positions
+    )  # (..., Nq, 3)
+    with torch.no_grad():  # constants of L_lp (Decision 4); each query's own reference
+        slot = reference_pos[reference_idx]  # (..., Nq) into the distinct vertices
+        references, reference_normals = skin(
+            vertices[slot], weights[slot], bind, rotations, positions, normals[slot]
+        )
+    phi = ((references - queries) * reference_normals).sum(-1)
+    return list(phi.split(samples.query_counts, dim=-1))
 
 
 def limb_penetration_loss(
@@ -251,27 +335,39 @@ def limb_penetration_loss(
     offsets: Tensor,
     parents: Sequence[int],
     samples: LimbSamples,
+    reference_idx: Tensor | None = None,
     mask: Tensor | None = None,
+    max_depth_cm: float | None = None,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
     search: Search = "auto",
 ) -> Tensor:
     """L_lp = Σ_l Σ_{frames, e ∈ E_l} ReLU(phi(e)) / (N_frames · Σ_l N_l), cm (Eq. 7).
 
     With equal N_l this is [C]'s sum of four per-limb means divided by 4 (Decision 4: the
-    `code` preset's λ_lp = 40 compensates).
+    `code` preset's λ_lp = 40 compensates). The one L_lp of the project: training and the
+    test-time optimisation both call it.
 
     Args:
         local_rotations: (..., J, 4) local rotations, e.g. (B, T, J, 4).
         offsets: (J, 3) the mesh's bind skeleton offsets, cm.
         parents: J parent indices.
         samples: the character's ``LimbSamples``.
+        reference_idx: the queries' references (``nearest_references``); None: exact.
         mask: optional (...) frame weights (1 valid, 0 padded or masked); N_frames = max(Σ mask, 1).
-        chunk_size, search: of the nearest-neighbour search (``limb_penetration_depths``).
+        max_depth_cm: optional cap on each query's depth, min(ReLU(phi), cap): a query deeper
+            than the cap adds the cap and no gradient. Not in [C] (None, the default, is
+            Eq. 7); the test-time optimisation uses it (``retarget/optimize.py``).
+        chunk_size, search: of the nearest-reference search when ``reference_idx`` is None.
     Returns:
         () loss, cm.
     """
-    depths = limb_penetration_depths(local_rotations, offsets, parents, samples, chunk_size, search)
-    penetration = torch.cat(depths, dim=-1).relu().sum(-1)  # (...) per frame
+    depths = limb_penetration_depths(
+        local_rotations, offsets, parents, samples, reference_idx, chunk_size, search
+    )
+    depth = torch.cat(depths, dim=-1).relu()
+    if max_depth_cm is not None:
+        depth = depth.clamp(max=max_depth_cm)
+    penetration = depth.sum(-1)  # (...) per frame
     num_queries = max(sum(samples.query_counts), 1)
     if mask is None:
         return penetration.sum() / (max(penetration.numel(), 1) * num_queries)

@@ -1,11 +1,10 @@
 """Evaluation metrics of Decision 5: tensors in, tensors out (import geometry only)."""
 
-from .curvature import CURV_JOINTS, curvature, joint_curvature
+from .curvature import curvature, joint_curvature
 from .penetration import LimbGroup, penetration_counts, penetration_rate
 from .positions import mse, mse_sq
 
 __all__ = [
-    "CURV_JOINTS",
     "LimbGroup",
     "curvature",
     "joint_curvature",

@@ -6,8 +6,9 @@ in m/s², i.e. the second difference a_t = (p_{t+2} − 2 p_{t+1} + p_t) · fps�
 
     c_j = mean_{t < T−2} ‖a_tj‖₂        (not squared)
 
-and the table's Curv is the mean of c_j over the 12 limb joints ``CURV_JOINTS`` (shins, feet,
-toes, upper arms, forearms, hands). fps comes from the data (60 for all shared Mixamo clips).
+and the table's Curv is the mean of c_j over the 12 limb joints ``core.CURVATURE_JOINTS``
+(shins, feet, toes, upper arms, forearms, hands). fps comes from the data (60 for all shared
+Mixamo clips).
 """
 
 from __future__ import annotations
@@ -16,12 +17,10 @@ from collections.abc import Sequence
 
 from torch import Tensor
 
+from ..core import CURVATURE_JOINTS
 from ..geometry._checks import check_last_dims
 
-__all__ = ["CURV_JOINTS", "curvature", "joint_curvature"]
-
-# Decision 5: the only joint set whose mean reproduces [C]'s eval.txt (6.54 / 7.64 / 7.66).
-CURV_JOINTS: tuple[int, ...] = (7, 8, 9, 11, 12, 13, 15, 16, 17, 19, 20, 21)
+__all__ = ["curvature", "joint_curvature"]
 
 _CM_PER_M = 100.0
 
@@ -50,7 +49,7 @@ def joint_curvature(positions_cm: Tensor, fps: float) -> Tensor:
     return acceleration.norm(dim=-1).mean(dim=-2)
 
 
-def curvature(positions_cm: Tensor, fps: float, joints: Sequence[int] = CURV_JOINTS) -> Tensor:
+def curvature(positions_cm: Tensor, fps: float, joints: Sequence[int] = CURVATURE_JOINTS) -> Tensor:
     """The table's Curv: ``joint_curvature`` averaged over ``joints`` (Decision 5).
 
     Args:

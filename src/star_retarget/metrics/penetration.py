@@ -63,7 +63,7 @@ def penetration_counts(
     if vertices.ndim != 3:
         raise ValueError(f"vertices must have shape (T, V, 3), got {tuple(vertices.shape)}")
     vertices, normals = vertices.detach(), normals.detach()
-    counts = torch.zeros(vertices.shape[0], dtype=torch.int64)
+    counts = torch.zeros(vertices.shape[0], dtype=torch.int64, device=vertices.device)
     for query_idx, ref_idx in limb_groups:
         if query_idx.numel() == 0:
             continue

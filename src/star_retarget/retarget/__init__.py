@@ -15,8 +15,16 @@ glTF/FBX formats when their readers are registered). Units: cm, seconds; quatern
 from ..io import load, load_character, load_motion, save_motion
 from .api import retarget, save_result, target_offsets
 from .batch import BatchItem, motion_files, retarget_folder
-from .methods import METHODS, RetargetMethod, RetargetRequest, get_method, register_method
+from .methods import (
+    METHODS,
+    RetargetMethod,
+    RetargetRequest,
+    build_method,
+    method_names,
+    register_method,
+)
 from .optimize import OptimizeConfig, optimize_rotations
+from .star import build_star
 
 __all__ = [
     "METHODS",
@@ -24,10 +32,12 @@ __all__ = [
     "OptimizeConfig",
     "RetargetMethod",
     "RetargetRequest",
-    "get_method",
+    "build_method",
+    "build_star",
     "load",
     "load_character",
     "load_motion",
+    "method_names",
     "motion_files",
     "optimize_rotations",
     "register_method",

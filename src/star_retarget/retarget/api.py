@@ -32,13 +32,12 @@ from ..geometry.representation import (
     encode_motion,
     scale_displacement,
 )
-from ..io.gltf_write import write_glb
-from .methods import RetargetRequest, get_method
+from .methods import RetargetMethod, RetargetRequest, build_method
 
 __all__ = ["OUTPUT_FORMATS", "output_format", "retarget", "save_result", "target_offsets"]
 
-OUTPUT_FORMATS: tuple[str, ...] = ("bvh", "bvh.gz", "glb")
-"""What ``save_result`` writes, by file suffix (without the dot)."""
+OUTPUT_FORMATS: tuple[str, ...] = tuple(s[1:] for s in io.supported_suffixes()["output"])
+"""What ``save_result`` writes, by file suffix (without the dot): ``io.save``'s registry."""
 
 
 def _check_character(character: Character, role: str) -> None:
@@ -74,7 +73,7 @@ def retarget(
     motion: Motion,
     source: Character | None,
     target: Character,
-    method: str = "copy",
+    method: str | RetargetMethod = "copy",
     checkpoint: str | os.PathLike | None = None,
     options: Mapping[str, object] | None = None,
 ) -> Motion:
@@ -87,10 +86,11 @@ def retarget(
         source: the source's skinned character (its mesh feeds shape-aware methods), or None
             for a mesh-less rig (Decision 6: zero source shape encoding).
         target: the target character, on the canonical skeleton.
-        method: a name in ``METHODS``: "copy" (Q_B = Q_A), "star" (needs ``checkpoint``),
-            or any registered method.
-        checkpoint: a trained model file for the methods that need one.
-        options: method settings, e.g. ``{"w_lp": 30, "steps": 60}`` for "optimize"
+        method: a name in ``METHODS`` ("copy": Q_B = Q_A, "optimize", "star",
+            "star_optimize", ...), built here with ``checkpoint`` and ``options``; or a method
+            already built by ``build_method`` (to retarget many clips with one build).
+        checkpoint: a trained model file for the methods that use one.
+        options: method settings, e.g. ``{"lambda_lp": 30, "steps": 60}`` for "optimize"
             (``OptimizeConfig``'s fields); strings are converted to the field's type.
     Returns:
         The retargeted clip on ``target.skeleton``: rotations (T, 22, 4) local, joint 0's
@@ -106,11 +106,10 @@ def retarget(
     _check_character(target, "target")
     if source is not None:
         _check_character(source, "source")
-    run = get_method(method)
+    run = build_method(method, checkpoint, options) if isinstance(method, str) else method
     clip = encode_motion(motion)
     offsets = target_offsets(clip, target)
-    request = RetargetRequest(clip, source, target, offsets, checkpoint, dict(options or {}))
-    rotations = run(request)
+    rotations = run(RetargetRequest(clip, source, target, offsets))
     displacement = scale_displacement(clip.displacement, clip.height_cm, target.height_cm)
     return decode_motion(
         clip,
@@ -140,8 +139,8 @@ def output_format(path: str | os.PathLike) -> str:
 def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> Path:
     """Write a retargeted clip atomically; the format follows the suffix.
 
-    ``.bvh`` / ``.bvh.gz``: the skeleton and motion (``io.save_motion``); ``.glb``: the
-    target's skinned mesh animated by the motion (``io.gltf_write.write_glb``).
+    ``.bvh`` / ``.bvh.gz``: the skeleton and motion; ``.glb``: the target's skinned mesh
+    animated by the motion (``io.save``'s writer registry).
 
     Args:
         motion: a clip on ``target.skeleton`` (what ``retarget`` returns).
@@ -152,9 +151,4 @@ def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> P
     Raises:
         StarInputError: for a suffix not in ``OUTPUT_FORMATS``.
     """
-    path = Path(path)
-    if output_format(path) == "glb":
-        write_glb(target, motion, path)
-    else:
-        io.save_motion(motion, path)
-    return path
+    return io.save(motion, path, target)

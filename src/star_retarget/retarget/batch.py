@@ -21,7 +21,7 @@ from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
 from .api import OUTPUT_FORMATS, retarget, save_result
-from .methods import get_method
+from .methods import build_method
 
 __all__ = ["BatchItem", "motion_files", "retarget_folder"]
 
@@ -108,7 +108,7 @@ def retarget_folder(
         raise StarError(f"unknown output format {unknown[0]!r}; known: {', '.join(OUTPUT_FORMATS)}")
     if not formats:
         raise StarError("no output format given")
-    get_method(method)  # an unknown method fails before any work
+    run = build_method(method, checkpoint, options)  # once; a bad method fails before any work
     files = motion_files(folder)
     out_dir = Path(out_dir)
     inputs = {path.resolve() for path in files}
@@ -122,7 +122,7 @@ def retarget_folder(
     with logging_redirect_tqdm():
         for path in tqdm(files, desc="retarget", unit="clip", disable=None if progress else True):
             try:
-                result = retarget(io.load_motion(path), source, target, method, checkpoint, options)
+                result = retarget(io.load_motion(path), source, target, run)
                 outputs = tuple(
                     save_result(result, target, out_dir / f"{_clip_stem(path)}.{fmt}")
                     for fmt in formats

@@ -25,7 +25,7 @@ from ..geometry.representation import encode_motion
 from ..metrics import curvature, mse, penetration_rate
 from .api import retarget, save_result
 from .humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
-from .methods import get_method
+from .methods import build_method
 from .procedural import walk_and_clap
 
 __all__ = ["DEMO_METHODS", "DemoResult", "MotionScores", "run_demo", "score_motion"]
@@ -117,8 +117,7 @@ def run_demo(
         StarError: for an unknown method or a method that cannot run.
     """
     methods = ("copy", *(m for m in methods if m != "copy"))
-    for name in methods:
-        get_method(name)  # an unknown method fails before any work
+    built = {name: build_method(name) for name in methods}  # a bad method fails before any work
     out_dir = Path(out_dir)
     source, target = make_humanoid(SLIM), make_humanoid(STOUT)
     reach_cm, half_thickness_cm = hand_contact_cm(SLIM)
@@ -132,7 +131,7 @@ def run_demo(
     scores = {"source": score_motion(motion, source)}
     copy = None
     for name in methods:
-        result = retarget(motion, source, target, method=name)
+        result = retarget(motion, source, target, method=built[name])
         files += [
             save_result(result, target, out_dir / f"{target.name}_{motion.name}_{name}.{suffix}")
             for suffix in ("bvh", "glb")

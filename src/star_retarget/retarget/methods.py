@@ -1,24 +1,36 @@
 """Retargeting methods by name: one small interface for the API, the CLI and the benchmark.
 
-A method maps a ``RetargetRequest`` (the source clip in the representation of Decision 2,
-the characters and the target skeleton gamma_B) to the target's local rotations Q_B. Global
-motion is never learned (Decision 12): every method shares D_B = (v_A h_B / h_A, r_A).
-Register a new method with ``@register_method("name")``.
+A method is built once and then called per clip (STYLE §8). Its factory, registered with
+``@register_method("name")``, takes ``(checkpoint, options, device)``, loads what the method
+needs (weights, caches) and returns a ``RetargetMethod``: a ``RetargetRequest`` (the source
+clip in the representation of Decision 2, the characters and the target skeleton gamma_B)
+-> the target's local rotations Q_B. ``build_method`` resolves a name; ``retarget()``, a
+folder batch and a benchmark run each build their method once. Global motion is never
+learned (Decision 12): every method shares D_B = (v_A h_B / h_A, r_A).
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+import torch
 from torch import Tensor
 
 from ..core import Character
 from ..errors import StarError
 from ..geometry.representation import MotionTensors
 
-__all__ = ["METHODS", "RetargetMethod", "RetargetRequest", "get_method", "register_method"]
+__all__ = [
+    "METHODS",
+    "MethodFactory",
+    "RetargetMethod",
+    "RetargetRequest",
+    "build_method",
+    "method_names",
+    "register_method",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,67 +42,77 @@ class RetargetRequest:
         source_character: the source's skinned mesh, or None for a mesh-less rig.
         target_character: the target's skinned mesh (canonical skeleton).
         target_offsets: (22, 3) gamma_B, the target skeleton for FK, row 0 = (0, y0_B, 0), cm.
-        checkpoint: a trained model file, for methods that need one.
-        options: method settings by name (e.g. ``{"w_lp": "30"}`` for "optimize"); values
-            may be strings, as typed on the command line.
     """
 
     source: MotionTensors
     source_character: Character | None
     target_character: Character
     target_offsets: Tensor
-    checkpoint: str | os.PathLike | None = None
-    options: Mapping[str, object] = field(default_factory=dict)
 
 
 RetargetMethod = Callable[[RetargetRequest], Tensor]
 """request -> Q_B (T, 22, 4) local rotations of the target, same dtype as the source."""
 
-METHODS: dict[str, RetargetMethod] = {}
+MethodFactory = Callable[
+    [str | os.PathLike | None, Mapping[str, object], torch.device], RetargetMethod
+]
+"""(checkpoint, options, device) -> the built method. Options may be strings (command line)."""
+
+METHODS: dict[str, MethodFactory] = {}
 
 
-def register_method(name: str) -> Callable[[RetargetMethod], RetargetMethod]:
-    """Decorator adding a method to ``METHODS`` under ``name``."""
+def register_method(name: str) -> Callable[[MethodFactory], MethodFactory]:
+    """Decorator adding a method factory to ``METHODS`` under ``name``."""
 
-    def add(method: RetargetMethod) -> RetargetMethod:
+    def add(factory: MethodFactory) -> MethodFactory:
         if name in METHODS:
             raise ValueError(f"method {name!r} is registered twice")
-        METHODS[name] = method
-        return method
+        METHODS[name] = factory
+        return factory
 
     return add
 
 
-def get_method(name: str) -> RetargetMethod:
-    """The method called ``name``; a StarError lists the known ones otherwise."""
+def method_names() -> list[str]:
+    """The registered method names, sorted."""
+    return sorted(METHODS)
+
+
+def build_method(
+    name: str,
+    checkpoint: str | os.PathLike | None = None,
+    options: Mapping[str, object] | None = None,
+    device: torch.device | str = "cpu",
+) -> RetargetMethod:
+    """Build the method called ``name`` once, to call per clip.
+
+    Args:
+        name: a registered method ("copy", "optimize", "star", "star_optimize", ...).
+        checkpoint: a trained model file, for the methods that use one.
+        options: method settings by name, e.g. ``{"lambda_lp": "30"}`` for "optimize".
+        device: where the method runs (CPU by default).
+    Returns:
+        request -> Q_B.
+    Raises:
+        StarError: for an unknown name (listing the known ones), an unknown option or a
+            checkpoint the method cannot use.
+    """
     try:
-        return METHODS[name]
+        factory = METHODS[name]
     except KeyError:
-        raise StarError(f"unknown method {name!r}; known: {', '.join(sorted(METHODS))}") from None
+        raise StarError(f"unknown method {name!r}; known: {', '.join(method_names())}") from None
+    return factory(checkpoint, dict(options or {}), torch.device(device))
 
 
 @register_method("copy")
-def copy_rotations(request: RetargetRequest) -> Tensor:
+def build_copy(
+    checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
+) -> RetargetMethod:
     """Copy: Q_B = Q_A (the target moves its joints exactly as the source does)."""
-    if request.options:
-        raise StarError(f"method 'copy' takes no options, got {', '.join(request.options)}")
-    return request.source.rotations.clone()
+    if options:
+        raise StarError(f"method 'copy' takes no options, got {', '.join(options)}")
 
+    def copy_rotations(request: RetargetRequest) -> Tensor:
+        return request.source.rotations.clone()
 
-@register_method("star")
-def star_network(request: RetargetRequest) -> Tensor:
-    """STaR: Q_B = Q_A ⊗ ΔQ from a trained network (Decisions 3 and 9).
-
-    Raises:
-        StarError: always in this version: without a checkpoint, and with one because no
-            STaR network ships yet, so there is nothing to load it into. Use "copy".
-    """
-    if request.checkpoint is None:
-        raise StarError(
-            "method 'star' needs a trained checkpoint (checkpoint=PATH, or --checkpoint PATH"
-            " on the command line); none is given, and this version ships no trained network"
-        )
-    raise StarError(
-        f"{request.checkpoint}: cannot run method 'star': this version of star-retarget has"
-        " no STaR network to load the checkpoint into (use method 'copy')"
-    )
+    return copy_rotations

@@ -1,27 +1,46 @@
 """Test-time optimisation: fit the limb residuals of one clip with the training losses.
 
-Q_B = Q_A ⊗ ΔQ on the 10 limb joints of Decision 3 (the other 12 keep Q_A exactly). ΔQ is
-the exponential of an axis-angle residual that is smooth in time by construction: a uniform
-cubic B-spline with ``knots_per_120_frames`` control points per 120 frames. Free per-frame
-residuals jitter (issue 6: a probe on Ortiz -> Mousey "Angry" reached Pen 0.06 x Copy but
-Curv x4), a spline cannot. Warm start: Copy (ΔQ = identity).
+Q_B = Q_S ⊗ ΔQ on the 10 limb joints of Decision 3 (the other 12 keep Q_A exactly), where
+Q_S is the warm start: Copy (Q_A) for ``optimize``, the network's output for
+``star_optimize``. ΔQ is the exponential of an axis-angle residual that is smooth in time by
+construction: a uniform cubic B-spline with ``knots_per_120_frames`` control points per 120
+frames. Free per-frame residuals jitter (issue 6: a probe on Ortiz -> Mousey "Angry" reached
+Pen 0.06 x Copy but Curv x4), a spline cannot.
 
-The objective is the training losses on this one clip (Decisions 4, 7, 8, 11):
-w_lp L_lp + w_tc L_tc + w_con L_con + w_j L_j, minimised by Adam until the relative
-improvement over ``patience`` steps falls below ``tolerance`` or ``steps`` run out.
+The objective is L_all of the training losses on this one clip (``losses.retarget_loss``,
+Decisions 4, 7, 8, 11): λ_lp L_lp + λ_tc L_tc + λ_con L_con + λ_j L_j, minimised by Adam until
+the relative improvement over ``patience`` steps falls below ``tolerance`` or ``steps`` run
+out. The nearest reference of every limb query is searched exactly every ``refresh_every``
+steps (``losses.nearest_references``) and kept in between.
 
-Speed: the nearest reference of every limb query is searched among all sampled references
-every ``refresh_every`` steps; in between, each query keeps its reference and only that one
-is skinned. A stale assignment only changes which surface point a query is compared with
-for a few steps; the reported metrics always use the exact search (``metrics``).
+Why the depth cap (``lp_max_depth_cm``, not in [C]). With Eq. 7's plain ReLU(phi), optimize
+made penetration *worse* on ordinary clips of thin characters (issue 13: Kaya "Baseball
+Pitching" frames 120-239 onto Sporty_Granny, Pen 2.03 % -> 3.24 %). There the pitching arm
+passes through the chest for 8 frames, 7.9 cm deep on average (its right-arm penetration sum
+is 13,008 cm over 1,642 inside vertices). A vertex that deep has its nearest surface point
+anywhere, often on the far side, so the gradient of its depth points through the body; the
+spline carries that push to the neighbouring frames, where the arm was outside, and the arm
+is dragged in: 3,892 right-arm vertices inside after optimizing (L_lp alone: 2,790; L_con,
+which holds the joints near Copy, makes it worse, so it was the first suspect). Counting a
+vertex deeper than the cap as the cap (no gradient) leaves such crossings to the guard
+below and fixes what can be fixed locally: 3 cm gives 1,603 there, and Pen 1.94 %.
+
+The guard. The loss counts depths of sampled vertices; the metric counts all vertices
+inside. After the fit, each window's Pen (the metric exactly, ``PenetrationScorer``) is
+compared with Copy's: the result is the last iterate (of the snapshots kept at every
+reference refresh) whose Pen is not above Copy's on that window, else the warm start if it
+is not, else Copy. So the returned clip never has a window with Pen above Copy's.
+
+Long clips are fitted window by window (``window_frames``, overlapping by ``overlap_frames``,
+residuals cross-faded in the overlap): cost and memory are linear in the clip's length.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import logging
 import math
+import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -29,87 +48,89 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from ..core import CANONICAL_PARENTS
-from ..errors import StarError
-from ..geometry import forward_kinematics, quat_mul, skin
-from ..geometry.nearest import nearest_neighbor_idx_kdtree
-from ..geometry.representation import window_starts
+from ..config import config_from_dict
+from ..core import LIMB_JOINTS
+from ..data.scoring import PenetrationScorer
+from ..geometry import quat_conjugate, quat_mul, quat_normalize
 from ..losses import (
-    LimbSamples,
-    constraint_loss,
-    default_joint_weights,
-    joint_vector_loss,
+    LossConfig,
+    PenetrationGroup,
+    nearest_references,
+    retarget_loss,
     sample_limb_vertices,
-    temporal_consistency_loss,
 )
-from .methods import RetargetRequest, register_method
+from .methods import RetargetMethod, RetargetRequest, register_method
 
-__all__ = ["LIMB_JOINTS", "OptimizeConfig", "optimize_rotations", "spline_basis"]
+__all__ = ["OptimizeConfig", "optimize_rotations", "spline_basis", "window_spans"]
 
 log = logging.getLogger(__name__)
-
-# Decision 3: the joints that receive a residual (thighs, shins, clavicles, upper arms, forearms).
-LIMB_JOINTS: tuple[int, ...] = (6, 7, 10, 11, 14, 15, 16, 18, 19, 20)
 
 
 @dataclass(frozen=True)
 class OptimizeConfig:
     """Settings of the test-time optimisation; the loss weights trade Pen against MSE_lc/Curv."""
 
-    steps: int = 100  # Adam steps at most
+    steps: int = 100  # Adam steps at most, per window
     lr: float = 0.01
     knots_per_120_frames: int = 16  # B-spline control points per 120 frames
-    # Limb penetration L_lp (cm). Measured on benchmarks/optimize_clips.py's 10 GT clips:
-    # w_lp 5 / 10 / 30 give Pen 0.54 / 0.41 / 0.29 x Copy, MSE_lc 1.06 / 1.09 / 1.16 x Copy.
-    w_lp: float = 10.0
-    w_tc: float = 1.0  # temporal consistency L_tc
-    w_con: float = 0.05  # constraint L_con to Copy (cm² + quaternion term)
-    w_j: float = 0.0  # joint orientation L_j
+    # Limb penetration L_lp (cm). The trade-off curve is measured by
+    # benchmarks/optimize_clips.py --sweep (README).
+    lambda_lp: float = 10.0
+    lambda_tc: float = 1.0  # temporal consistency L_tc
+    lambda_con: float = 0.05  # constraint L_con to Copy (cm² + quaternion term)
+    lambda_j: float = 0.0  # joint orientation L_j
+    lp_max_depth_cm: float = 3.0  # depth cap of L_lp (module docstring)
     num_query: int = 300  # N_l limb query vertices per limb (Decision 4, code preset)
     num_reference: int = 4000  # N_l^r reference vertices per limb
-    refresh_every: int = 10  # steps between exact nearest-reference searches
-    window_frames: int = 120  # L_tc windows (Decision 12 windowing)
+    refresh_every: int = 10  # steps between exact nearest-reference searches (and snapshots)
+    window_frames: int = 120  # fitted at once; also the L_tc window (Decision 12 windowing)
+    overlap_frames: int = 20  # shared by consecutive windows of a long clip, cross-faded
     tolerance: float = 1e-3  # stop when the loss improves less than this fraction ...
     patience: int = 10  # ... over this many steps
-    min_steps: int = 30  # never stop before (the first steps move slowly from Copy)
+    min_steps: int = 30  # never stop before (the first steps move slowly from the start)
+    guard: bool = True  # never return a window whose Pen is above Copy's (module docstring)
     seed: int = 0  # of the vertex draw
 
     def __post_init__(self) -> None:
         for name in ("steps", "knots_per_120_frames", "num_query", "num_reference"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.refresh_every < 1 or self.window_frames < 3 or self.patience < 1:
+        if self.refresh_every < 1 or self.patience < 1 or self.window_frames < 3:
             raise ValueError("refresh_every, patience must be >= 1 and window_frames >= 3")
-        if min(self.w_lp, self.w_tc, self.w_con, self.w_j, self.lr) < 0:
+        if not 0 <= self.overlap_frames < self.window_frames // 2:
+            raise ValueError("overlap_frames must be in [0, window_frames / 2)")
+        if min(self.lambda_lp, self.lambda_tc, self.lambda_con, self.lambda_j, self.lr) < 0:
             raise ValueError("loss weights and lr must be >= 0")
+        if not self.lp_max_depth_cm > 0:
+            raise ValueError(f"lp_max_depth_cm must be > 0, got {self.lp_max_depth_cm}")
 
     @classmethod
-    def from_options(cls, options: Mapping[str, object]) -> OptimizeConfig:
+    def from_options(
+        cls, options: Mapping[str, object], source: str = "--option"
+    ) -> OptimizeConfig:
         """A config from settings by name; strings (command-line values) are converted.
 
         Raises:
-            StarError: for an unknown key (with a suggestion) or a value of the wrong type.
+            StarInputError: for an unknown key (with a suggestion), a value of the wrong
+                type, a non-finite number or a value out of range, naming ``source``.
         """
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        values: dict[str, object] = {}
-        for key, value in options.items():
-            if key not in fields:
-                close = difflib.get_close_matches(key, fields, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(fields)}"
-                raise StarError(f"unknown optimize option {key!r}{hint}")
-            kind = int if fields[key].type in (int, "int") else float
-            try:
-                values[key] = kind(value)
-            except (TypeError, ValueError):
-                raise StarError(
-                    f"optimize option {key}: {value!r} is not {kind.__name__}"
-                ) from None
-            if kind is int and isinstance(value, float) and not value.is_integer():
-                raise StarError(f"optimize option {key}: {value!r} is not an integer")
-        try:
-            return cls(**values)
-        except ValueError as err:
-            raise StarError(f"optimize options: {err}") from err
+        return config_from_dict(cls, options, source)
+
+    def loss_config(self) -> LossConfig:
+        """The ``LossConfig`` of the objective: these λ, no twist, reconstruction or SDF."""
+        return LossConfig(
+            lambda_rec=0.0,
+            lambda_con=self.lambda_con,
+            lambda_lp=self.lambda_lp,
+            lambda_tc=self.lambda_tc,
+            lambda_t=0.0,
+            lambda_j=self.lambda_j,
+            lambda_twist=0.0,
+            lambda_sdf=0.0,
+            num_limb_vertices=self.num_query,
+            num_reference_vertices=self.num_reference,
+            lp_max_depth_cm=self.lp_max_depth_cm,
+        )
 
 
 def spline_basis(num_frames: int, num_knots: int, dtype: torch.dtype = torch.float64) -> Tensor:
@@ -142,25 +163,108 @@ def _exp_map(axis_angle: Tensor) -> Tensor:
     return torch.cat((torch.cos(0.5 * angle), half_sinc * axis_angle), dim=-1)
 
 
-def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None = None) -> Tensor:
+def window_spans(num_frames: int, window_frames: int, overlap_frames: int) -> list[tuple[int, int]]:
+    """[start, stop) of the windows fitted one after another; consecutive ones overlap.
+
+    One window for a clip of at most ``window_frames`` frames; otherwise windows of exactly
+    ``window_frames`` frames, ``window_frames − overlap_frames`` apart, the last one ending
+    at the clip's end.
+    """
+    if num_frames <= window_frames:
+        return [(0, num_frames)]
+    hop = window_frames - overlap_frames
+    starts = list(range(0, num_frames - window_frames, hop)) + [num_frames - window_frames]
+    return [(s, s + window_frames) for s in starts]
+
+
+def _limb_delta(q_start: Tensor, q_b: Tensor) -> Tensor:
+    """(T, 10, 4) residual ΔQ = Q_S⁻¹ ⊗ Q_B of the limb joints, in the hemisphere of w >= 0."""
+    limbs = list(LIMB_JOINTS)
+    delta = quat_mul(quat_conjugate(q_start[:, limbs]), q_b[:, limbs])
+    return torch.where(delta[..., :1] < 0, -delta, delta)
+
+
+def _cross_fade(q_start: Tensor, spans: list[tuple[int, int]], deltas: list[Tensor]) -> Tensor:
+    """Q_B of the whole clip from each window's limb residual, blended (nlerp) where windows
+    overlap: linear ramps that sum to 1 across each overlap."""
+    total = q_start.new_zeros(q_start.shape[0], len(LIMB_JOINTS), 4)
+    for i, ((start, stop), delta) in enumerate(zip(spans, deltas, strict=True)):
+        w = torch.ones(stop - start, dtype=q_start.dtype)
+        if i > 0 and (shared := spans[i - 1][1] - start) > 0:
+            w[:shared] = torch.arange(1, shared + 1, dtype=w.dtype) / (shared + 1)
+        if i + 1 < len(spans) and (shared := stop - spans[i + 1][0]) > 0:
+            w[-shared:] = 1.0 - torch.arange(1, shared + 1, dtype=w.dtype) / (shared + 1)
+        total[start:stop] += w[:, None, None] * delta
+    q_b = q_start.clone()
+    limbs = list(LIMB_JOINTS)
+    q_b[:, limbs] = quat_mul(q_start[:, limbs], quat_normalize(total))
+    return q_b
+
+
+def optimize_rotations(
+    request: RetargetRequest,
+    config: OptimizeConfig | None = None,
+    start: Tensor | None = None,
+    scorer: PenetrationScorer | None = None,
+) -> Tensor:
     """Q_B of one clip by test-time optimisation of a time-smooth limb residual.
 
     Args:
         request: the source clip, the target character and gamma_B (``RetargetRequest``).
         config: settings; ``OptimizeConfig()`` by default.
+        start: optional (T, 22, 4) warm start Q_S (e.g. the network's Q_B); Copy when None.
+            Only its limb joints are used: the other joints keep Q_A.
+        scorer: the target's ``PenetrationScorer`` for the guard (built here when None; a
+            built method passes its cached one).
     Returns:
         (T, 22, 4) Q_B, float64 like the source, detached.
     """
     config = config or OptimizeConfig()
-    dtype = torch.float32  # enough for a loss; the metrics recompute everything themselves
+    q_a = request.source.rotations
+    q_start = q_a.clone()
+    if start is not None:
+        limbs = list(LIMB_JOINTS)
+        q_start[:, limbs] = start.to(q_a)[:, limbs]
+    spans = window_spans(q_a.shape[0], config.window_frames, config.overlap_frames)
+    if config.guard and scorer is None:
+        scorer = PenetrationScorer(request.target_character)
+    deltas = []
+    began = time.perf_counter()
+    bar = tqdm(total=len(spans) * config.steps, desc="optimize", unit="step", disable=None)
+    for i, (first, stop) in enumerate(spans):
+        deltas.append(_limb_delta(q_start[first:stop], _fit_window(
+            request, config, q_start, first, stop, scorer, bar
+        )))  # fmt: skip
+        if len(spans) > 1:
+            elapsed = time.perf_counter() - began
+            log.info(
+                "optimize: window %d/%d (frames %d-%d) done, %.0f s elapsed, ETA %.0f s",
+                i + 1, len(spans), first, stop - 1, elapsed,
+                elapsed / (i + 1) * (len(spans) - i - 1),
+            )  # fmt: skip
+    bar.close()
+    return _cross_fade(q_start, spans, deltas).detach()
+
+
+def _fit_window(
+    request: RetargetRequest,
+    config: OptimizeConfig,
+    q_start_clip: Tensor,
+    first: int,
+    stop: int,
+    scorer: PenetrationScorer | None,
+    bar: tqdm,
+) -> Tensor:
+    """(W, 22, 4) Q_B of frames [first, stop), float64, guarded (module docstring)."""
+    dtype = torch.float32  # enough for a loss; the guard and metrics use their own precision
+    frames = slice(first, stop)
     source = request.source
-    q_a = source.rotations.to(dtype)  # (T, 22, 4)
+    q_a = source.rotations[frames].to(dtype)  # (W, 22, 4)
+    q_start = q_start_clip[frames].to(dtype)
     num_frames = q_a.shape[0]
     target = request.target_character
     gamma_b = request.target_offsets.to(dtype)
     mesh_offsets = torch.tensor(target.skeleton.offsets_cm, dtype=dtype)
-    joint_weights = default_joint_weights(dtype=dtype)
-
     samples = sample_limb_vertices(
         target.rest_vertices_cm,
         target.rest_vertex_normals,
@@ -171,111 +275,91 @@ def optimize_rotations(request: RetargetRequest, config: OptimizeConfig | None =
         config.num_reference,
         dtype=dtype,
     )
-    bind = torch.tensor(target.skeleton.rest_positions_cm, dtype=dtype)  # identity rest pose
-    # Each limb's references are a block of the concatenated samples: offsets into it.
-    ref_start = torch.tensor([0, *samples.reference_counts[:-1]]).cumsum(0)
-
-    with torch.no_grad():
-        copy_positions = forward_kinematics(q_a, gamma_b, CANONICAL_PARENTS)[1]
-        source_rotations = forward_kinematics(q_a, source.offsets.to(dtype), CANONICAL_PARENTS)[0]
-    source_positions = source.local_positions.to(dtype)
-    starts = window_starts(num_frames, config.window_frames) or [0]  # short: one window
-    length = min(num_frames, config.window_frames)
-
-    def window_stack(x: Tensor) -> Tensor:  # (T, 22, 3) -> (W, length, 22, 3)
-        return torch.stack([x[s : s + length] for s in starts])
-
+    losses = config.loss_config()
+    source_positions = source.local_positions[frames].to(dtype)[None]
+    source_offsets = source.offsets.to(dtype)
+    limbs = list(LIMB_JOINTS)
     basis = spline_basis(
-        num_frames,
-        max(4, math.ceil(config.knots_per_120_frames * num_frames / 120)),
-        dtype,
+        num_frames, max(4, math.ceil(config.knots_per_120_frames * num_frames / 120)), dtype
     )
-    knots = torch.zeros(basis.shape[1], len(LIMB_JOINTS), 3, dtype=dtype, requires_grad=True)
+    knots = torch.zeros(basis.shape[1], len(limbs), 3, dtype=dtype, requires_grad=True)
     optimizer = torch.optim.Adam([knots], lr=config.lr)
 
     def pose(knots: Tensor) -> Tensor:
-        residual = _exp_map(torch.einsum("tk,kjc->tjc", basis, knots))  # (T, 10, 4)
+        residual = _exp_map(torch.einsum("tk,kjc->tjc", basis, knots))  # (W, 10, 4)
         q_b = q_a.clone()
-        q_b[:, list(LIMB_JOINTS)] = quat_mul(q_a[:, list(LIMB_JOINTS)], residual)
+        q_b[:, limbs] = quat_mul(q_start[:, limbs], residual)
         return q_b
 
     reference_idx = None
+    snapshots: list[Tensor] = []
     history: list[float] = []
-    bar = tqdm(range(config.steps), desc="optimize", unit="step", disable=None, leave=False)
-    for step in bar:
+    for step in range(config.steps):
         q_b = pose(knots)
-        mesh_rotations, mesh_positions = forward_kinematics(q_b, mesh_offsets, CANONICAL_PARENTS)
-        queries, _ = skin(
-            samples.query_vertices, samples.query_weights, bind, mesh_rotations, mesh_positions
-        )  # (T, Nq, 3)
         if reference_idx is None or step % config.refresh_every == 0:
-            reference_idx = _nearest_references(
-                samples, bind, mesh_rotations.detach(), mesh_positions.detach(), queries.detach(),
-                ref_start,
-            )  # fmt: skip
-        with torch.no_grad():  # references and normals are constants of L_lp (Decision 4)
-            references, normals = skin(
-                samples.reference_vertices[reference_idx],
-                samples.reference_weights[reference_idx],
-                bind,
-                mesh_rotations,
-                mesh_positions,
-                samples.reference_normals[reference_idx],
-            )
-        depth = ((references - queries) * normals).sum(-1)  # phi of Decision 4, (T, Nq)
-        loss_lp = depth.relu().sum() / (num_frames * queries.shape[1])
-
-        rotations_b, positions_b = forward_kinematics(q_b, gamma_b, CANONICAL_PARENTS)
-        loss = config.w_lp * loss_lp
-        if config.w_tc:
-            loss = loss + config.w_tc * temporal_consistency_loss(
-                window_stack(positions_b), window_stack(source_positions), joint_weights
-            )
-        if config.w_con:
-            loss = loss + config.w_con * constraint_loss(
-                positions_b, copy_positions, q_b, q_a, joint_weights
-            )
-        if config.w_j:
-            loss = loss + config.w_j * joint_vector_loss(
-                rotations_b, source_rotations, joint_weights
-            )
+            snapshots.append(knots.detach().clone())
+            reference_idx = nearest_references(
+                q_b.detach(), mesh_offsets, request.target_character.skeleton.parents, samples
+            )[None]  # (1, W, Nq)
+        group = PenetrationGroup(torch.zeros(1, dtype=torch.int64), mesh_offsets, samples,
+                                 reference_idx)  # fmt: skip
+        loss, terms = retarget_loss(
+            losses, q_b[None], q_a[None], gamma_b, source_offsets, source_positions, [group]
+        )
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
         history.append(loss.item())
-        bar.set_postfix(loss=f"{history[-1]:.4f}", lp=f"{loss_lp.item():.4f}")
+        bar.update()
+        bar.set_postfix(loss=f"{history[-1]:.4f}", lp=f"{terms['lp'].item():.4f}")
         if len(history) > max(config.patience, config.min_steps):
             before = history[-config.patience - 1]
             if before - history[-1] < config.tolerance * abs(before):
-                log.info("optimize: converged after %d steps (loss %.5f)", step + 1, history[-1])
+                log.debug("optimize: converged after %d steps (loss %.5f)", step + 1, history[-1])
+                bar.update(config.steps - step - 1)
                 break
-    bar.close()
+    snapshots.append(knots.detach().clone())
     with torch.no_grad():
-        return pose(knots).to(source.rotations.dtype)
+        candidates = [pose(k).to(source.rotations.dtype) for k in reversed(snapshots)]
+    if scorer is None:
+        return candidates[0]
+    return _guard(candidates, source.rotations[frames], request.target_offsets, scorer)
 
 
 @torch.no_grad()
-def _nearest_references(
-    samples: LimbSamples,
-    bind: Tensor,
-    rotations: Tensor,
-    positions: Tensor,
-    queries: Tensor,
-    ref_start: Tensor,
+def _guard(
+    candidates: list[Tensor], q_copy: Tensor, offsets: Tensor, scorer: PenetrationScorer
 ) -> Tensor:
-    """(T, Nq) index into the concatenated references of each query's nearest one of its limb."""
-    references, _ = skin(
-        samples.reference_vertices, samples.reference_weights, bind, rotations, positions
-    )
-    idx = []
-    query_parts = queries.split(samples.query_counts, dim=-2)
-    reference_parts = references.split(samples.reference_counts, dim=-2)
-    for limb, (query, reference) in enumerate(zip(query_parts, reference_parts, strict=True)):
-        idx.append(nearest_neighbor_idx_kdtree(query, reference) + ref_start[limb])
-    return torch.cat(idx, dim=-1)
+    """The first candidate (last iterate first, the warm start last) whose Pen is not above
+    Copy's, else Copy."""
+    copy_pen = float(scorer(q_copy, offsets).mean())
+    for q_b in candidates:
+        if float(scorer(q_b, offsets).mean()) <= copy_pen:
+            return q_b
+    return q_copy
+
+
+def _check_no_checkpoint(name: str, checkpoint: str | os.PathLike | None) -> None:
+    if checkpoint is not None:
+        log.warning("method %r uses no checkpoint; %s is ignored", name, checkpoint)
 
 
 @register_method("optimize")
-def optimize(request: RetargetRequest) -> Tensor:
-    """Test-time optimisation; ``request.options`` are ``OptimizeConfig`` fields."""
-    return optimize_rotations(request, OptimizeConfig.from_options(request.options))
+def build_optimize(
+    checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
+) -> RetargetMethod:
+    """Test-time optimisation from Copy; ``options`` are ``OptimizeConfig`` fields."""
+    _check_no_checkpoint("optimize", checkpoint)
+    config = OptimizeConfig.from_options(options)
+    scorers: dict[int, PenetrationScorer] = {}  # per target character, for this method only
+
+    def run(request: RetargetRequest) -> Tensor:
+        scorer = None
+        if config.guard:
+            key = id(request.target_character)
+            if key not in scorers:
+                scorers[key] = PenetrationScorer(request.target_character)
+            scorer = scorers[key]
+        return optimize_rotations(request, config, scorer=scorer)
+
+    return run

@@ -1,0 +1,29 @@
+"""The data layer: the Decision 12 protocol, windows and batched tensors for training and the
+benchmark."""
+
+from .batch import MotionBatch
+from .protocol import (
+    DEFAULT_BENCHMARK,
+    Benchmark,
+    MotionSet,
+    PairGroup,
+    RigSpec,
+    load_benchmark,
+    unseen_motion_names,
+)
+from .scoring import PenetrationScorer
+from .windows import random_window_start, window_starts
+
+__all__ = [
+    "DEFAULT_BENCHMARK",
+    "Benchmark",
+    "MotionBatch",
+    "MotionSet",
+    "PairGroup",
+    "PenetrationScorer",
+    "RigSpec",
+    "load_benchmark",
+    "random_window_start",
+    "unseen_motion_names",
+    "window_starts",
+]

@@ -1,0 +1,76 @@
+"""The penetration metric on a character: per-frame Pen of a pose, exactly as the benchmark.
+
+One implementation for everything that measures Pen on a ``Character``: the benchmark runner
+(``bench.runner``), the guard of the test-time optimisation (``retarget.optimize``), which
+must agree with the metric to the last vertex, and training's validation (``train``). The
+metric itself is ``metrics.penetration_rate`` (Decision 5: all vertices, exact nearest
+reference, phi > 0).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ..core import CANONICAL_PARENTS, Character, Skeleton
+from ..geometry import forward_kinematics, skin
+from ..metrics import penetration_rate
+
+__all__ = ["PenetrationScorer"]
+
+
+class PenetrationScorer:
+    """Per-frame penetration rate of one target character posed by local rotations.
+
+    The mesh is skinned in float32 from a float64 FK of the pose, with the root zeroed as in
+    [C]'s LBS (a rigid move changes no penetration), on the LBS skeleton given per call
+    (Decision 5: the target clip's skeleton when there is GT, else the npz skeleton).
+
+    Args:
+        character: a canonical target character.
+    """
+
+    def __init__(self, character: Character) -> None:
+        hips = character.skeleton.offsets_cm[0]
+        self.character = character
+        self.rest_vertices = torch.tensor(character.rest_vertices_cm - hips, dtype=torch.float32)
+        self.rest_normals = torch.tensor(character.rest_vertex_normals, dtype=torch.float32)
+        self.weights = torch.tensor(character.skinning_weights, dtype=torch.float32)
+        self.limb_groups = [
+            (torch.from_numpy(q), torch.from_numpy(r))
+            for q, r in character.limb_vertex_idx.values()
+        ]
+
+    def lbs_offsets(self, offsets: Tensor) -> Tensor:
+        """(22, 3) float64 copy of ``offsets`` with the root row zeroed."""
+        lbs = offsets.detach().to(torch.float64).clone()
+        lbs[0] = 0.0
+        return lbs
+
+    def skin(self, rotations: Tensor, offsets: Tensor) -> tuple[Tensor, Tensor]:
+        """(F, V, 3) float32 vertices and normals posed by (F, 22, 4) local rotations.
+
+        Args:
+            rotations: (F, 22, 4) local rotations.
+            offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
+        """
+        lbs = self.lbs_offsets(offsets)
+        bind = torch.tensor(Skeleton.canonical(lbs.numpy()).rest_positions_cm)
+        global_rotations, positions = forward_kinematics(
+            rotations.detach().to(torch.float64), lbs, CANONICAL_PARENTS
+        )
+        vertices, normals = skin(
+            self.rest_vertices,
+            self.weights,
+            bind.to(torch.float32),
+            global_rotations.to(torch.float32),
+            positions.to(torch.float32),
+            self.rest_normals,
+        )
+        assert normals is not None  # rest normals were given
+        return vertices, normals
+
+    def __call__(self, rotations: Tensor, offsets: Tensor) -> Tensor:
+        """(F,) float64 penetration rate of each frame (a fraction, not percent)."""
+        vertices, normals = self.skin(rotations, offsets)
+        return penetration_rate(vertices, normals, self.limb_groups)
