@@ -15,7 +15,7 @@ ALLOWED: dict[str, set[str]] = {
     "io": {"core", "errors", "geometry"},
     "losses": {"geometry"},
     "metrics": {"geometry"},
-    "model": {"geometry"},
+    "model": {"core", "geometry"},
     "train": {"core", "errors", "geometry", "io", "losses", "metrics", "model"},
     "retarget": {"core", "errors", "geometry", "io", "losses", "metrics", "model", "train"},
     "bench": {"core", "errors", "geometry", "io", "losses", "metrics", "model", "retarget"},

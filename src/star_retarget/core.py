@@ -19,6 +19,7 @@ import numpy as np
 __all__ = [
     "CANONICAL_JOINTS",
     "HEIGHT_JOINTS",
+    "LIMB_JOINTS",
     "CANONICAL_PARENTS",
     "LIMBS",
     "Limb",
@@ -41,6 +42,10 @@ CANONICAL_PARENTS: tuple[int, ...] = (
 
 # Decision 2: the bones whose lengths sum to the character height h.
 HEIGHT_JOINTS = (1, 2, 3, 4, 5, 7, 8, 9)
+
+# Decision 3: the 10 joints that receive a residual ΔQ (thighs, shins, clavicles, upper arms,
+# forearms); every other joint keeps Q_A.
+LIMB_JOINTS: tuple[int, ...] = (6, 7, 10, 11, 14, 15, 16, 18, 19, 20)
 
 
 @dataclass(frozen=True)

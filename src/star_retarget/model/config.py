@@ -1,0 +1,75 @@
+"""``ModelConfig``: the retarget network's only constructor argument (Decision 3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["ModelConfig"]
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes and switches of ``StarNet``; the defaults are the released [C] model (Decision 3).
+
+    The defaults give exactly 376,224 trainable parameters. The three flags are off in the
+    paper's model; each changes the architecture only when switched on.
+    """
+
+    token_channels: int = 64  # per-joint quaternion tokens; also the shape-token length
+    hidden_channels: int = 64  # quaternion-encoder output f^q
+    embed_channels: int = 32  # shape-encoder output f^s, once for A and once for B
+    dropout: float = 0.2  # everywhere; [C] keep-probability kp = 0.8
+    quat_heads: int = 4  # quaternion encoder, over 22 joint tokens
+    shape_heads: int = 2  # shape encoder, over 22 shape tokens
+    spatial_heads: int = 4  # spatial encoder, over 22 joint tokens
+    temporal_heads: int = 4  # temporal encoder, over T frame tokens
+    decoder_joint_channels: int = 8  # per-joint width before the flattened last layer
+    shape_feature_dim: int = 1024  # the PCT global feature (Decision 9)
+    # Decision 3's optional flags, all off in the paper's model:
+    use_rot6d: bool = False  # the decoder emits a 6D rotation per limb joint
+    temporal_pe: bool = False  # sinusoidal frame code before the temporal layer (not equivariant)
+    identity_decoder_bias: bool = False  # the last decoder bias starts at the identity ΔQ
+
+    def __post_init__(self) -> None:
+        for name in (
+            "token_channels",
+            "hidden_channels",
+            "embed_channels",
+            "quat_heads",
+            "shape_heads",
+            "spatial_heads",
+            "temporal_heads",
+            "decoder_joint_channels",
+            "shape_feature_dim",
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        for width, heads in (
+            ("token_channels", "quat_heads"),
+            ("token_channels", "shape_heads"),
+            ("fused_channels", "spatial_heads"),
+            ("fused_channels", "temporal_heads"),
+        ):
+            if getattr(self, width) % getattr(self, heads):
+                raise ValueError(
+                    f"{width} ({getattr(self, width)}) must be divisible by {heads} "
+                    f"({getattr(self, heads)})"
+                )
+        # Four stride-2 convolutions turn the feature into 22 tokens of token_channels.
+        if self.shape_feature_dim != 16 * self.token_channels:
+            raise ValueError(
+                f"shape_feature_dim ({self.shape_feature_dim}) must be 16 x token_channels "
+                f"({self.token_channels}): four stride-2 convolutions make the shape tokens"
+            )
+        if self.temporal_pe and self.fused_channels % 2:
+            raise ValueError(
+                f"temporal_pe needs an even fused width, got {self.fused_channels} channels"
+            )
+
+    @property
+    def fused_channels(self) -> int:
+        """Width after [f^q, f^s_A, f^s_B]: hidden + 2 x embed (128, the paper's "3C")."""
+        return self.hidden_channels + 2 * self.embed_channels

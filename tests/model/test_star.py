@@ -1,0 +1,190 @@
+"""StarNet (Decision 3): shapes, the three spec tests, equivariance, masking, gradients."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch import nn
+
+from star_retarget.core import LIMB_JOINTS
+from star_retarget.geometry import quat_normalize
+from star_retarget.model import ModelConfig, StarNet
+from star_retarget.model.star import Attn
+
+NON_LIMB = [j for j in range(22) if j not in LIMB_JOINTS]
+
+
+def _inputs(B: int = 2, T: int = 7, seed: int = 0, dtype: torch.dtype = torch.float32):
+    g = torch.Generator().manual_seed(seed)
+    q = quat_normalize(torch.randn(B, T, 22, 4, generator=g, dtype=dtype))
+    shape_a = torch.randn(B, 1024, generator=g, dtype=dtype)
+    shape_b = torch.randn(B, 1024, generator=g, dtype=dtype)
+    return q, shape_a, shape_b
+
+
+def _random_stats(seed: int = 1, dtype: torch.dtype = torch.float32):
+    g = torch.Generator().manual_seed(seed)
+    mean = torch.randn(22, 4, generator=g, dtype=dtype) * 0.3
+    mean[:, 0] += 0.8
+    std = torch.rand(22, 4, generator=g, dtype=dtype) * 0.4 + 0.05
+    return mean, std
+
+
+def _net(config: ModelConfig | None = None, seed: int = 0) -> StarNet:
+    torch.manual_seed(seed)
+    net = StarNet(config or ModelConfig())
+    net.set_quat_stats(*_random_stats())
+    return net.eval()
+
+
+def test_shapes_on_train_and_test_window_lengths() -> None:
+    net = _net()
+    for T in (60, 120):
+        q, sa, sb = _inputs(B=1, T=T)
+        with torch.no_grad():
+            assert net.raw_output(q, sa, sb).shape == (1, T, 10, 4)
+            assert net(q, sa, sb).shape == (1, T, 22, 4)
+
+
+def test_non_limb_joints_are_q_a_exactly() -> None:
+    # Decision 3 test (a): any input, including non-unit and training-mode (dropout) passes.
+    net = _net().train()
+    q, sa, sb = _inputs(B=3, T=5, seed=3)
+    q = q * torch.linspace(0.5, 2.0, 22)[:, None]
+    q_b = net(q, sa, sb)
+    assert torch.equal(q_b[:, :, NON_LIMB], q[:, :, NON_LIMB])
+    assert not torch.allclose(q_b[:, :, list(LIMB_JOINTS)], q[:, :, list(LIMB_JOINTS)])
+
+
+def test_identity_decoder_output_gives_copy() -> None:
+    # Decision 3 test (b): o = (identity - mean[limb]) / std[limb] decodes to ΔQ = identity.
+    net = _net().double()
+    q, sa, sb = _inputs(dtype=torch.float64)
+    mean, std = net.quat_mean[list(LIMB_JOINTS)], net.quat_std[list(LIMB_JOINTS)]
+    identity = torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+    with torch.no_grad():
+        net.decoder.out.weight.zero_()
+        net.decoder.out.bias.copy_(((identity - mean) / std).reshape(-1))
+        q_b = net(q, sa, sb)
+    # o * std + mean recovers the identity to a few float64 ulps, hence atol 1e-12.
+    torch.testing.assert_close(q_b, q, atol=1e-12, rtol=0.0)
+
+
+def test_zero_output_decodes_to_normalised_mean() -> None:
+    net = _net()
+    o = torch.zeros(1, 1, 10, 4)
+    expected = quat_normalize(net.quat_mean[list(LIMB_JOINTS)])
+    torch.testing.assert_close(net.decode_delta(o)[0, 0], expected)
+
+
+def test_parameter_and_buffer_counts() -> None:
+    # Decision 3 test (c): the released [C] checkpoint's sizes.
+    net = StarNet(ModelConfig())
+    assert sum(p.numel() for p in net.parameters() if p.requires_grad) == 376_224
+    bn_buffers = sum(
+        b.numel() for m in net.modules() if isinstance(m, nn.BatchNorm1d) for b in m.buffers()
+    )
+    assert bn_buffers == 104
+    assert net.quat_mean.shape == net.quat_std.shape == (22, 4)
+    assert {"quat_mean", "quat_std"} <= set(net.state_dict())
+
+
+def test_attention_uses_full_width_scale_and_contiguous_heads() -> None:
+    torch.manual_seed(0)
+    attn = Attn(8, 8, heads=2, dropout=0.0)
+    x = torch.randn(3, 5, 8)
+    q, k, v = attn.qkv(x).split(8, dim=-1)
+    heads = []
+    for h in range(2):
+        sl = slice(4 * h, 4 * h + 4)
+        w = torch.softmax(q[..., sl] @ k[..., sl].transpose(1, 2) * 8**-0.5, dim=-1)
+        heads.append(w @ v[..., sl])
+    expected = attn.proj(torch.cat(heads, dim=-1))
+    torch.testing.assert_close(attn(x), expected)
+
+
+def test_temporal_layer_is_permutation_equivariant() -> None:
+    net = _net()
+    q, sa, sb = _inputs(B=2, T=9, seed=5)
+    perm = torch.randperm(9, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        out = net(q, sa, sb)
+        out_perm = net(q[:, perm], sa, sb)
+    # float32 sums in a different order: 1e-5 is ~100 ulps at these magnitudes.
+    torch.testing.assert_close(out_perm, out[:, perm], atol=1e-5, rtol=1e-5)
+
+
+def test_temporal_pe_breaks_equivariance() -> None:
+    net = _net(ModelConfig(temporal_pe=True))
+    q, sa, sb = _inputs(B=1, T=9, seed=5)
+    perm = torch.arange(8, -1, -1)
+    with torch.no_grad():
+        assert not torch.allclose(net(q[:, perm], sa, sb), net(q, sa, sb)[:, perm], atol=1e-4)
+
+
+def test_padded_frames_do_not_change_valid_frames() -> None:
+    net = _net()
+    q, sa, sb = _inputs(B=2, T=12, seed=7)
+    mask = torch.ones(2, 12, dtype=torch.bool)
+    mask[0, 8:] = False
+    noisy = q.clone()
+    noisy[0, 8:] = quat_normalize(torch.randn(4, 22, 4))
+    with torch.no_grad():
+        out = net(q, sa, sb, mask)
+        out_noisy = net(noisy, sa, sb, mask)
+        alone = net(q[:1, :8], sa[:1], sb[:1])
+    assert torch.equal(out_noisy[0, :8], out[0, :8])
+    assert torch.equal(out_noisy[1], out[1])
+    # A padded 12-frame clip gives the 8-frame clip's output (same sums, other lengths).
+    torch.testing.assert_close(out[0, :8], alone[0], atol=1e-5, rtol=1e-5)
+
+
+def test_gradients_are_finite_and_reach_every_parameter() -> None:
+    net = _net().train()
+    q, sa, sb = _inputs(B=1, T=4, seed=9)
+    net(q, sa, sb).square().sum().backward()
+    for name, p in net.named_parameters():
+        assert p.grad is not None, name
+        assert torch.isfinite(p.grad).all(), name
+    assert net.decoder.out.weight.grad.abs().sum() > 0
+
+
+def test_identity_decoder_bias_flag_starts_near_copy() -> None:
+    net = _net(ModelConfig(identity_decoder_bias=True))
+    with torch.no_grad():
+        net.decoder.out.weight.zero_()
+        q, sa, sb = _inputs()
+        torch.testing.assert_close(net(q, sa, sb), q, atol=1e-5, rtol=0.0)
+
+
+def test_rot6d_flag_decodes_6d_rotations() -> None:
+    net = _net(ModelConfig(use_rot6d=True, identity_decoder_bias=True))
+    q, sa, sb = _inputs()
+    with torch.no_grad():
+        assert net.raw_output(q, sa, sb).shape == (2, 7, 10, 6)
+        net.decoder.out.weight.zero_()
+        torch.testing.assert_close(net(q, sa, sb), q, atol=1e-6, rtol=0.0)
+
+
+@pytest.mark.parametrize(
+    ("q_shape", "feature_shape", "mask", "message"),
+    [
+        ((2, 5, 21, 4), (2, 1024), None, "q_a must be"),
+        ((2, 5, 22, 4), (2, 512), None, "shape_a must be"),
+        ((2, 5, 22, 4), (2, 1024), torch.ones(2, 5), "mask must be"),
+        ((2, 5, 22, 4), (2, 1024), torch.zeros(2, 5, dtype=torch.bool), "at least one"),
+    ],
+)
+def test_bad_inputs_raise(q_shape, feature_shape, mask, message) -> None:
+    net = _net()
+    with pytest.raises(ValueError, match=message):
+        net(torch.randn(q_shape), torch.randn(feature_shape), torch.randn(2, 1024), mask)
+
+
+def test_config_rejects_inconsistent_sizes() -> None:
+    with pytest.raises(ValueError, match="16 x token_channels"):
+        ModelConfig(shape_feature_dim=512)
+    with pytest.raises(ValueError, match="divisible"):
+        ModelConfig(spatial_heads=3)
+    with pytest.raises(ValueError, match="dropout"):
+        ModelConfig(dropout=1.0)
