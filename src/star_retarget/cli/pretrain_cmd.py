@@ -1,0 +1,48 @@
+"""``star pretrain-shape --out FILE [--seed S] [--epochs N]``: pretrain the PCT shape encoder.
+
+Decision 9: PCT is self-pretrained as a 40-class classifier on a procedural shape set, then
+frozen; the packaged ``model/weights/pct_shape_v1.safetensors`` was made by this command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from ..train.pretrain_shape import PretrainConfig, pretrain_shape
+
+__all__ = ["register", "run"]
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "pretrain-shape", help="pretrain the PCT shape encoder (Decision 9)", description=__doc__
+    )
+    parser.add_argument(
+        "--out", type=Path, required=True, help="the .safetensors file to write (float16)"
+    )
+    parser.add_argument(
+        "--float32-out", type=Path, help="also write the same weights in float32 here"
+    )
+    parser.add_argument("--seed", type=int, help="shape generator and torch seed")
+    parser.add_argument("--epochs", type=_positive, help="passes over the training shapes")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    given = {k: v for k, v in (("seed", args.seed), ("epochs", args.epochs)) if v is not None}
+    config = dataclasses.replace(PretrainConfig(), **given)
+    result = pretrain_shape(config, args.out, args.float32_out)
+    print(
+        f"{args.out}: train acc {result['train_acc']:.3f}, val acc {result['val_acc']:.3f}, "
+        f"{result['wall_s']:.0f} s"
+    )
+    return 0

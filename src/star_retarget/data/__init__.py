@@ -1,0 +1,1 @@
+"""Data for training: the procedural shape set of Decision 9."""

@@ -1,0 +1,1 @@
+"""Training: the shape-encoder pretraining of Decision 9."""

@@ -1,0 +1,165 @@
+"""Self-pretraining of the PCT shape encoder on the procedural shape set (Decision 9).
+
+One story: config, seed, data, model, optimiser, a pure ``lr_at``, the loop, the frozen
+encoder written as a versioned safetensors file whose metadata holds the data generator's
+seed and the accuracies reached. PCT_Pytorch's recipe (SGD, momentum 0.9, weight decay
+5e-4, lr 0.01 on a cosine down to 1e-4, batch 32, its label-smoothed cross entropy) on
+a small CPU budget: the epochs are the knob.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import platform
+import time
+from dataclasses import asdict, dataclass
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+from torch.nn import functional
+from tqdm.auto import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
+
+from ..data.shapes import CLASS_NAMES, augment, make_shape_set
+from ..io._atomic import atomic_write
+from ..model.pct import PCT, freeze, pct_to_bytes
+
+__all__ = ["PretrainConfig", "lr_at", "pretrain_shape", "smoothed_cross_entropy"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Everything a pretraining run depends on; stored in the weights' metadata."""
+
+    epochs: int = 2
+    batch_size: int = 32  # PCT_Pytorch
+    lr: float = 0.01  # PCT_Pytorch: SGD at 100 x its lr argument 1e-4
+    min_lr: float = 1e-4  # PCT_Pytorch's cosine floor (eta_min = its lr argument)
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+    label_smoothing: float = 0.2  # PCT_Pytorch's cal_loss
+    train_per_class: int = 16
+    val_per_class: int = 4
+    seed: int = 0  # the shape generator's seed, and torch's
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "train_per_class", "val_per_class"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+def lr_at(step: int, total_steps: int, config: PretrainConfig) -> float:
+    """Cosine from ``lr`` at step 0 down to ``min_lr`` at ``total_steps``."""
+    progress = min(step / max(total_steps, 1), 1.0)
+    return config.min_lr + 0.5 * (config.lr - config.min_lr) * (1 + math.cos(math.pi * progress))
+
+
+def smoothed_cross_entropy(logits: Tensor, labels: Tensor, eps: float) -> Tensor:
+    """PCT_Pytorch's ``cal_loss``: 1 - eps on the true class, eps / (n - 1) on each other."""
+    n = logits.shape[1]
+    one_hot = functional.one_hot(labels, n).to(logits.dtype)
+    target = one_hot * (1 - eps) + (1 - one_hot) * eps / (n - 1)
+    return -(target * functional.log_softmax(logits, dim=1)).sum(dim=1).mean()
+
+
+def _accuracy(pct: PCT, points: np.ndarray, labels: np.ndarray, batch_size: int) -> float:
+    pct.eval()
+    correct = 0
+    with torch.no_grad():
+        for start in range(0, len(points), batch_size):
+            logits = pct(torch.from_numpy(points[start : start + batch_size]))
+            correct += int((logits.argmax(1).numpy() == labels[start : start + batch_size]).sum())
+    return correct / len(points)
+
+
+def pretrain_shape(
+    config: PretrainConfig, out: str | Path, float32_out: str | Path | None = None
+) -> dict[str, float]:
+    """Pretrain PCT on the shape set and write the frozen float16 encoder to ``out``.
+
+    Args:
+        config: the run's settings.
+        out: the safetensors file to write (atomically), float16.
+        float32_out: where to write the same weights in float32 as well, or None.
+    Returns:
+        The final train accuracy (running, on augmented batches), validation accuracy,
+        and wall seconds.
+    """
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    started = time.perf_counter()
+    train_points, train_labels = make_shape_set(config.seed, 0, config.train_per_class)
+    val_points, val_labels = make_shape_set(config.seed, 1, config.val_per_class)
+    log.info(
+        "shape set: %d train, %d val samples of %d classes (%.1f s)",
+        len(train_points),
+        len(val_points),
+        len(CLASS_NAMES),
+        time.perf_counter() - started,
+    )
+
+    pct = PCT()
+    optimizer = torch.optim.SGD(
+        pct.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
+    )
+    steps_per_epoch = len(train_points) // config.batch_size  # PCT drops the last batch
+    total_steps = config.epochs * steps_per_epoch
+    step, train_acc, val_acc = 0, 0.0, 0.0
+    with (
+        logging_redirect_tqdm(),
+        tqdm(total=total_steps, desc="pretrain-shape", unit="step", disable=None) as bar,
+    ):
+        for epoch in range(config.epochs):
+            pct.train()
+            order = rng.permutation(len(train_points))
+            correct = seen = 0
+            for b in range(steps_per_epoch):
+                batch = order[b * config.batch_size : (b + 1) * config.batch_size]
+                points = torch.from_numpy(augment(train_points[batch], rng))
+                labels = torch.from_numpy(train_labels[batch])
+                for group in optimizer.param_groups:
+                    group["lr"] = lr_at(step, total_steps, config)
+                logits = pct(points)
+                loss = smoothed_cross_entropy(logits, labels, config.label_smoothing)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                step += 1
+                correct += int((logits.argmax(1) == labels).sum())
+                seen += len(batch)
+                bar.update()
+                bar.set_postfix(epoch=epoch, loss=f"{loss.item():.3f}", acc=f"{correct / seen:.3f}")
+                if bar.disable and step % 5 == 0:  # no bar off a terminal: a line now and then
+                    log.info("step %d/%d: loss %.3f", step, total_steps, loss.item())
+            train_acc = correct / seen
+            val_acc = _accuracy(pct, val_points, val_labels, config.batch_size)
+            log.info("epoch %d: train acc %.3f, val acc %.3f", epoch, train_acc, val_acc)
+
+    wall_s = time.perf_counter() - started
+    metadata = {
+        "version": "1",
+        "generator_seed": str(config.seed),
+        "config": json.dumps(asdict(config)),
+        "classes": str(len(CLASS_NAMES)),
+        "train_acc": f"{train_acc:.4f}",
+        "val_acc": f"{val_acc:.4f}",
+        "steps": str(step),
+        "wall_s": f"{wall_s:.0f}",
+        "machine": f"{platform.machine()} {platform.processor() or ''} "
+        f"{torch.get_num_threads()} threads".strip(),
+        "torch": torch.__version__,
+        "star_version": version("star-retarget"),
+    }
+    freeze(pct)
+    for path, dtype in ((out, torch.float16), (float32_out, torch.float32)):
+        if path is not None:
+            with atomic_write(path) as stream:
+                stream.write(pct_to_bytes(pct, {**metadata, "dtype": str(dtype)}, dtype))
+    return {"train_acc": train_acc, "val_acc": val_acc, "wall_s": wall_s}

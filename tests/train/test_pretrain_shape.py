@@ -1,0 +1,42 @@
+"""Pretraining pieces of Decision 9: the schedule, PCT's loss, the command line."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from star_retarget.cli import main
+from star_retarget.train.pretrain_shape import PretrainConfig, lr_at, smoothed_cross_entropy
+
+
+def test_cosine_schedule_ends() -> None:
+    cfg = PretrainConfig()
+    assert lr_at(0, 100, cfg) == pytest.approx(0.01)
+    assert lr_at(50, 100, cfg) == pytest.approx((0.01 + 1e-4) / 2)
+    assert lr_at(100, 100, cfg) == pytest.approx(1e-4)
+    assert all(lr_at(s, 100, cfg) >= lr_at(s + 1, 100, cfg) for s in range(100))
+
+
+def test_smoothed_cross_entropy_is_pct_cal_loss() -> None:
+    logits = torch.tensor([[2.0, 0.0, -1.0]])
+    labels = torch.tensor([0])
+    log_p = torch.log_softmax(logits, dim=1)[0]
+    # PCT_Pytorch cal_loss with eps 0.2, 3 classes: 0.8 on the label, 0.1 on each other.
+    expected = -(0.8 * log_p[0] + 0.1 * log_p[1] + 0.1 * log_p[2])
+    assert smoothed_cross_entropy(logits, labels, 0.2).item() == pytest.approx(expected.item())
+    assert smoothed_cross_entropy(logits, labels, 0.0).item() == pytest.approx(-log_p[0].item())
+    assert math.isfinite(smoothed_cross_entropy(torch.randn(4, 40), torch.arange(4), 0.2).item())
+
+
+def test_config_rejects_zero_epochs() -> None:
+    with pytest.raises(ValueError, match="epochs"):
+        PretrainConfig(epochs=0)
+
+
+def test_cli_rejects_bad_epochs(capsys, tmp_path) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["pretrain-shape", "--out", str(tmp_path / "x.safetensors"), "--epochs", "0"])
+    assert exit_info.value.code == 2
+    assert "must be >= 1" in capsys.readouterr().err
