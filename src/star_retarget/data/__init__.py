@@ -1,5 +1,5 @@
-"""The data layer: the Decision 12 protocol, windows and batched tensors for training and the
-benchmark."""
+"""The data layer: the Decision 12 protocol and training set, windows, batched tensors, and the
+procedural shape set of Decision 9."""
 
 from .batch import MotionBatch
 from .protocol import (
