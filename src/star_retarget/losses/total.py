@@ -46,14 +46,19 @@ class PenetrationGroup:
         mesh_offsets: (22, 3) the mesh's bind skeleton offsets, cm (Decision 4: the npz
             skeleton).
         samples: the mesh's ``LimbSamples``.
-        reference_idx: optional (n, T, Nq) assignment (``nearest_references``); None
-            searches the exact nearest references.
+        reference_idx: optional assignment (``nearest_references``) of the posed frames,
+            (n, T, Nq), or (n, F, Nq) with ``frames``; None searches the exact nearest
+            references.
+        frames: optional (n, F) int64 frames of each item on which L_lp is measured: a
+            uniform sample of frames gives an unbiased estimate of the per-frame mean at
+            F / T of the cost (training); None measures every frame.
     """
 
     items: Tensor
     mesh_offsets: Tensor
     samples: LimbSamples
     reference_idx: Tensor | None = None
+    frames: Tensor | None = None
 
 
 def _batched(offsets: Tensor, like: Tensor) -> Tensor:
@@ -123,16 +128,20 @@ def retarget_loss(
         total_frames = mask.sum().clamp_min(1.0)
         lp = q_b.new_zeros(())
         for group in penetration:
-            group_mask = mask[group.items]
+            group_mask, posed = mask[group.items], q_b[group.items]
+            frames_mask = group_mask
+            if group.frames is not None:
+                posed = posed.gather(1, group.frames[..., None, None].expand(-1, -1, 22, 4))
+                frames_mask = group_mask.gather(1, group.frames)
             lp = lp + limb_penetration_loss(
-                q_b[group.items],
+                posed,
                 group.mesh_offsets,
                 CANONICAL_PARENTS,
                 group.samples,
                 group.reference_idx,
-                group_mask,
+                frames_mask,
                 config.lp_max_depth_cm,
-            ) * (group_mask.sum().clamp_min(1.0) / total_frames)
+            ) * (group_mask.sum() / total_frames)
         terms["lp"] = lp
     total = sum((config.weight(name) * value for name, value in terms.items()), q_b.new_zeros(()))
     return total, terms

@@ -195,14 +195,22 @@ class Decoder(nn.Module):
 
 
 def _check_inputs(
-    q_a: Tensor, shape_a: Tensor, shape_b: Tensor, mask: Tensor | None, shape_dim: int
+    q_a: Tensor,
+    shape_a: Tensor,
+    shape_b: Tensor,
+    mask: Tensor | None,
+    shape_dim: int,
+    shape_index: Tensor | None,
 ) -> None:
     if q_a.ndim != 4 or q_a.shape[2:] != (NUM_JOINTS, 4):
         raise ValueError(f"q_a must be (B, T, {NUM_JOINTS}, 4), got {tuple(q_a.shape)}")
     B, T = q_a.shape[:2]
+    G = B if shape_index is None else shape_a.shape[0]
+    if shape_index is not None and shape_index.shape != (B,):
+        raise ValueError(f"shape_index must be ({B},), got {tuple(shape_index.shape)}")
     for name, feature in (("shape_a", shape_a), ("shape_b", shape_b)):
-        if feature.shape != (B, shape_dim):
-            raise ValueError(f"{name} must be ({B}, {shape_dim}), got {tuple(feature.shape)}")
+        if feature.shape != (G, shape_dim):
+            raise ValueError(f"{name} must be ({G}, {shape_dim}), got {tuple(feature.shape)}")
     if mask is not None:
         if mask.dtype != torch.bool or mask.shape != (B, T):
             raise ValueError(
@@ -307,27 +315,39 @@ class StarNet(nn.Module):
             self._set_identity_bias()
 
     def raw_output(
-        self, q_a: Tensor, shape_a: Tensor, shape_b: Tensor, mask: Tensor | None = None
+        self,
+        q_a: Tensor,
+        shape_a: Tensor,
+        shape_b: Tensor,
+        mask: Tensor | None = None,
+        shape_index: Tensor | None = None,
     ) -> Tensor:
         """The decoder output o before decoding, for tests and diagnostics.
 
         Args:
             q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z).
-            shape_a, shape_b: (B, 1024) PCT global features of characters A and B.
+            shape_a, shape_b: (B, 1024) PCT global features of characters A and B; or
+                (G, 1024) with ``shape_index``.
             mask: (B, T) bool, True on valid frames; None when every frame is valid.
+            shape_index: optional (B,) int64 row of the shape features of each item. The
+                shape encoder runs on all G rows, so its BatchNorm sees the same batch in a
+                data-parallel process (its slice of a global batch of G) as in one process.
         Returns:
             (B, T, 10, 4) stats-space quaternions on ``LIMB_JOINTS``, or (B, T, 10, 6) 6D
             rotations with ``use_rot6d``.
         Raises:
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
-        _check_inputs(q_a, shape_a, shape_b, mask, self.config.shape_feature_dim)
+        _check_inputs(q_a, shape_a, shape_b, mask, self.config.shape_feature_dim, shape_index)
         B, T, K, _ = q_a.shape
         x = (q_a - self.quat_mean) / self.quat_std
         f_q = self.quat_encoder(x.reshape(B * T, K, 4)).view(B, T, K, -1)
         # Two calls, as [C]: in training mode BatchNorm sees A's and B's batches separately.
-        f_a = self.shape_encoder(shape_a)[:, None].expand(B, T, K, -1)
-        f_b = self.shape_encoder(shape_b)[:, None].expand(B, T, K, -1)
+        f_a, f_b = self.shape_encoder(shape_a), self.shape_encoder(shape_b)
+        if shape_index is not None:
+            f_a, f_b = f_a[shape_index], f_b[shape_index]
+        f_a = f_a[:, None].expand(B, T, K, -1)
+        f_b = f_b[:, None].expand(B, T, K, -1)
         x = torch.cat((f_q, f_a, f_b), dim=-1)  # (B, T, K, C)
         C = x.shape[-1]
         x = self.spatial_encoder(x.reshape(B * T, K, C)).view(B, T, K, C)
@@ -365,7 +385,12 @@ class StarNet(nn.Module):
         return q_a.index_copy(-2, self.limb_index, limb)
 
     def forward(
-        self, q_a: Tensor, shape_a: Tensor, shape_b: Tensor, mask: Tensor | None = None
+        self,
+        q_a: Tensor,
+        shape_a: Tensor,
+        shape_b: Tensor,
+        mask: Tensor | None = None,
+        shape_index: Tensor | None = None,
     ) -> Tensor:
         """Retarget local rotations from character A to character B.
 
@@ -373,9 +398,11 @@ class StarNet(nn.Module):
             q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z), root included; any T.
             shape_a, shape_b: (B, 1024) PCT global features of A and B (Decision 9).
             mask: (B, T) bool, True on valid frames; None when every frame is valid.
+            shape_index: optional (B,) rows of (G, 1024) shape features (``raw_output``).
         Returns:
             (B, T, 22, 4) Q_B; equal to Q_A bit-exactly outside ``LIMB_JOINTS``.
         Raises:
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
-        return self.compose(q_a, self.decode_delta(self.raw_output(q_a, shape_a, shape_b, mask)))
+        o = self.raw_output(q_a, shape_a, shape_b, mask, shape_index)
+        return self.compose(q_a, self.decode_delta(o))

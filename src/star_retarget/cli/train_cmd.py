@@ -1,0 +1,50 @@
+"""``star train --config FILE.yaml --out runs/NAME [--resume] [--set KEY=VALUE ...]``.
+
+Trains the STaR network on the Decision 12 training set (SM clips of seen or mesh-less rigs
+onto the seen characters; never a UM motion or an unseen character). ``--config`` is a YAML
+file or a shipped preset, ``code`` (the released code's recipe, Decision 7) or ``paper``;
+``--set`` overrides any key (``--set epochs=10 --set model.dropout=0.1``). CPU by default,
+CUDA when present; several processes with ``torchrun --nproc_per_node N -m star_retarget
+train ...`` (DDP). Writes OUT/log.csv, val.csv, last.safetensors (``--resume`` continues
+from it), best.safetensors and model.safetensors (a model file for ``--checkpoint``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..train.config import load_train_config
+from ..train.loop import train
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "train",
+        help="train the STaR network",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--config", default="code", help="a YAML file, or a preset: code, paper (default code)"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="the run folder, e.g. runs/NAME")
+    parser.add_argument("--resume", action="store_true", help="continue OUT/last.safetensors")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key (repeatable), e.g. --set epochs=10",
+    )
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_train_config(args.config, tuple(args.overrides))
+    model = train(config, args.out, resume=args.resume)
+    print(f"wrote {model}")
+    return 0

@@ -1,0 +1,213 @@
+"""Checkpoints: one safetensors file with its JSON metadata, written atomically.
+
+Two kinds share the format:
+- a **training state** (``save_training_state``): the network, the optimiser and the
+  scheduler, the step, the RNG states and the config, everything ``--resume`` needs to
+  continue the very same loss curve;
+- a **model** (``save_model``): the network's weights, its quaternion statistics (Decision 2:
+  the network is meaningless without them) and the frozen PCT encoder (Decision 9) in float16,
+  with the model config, the PCT's provenance and a free-form card; what ``--method star``
+  loads, self-contained.
+
+Tensors live in the safetensors table under prefixes (``model.``, ``pct.``, ``optim.``,
+``rng.``); everything else is JSON in its string metadata. A file that is not ours, truncated
+or of another format version gives one ``StarInputError`` line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import load_file, save
+from torch import Tensor, nn
+
+from .. import __version__
+from ..config import config_from_dict
+from ..errors import StarInputError
+from ..io import atomic_write
+from ..model.config import ModelConfig
+from ..model.pct import PCT, _encoder_state
+from ..model.star import StarNet
+
+__all__ = [
+    "FORMAT_VERSION",
+    "LoadedModel",
+    "load_model",
+    "load_training_state",
+    "save_model",
+    "save_training_state",
+]
+
+FORMAT_VERSION = "1"
+_KIND_MODEL, _KIND_STATE = "star-model", "star-training-state"
+
+
+def _write(path: Path, tensors: dict[str, Tensor], metadata: Mapping[str, Any]) -> None:
+    text = {key: json.dumps(value) for key, value in metadata.items()}
+    blob = save({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, metadata=text)
+    with atomic_write(path, "wb") as stream:
+        stream.write(blob)
+
+
+def _read(path: Path, kind: str) -> tuple[dict[str, Tensor], dict[str, Any]]:
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            raw = dict(f.metadata() or {})
+        tensors = load_file(str(path))
+    except (OSError, SafetensorError) as err:
+        raise StarInputError(path, f"not a readable checkpoint ({err})") from err
+    try:
+        metadata = {key: json.loads(value) for key, value in raw.items()}
+    except json.JSONDecodeError as err:
+        raise StarInputError(path, f"checkpoint metadata is not JSON ({err})") from err
+    if metadata.get("kind") != kind:
+        raise StarInputError(path, f"not a {kind} file (kind: {metadata.get('kind')!r})")
+    if metadata.get("format_version") != FORMAT_VERSION:
+        raise StarInputError(
+            path, f"format version {metadata.get('format_version')!r}, expected {FORMAT_VERSION}"
+        )
+    return tensors, metadata
+
+
+def _prefixed(tensors: Mapping[str, Tensor], prefix: str) -> dict[str, Tensor]:
+    return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+
+
+def save_model(
+    path: str | os.PathLike,
+    net: StarNet,
+    pct: PCT,
+    pct_metadata: Mapping[str, str],
+    card: Mapping[str, Any],
+) -> None:
+    """Write a self-contained model file (weights, statistics, float16 PCT, config, card)."""
+    tensors = {f"model.{k}": v for k, v in net.state_dict().items()}
+    tensors.update({f"pct.{k}": v.half() if v.is_floating_point() else v
+                    for k, v in _encoder_state(pct).items()})  # fmt: skip
+    _write(
+        Path(path),
+        tensors,
+        {
+            "kind": _KIND_MODEL,
+            "format_version": FORMAT_VERSION,
+            "star_version": __version__,
+            "model_config": asdict(net.config),
+            "pct": dict(pct_metadata),
+            "card": dict(card),
+        },
+    )
+
+
+class LoadedModel:
+    """A model file's network (eval mode), frozen PCT and metadata."""
+
+    def __init__(self, net: StarNet, pct: PCT, metadata: dict[str, Any]) -> None:
+        self.net, self.pct, self.metadata = net, pct, metadata
+
+
+def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> LoadedModel:
+    """Read a ``save_model`` file.
+
+    Raises:
+        StarInputError: if the file is unreadable, truncated, not a model file, of another
+            format version, or its tensors do not fit the network its config describes.
+    """
+    from ..model.pct import freeze
+
+    path = Path(path)
+    tensors, metadata = _read(path, _KIND_MODEL)
+    config = config_from_dict(ModelConfig, metadata.get("model_config"), f"{path} model_config")
+    net = StarNet(config)
+    pct = PCT()
+    try:
+        net.load_state_dict(_prefixed(tensors, "model."))
+        pct_state = {k: v.float() if v.is_floating_point() else v
+                     for k, v in _prefixed(tensors, "pct.").items()}  # fmt: skip
+        missing = set(_encoder_state(pct)) - set(pct_state)
+        if missing:
+            raise RuntimeError(f"missing PCT tensors {sorted(missing)[:3]}")
+        pct.load_state_dict(pct_state, strict=False)
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0]
+        raise StarInputError(path, f"the weights do not fit the network: {first}") from err
+    return LoadedModel(net.to(device).eval(), freeze(pct).to(device), metadata)
+
+
+def save_training_state(
+    path: str | os.PathLike,
+    net: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    state: Mapping[str, Any],
+    config: Any,
+    generator: torch.Generator,
+) -> None:
+    """Write what ``--resume`` needs (the unwrapped module's weights, STYLE §8)."""
+    tensors = {f"model.{k}": v for k, v in net.state_dict().items()}
+    optim_state = optimizer.state_dict()
+    slots: dict[str, dict[str, Any]] = {}
+    for index, values in optim_state["state"].items():
+        slots[str(index)] = {}
+        for name, value in values.items():
+            if isinstance(value, Tensor):
+                tensors[f"optim.{index}.{name}"] = value
+            else:
+                slots[str(index)][name] = value
+    tensors["rng.generator"] = generator.get_state()
+    tensors["rng.torch"] = torch.get_rng_state()
+    _write(
+        Path(path),
+        tensors,
+        {
+            "kind": _KIND_STATE,
+            "format_version": FORMAT_VERSION,
+            "star_version": __version__,
+            "config": asdict(config),
+            "state": dict(state),
+            "optimizer": {"param_groups": optim_state["param_groups"], "scalars": slots},
+            "scheduler": scheduler.state_dict(),
+        },
+    )
+
+
+def load_training_state(
+    path: str | os.PathLike,
+    net: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    generator: torch.Generator,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Restore a ``save_training_state`` file into the given objects.
+
+    Returns:
+        (the saved loop state: step, epoch, best validation score, ...; the saved config as
+        a plain dict).
+    Raises:
+        StarInputError: for an unreadable file or weights that do not fit ``net``.
+    """
+    path = Path(path)
+    tensors, metadata = _read(path, _KIND_STATE)
+    try:
+        net.load_state_dict(_prefixed(tensors, "model."))
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0]
+        raise StarInputError(path, f"the weights do not fit the network: {first}") from err
+    optim = metadata["optimizer"]
+    state: dict[int, dict[str, Any]] = {}
+    for index, scalars in optim["scalars"].items():
+        state[int(index)] = dict(scalars)
+    for key, value in _prefixed(tensors, "optim.").items():
+        index, name = key.split(".", 1)
+        state.setdefault(int(index), {})[name] = value
+    optimizer.load_state_dict({"state": state, "param_groups": optim["param_groups"]})
+    scheduler.load_state_dict(metadata["scheduler"])
+    generator.set_state(tensors["rng.generator"])
+    torch.set_rng_state(tensors["rng.torch"])
+    return metadata["state"], metadata["config"]

@@ -1,0 +1,85 @@
+"""``TrainConfig``: everything a training run depends on; stored in every checkpoint (STYLE §7).
+
+Read from YAML by the one config loader (``config.load_config``) with ``--set key=value``
+overrides. Two presets ship in ``star_retarget/configs`` (Decision 7): ``train_code.yaml``
+(the released code's recipe, default) and ``train_paper.yaml`` (the paper's printed λ).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from ..config import load_config
+from ..errors import StarInputError
+from ..model.config import ModelConfig
+
+__all__ = ["PRESETS", "TrainConfig", "load_train_config", "preset_path"]
+
+PRESETS = ("code", "paper")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run (Decisions 7 and 12); defaults are the `code` preset's."""
+
+    data: str = "../shared/data"  # the shared data folder, relative to the working directory
+    benchmark: str | None = None  # the protocol YAML; None: the packaged mixamo_v1.yaml
+    losses: Literal["code", "paper"] = "code"  # loss-weight preset (Decision 7)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    pct: str | None = None  # frozen PCT weights; None: the packaged ones, "random": seeded init
+    epochs: int = 50  # Decision 7; one epoch = ceil(training clips / batch_size) steps
+    batch_size: int = 16  # the global batch, split over DDP processes
+    window_frames: int = 60  # Decision 7
+    lr: float = 1e-3
+    betas: tuple[float, float] = (0.5, 0.999)
+    weight_decay: float = 0.0
+    lr_milestones: tuple[int, ...] = (30,)  # epochs; MultiStepLR
+    lr_gamma: float = 0.1
+    grad_clip: float = 25.0
+    self_prob: float = 0.5  # Decision 7: with this probability B := A
+    seed: int = 42
+    shape_draws: int = 8  # PCT point draws per character, encoded once, one picked per item
+    lp_frames: int | None = 8  # frames per item on which L_lp is measured; None: all
+    validation_fraction: float = 0.1  # of the SM training clips (Decision 7)
+    val_windows: int = 16  # seeded validation windows (clip, start, target)
+    val_every: int = 200  # steps between validations (and best checkpoints)
+    checkpoint_every: int = 100  # steps between resume checkpoints
+    max_clips: int | None = None  # use only the first clips (tests, smoke runs)
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "shape_draws", "val_every", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.window_frames < 3:
+            raise ValueError(f"window_frames must be >= 3, got {self.window_frames}")
+        if self.lp_frames is not None and not 1 <= self.lp_frames <= self.window_frames:
+            raise ValueError(
+                f"lp_frames must be in [1, window_frames] or null, got {self.lp_frames}"
+            )
+        if not 0.0 <= self.self_prob <= 1.0 or not 0.0 <= self.validation_fraction < 1.0:
+            raise ValueError("self_prob must be in [0, 1] and validation_fraction in [0, 1)")
+        if self.lr <= 0 or self.grad_clip <= 0 or not 0 < self.lr_gamma <= 1:
+            raise ValueError("lr and grad_clip must be > 0 and lr_gamma in (0, 1]")
+        if self.max_clips is not None and self.max_clips < 1:
+            raise ValueError(f"max_clips must be >= 1 or null, got {self.max_clips}")
+
+
+def preset_path(name: str) -> Path:
+    """The shipped training preset file ``train_<name>.yaml`` (Decision 7)."""
+    if name not in PRESETS:
+        raise StarInputError(
+            "--config", f"unknown preset '{name}'; expected a YAML file or one of {PRESETS}"
+        )
+    return Path(str(resources.files("star_retarget").joinpath(f"configs/train_{name}.yaml")))
+
+
+def load_train_config(path: str | Path, overrides: tuple[str, ...] = ()) -> TrainConfig:
+    """A ``TrainConfig`` from a YAML file (or a preset name) and ``KEY=VALUE`` overrides."""
+    path = Path(path)
+    if not path.suffix and str(path) in PRESETS:
+        path = preset_path(str(path))
+    return load_config(TrainConfig, path, overrides)

@@ -1,0 +1,234 @@
+"""Training batches: source windows, targets, frozen shape features and L_lp samples.
+
+Decision 7's sampling on the Decision 12 training set (``data.clips``): each item takes a
+uniformly random training clip A and a uniformly random 60-frame window of it; with
+probability 0.5 B := A (gamma_B = gamma_A, the shape of A's character, L_lp only where A's
+mesh is skinned on A's rig), else B is a uniformly random seen character with gamma_B its npz
+skeleton, root at (0, skeleton[0].y, 0). Everything random comes from one generator, so the
+same seed gives the same global batch in one process or split over several (DDP).
+
+Shape features (Decision 9) of every character are encoded once by the frozen PCT, for
+``shape_draws`` seeded point draws each; an item picks one draw (the paper redraws the
+points every forward; a frozen encoder makes a cache of draws equivalent to fresh draws of
+the same few). L_lp samples (Decision 4) are drawn once per character and epoch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import Tensor
+from tqdm.auto import tqdm
+
+from ..core import Character
+from ..data.batch import MotionBatch
+from ..data.clips import TrainingClip, TrainingSet
+from ..data.windows import random_window_start
+from ..geometry.representation import MotionTensors, encode_motion
+from ..io import load_character, load_motion
+from ..losses import LimbSamples, LossConfig, PenetrationGroup, sample_limb_vertices
+from ..model.pct import PCT, encode_shape, shape_points
+
+__all__ = ["TrainBatch", "TrainingData", "quaternion_statistics"]
+
+log = logging.getLogger(__name__)
+
+
+def quaternion_statistics(clips: list[MotionTensors]) -> tuple[Tensor, Tensor]:
+    """(22, 4) mean and std of Q over every frame of the clips (Decision 2; std 0 -> 1).
+
+    Computed in float64 on the raw quaternions, as [C] ``Feeder.load_data``.
+    """
+    q = torch.cat([c.rotations for c in clips]).to(torch.float64)  # (N, 22, 4)
+    std = q.std(dim=0, unbiased=False)
+    return q.mean(dim=0).float(), torch.where(std == 0, torch.ones_like(std), std).float()
+
+
+@dataclass(frozen=True, eq=False)
+class TrainBatch:
+    """A global batch of B items.
+
+    Attributes:
+        source: Q_A, X_A, gamma_A and the frame mask of each item's window.
+        target_offsets: (B, 22, 3) gamma_B, cm.
+        shape_a, shape_b: (B, 1024) frozen PCT features of A and B (zero for a mesh-less A).
+        is_self: (B,) bool, B = A.
+        mesh: (B,) int64 index of B's mesh in ``TrainingData.meshes``, -1 without one.
+        lp_frames: (B, F) int64 frames on which L_lp is measured, or None for all.
+    """
+
+    source: MotionBatch
+    target_offsets: Tensor
+    shape_a: Tensor
+    shape_b: Tensor
+    is_self: Tensor
+    mesh: Tensor
+    lp_frames: Tensor | None
+
+    def to(self, device: torch.device) -> TrainBatch:
+        return dataclasses.replace(
+            self,
+            source=self.source.to(device),
+            **{
+                name: getattr(self, name).to(device)
+                for name in ("target_offsets", "shape_a", "shape_b", "is_self", "mesh")
+            },
+            lp_frames=None if self.lp_frames is None else self.lp_frames.to(device),
+        )
+
+
+class TrainingData:
+    """The encoded training clips, the characters and their frozen shape features.
+
+    Args:
+        training: the Decision 12 training set.
+        pct: the frozen shape encoder.
+        losses: sample sizes of L_lp (``num_limb_vertices``, ``num_reference_vertices``).
+        shape_draws: point draws encoded per character.
+        max_clips: keep only the first training clips (tests).
+        seed: of the point draws.
+    """
+
+    def __init__(
+        self,
+        training: TrainingSet,
+        pct: PCT,
+        losses: LossConfig,
+        shape_draws: int = 8,
+        max_clips: int | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.losses = losses
+        self.train_clips = list(training.train[:max_clips])
+        self.validation_clips = list(training.validation[: max_clips and max(1, max_clips // 8)])
+        sources = self.train_clips + self.validation_clips
+        self.clips: dict[Path, MotionTensors] = {}
+        for clip in tqdm(sources, desc="encode clips", unit="clip", disable=None):
+            self.clips[clip.path] = encode_motion(load_motion(clip.path))
+        self.stats = quaternion_statistics([self.clips[c.path] for c in self.train_clips])
+        paths = list(training.targets) + sorted(
+            {c.character for c in sources if c.character is not None} - set(training.targets)
+        )
+        self.meshes: list[Character] = [load_character(p) for p in paths]
+        self.mesh_index = {p: i for i, p in enumerate(paths)}
+        self.num_targets = len(training.targets)
+        generator = torch.Generator().manual_seed(seed)
+        self.shapes = torch.stack([
+            encode_shape(pct, torch.stack([
+                shape_points(torch.tensor(m.rest_vertices_cm, dtype=torch.float32), generator)
+                for _ in range(shape_draws)
+            ]))
+            for m in tqdm(self.meshes, desc="encode shapes", unit="character", disable=None)
+        ])  # (M, draws, 1024)  # fmt: skip
+        self.mesh_offsets = [torch.tensor(m.skeleton.offsets_cm, dtype=torch.float32)
+                             for m in self.meshes]  # fmt: skip
+        self.target_offsets = torch.stack([o.clone() for o in self.mesh_offsets])
+        self.target_offsets[:, 0, 0] = 0.0  # Decision 7: root at (0, skeleton[0].y, 0)
+        self.target_offsets[:, 0, 2] = 0.0
+        self.samples: list[LimbSamples] = []
+
+    def resample_limbs(self, generator: torch.Generator) -> None:
+        """Draw every mesh's L_lp vertices anew (Decision 4: once per epoch)."""
+        self.samples = [
+            sample_limb_vertices(
+                m.rest_vertices_cm,
+                m.rest_vertex_normals,
+                m.skinning_weights,
+                m.limb_vertex_idx,
+                generator,
+                self.losses.num_limb_vertices,
+                self.losses.num_reference_vertices,
+            )
+            for m in self.meshes
+        ]
+
+    def _window(self, clip: MotionTensors, start: int, length: int) -> MotionTensors:
+        frames = slice(start, start + length)
+        return dataclasses.replace(
+            clip,
+            rotations=clip.rotations[frames],
+            displacement=clip.displacement[frames],
+            local_positions=clip.local_positions[frames],
+        )
+
+    def _shape(self, clip: TrainingClip, draw: int) -> Tensor:
+        if clip.character is None:  # Decision 6: a mesh-less rig has a zero shape encoding
+            return torch.zeros(self.shapes.shape[-1])
+        return self.shapes[self.mesh_index[clip.character], draw]
+
+    def batch(
+        self,
+        generator: torch.Generator,
+        batch_size: int,
+        window_frames: int,
+        self_prob: float,
+        lp_frames: int | None,
+    ) -> TrainBatch:
+        """One global batch drawn from ``generator`` (Decision 7's sampling, module docstring)."""
+        windows, offsets, shape_a, shape_b, is_self, mesh = [], [], [], [], [], []
+        draws = self.shapes.shape[1]
+
+        def pick(n: int) -> int:
+            return int(torch.randint(n, (), generator=generator))
+
+        for _ in range(batch_size):
+            clip = self.train_clips[pick(len(self.train_clips))]
+            tensors = self.clips[clip.path]
+            start = random_window_start(tensors.num_frames, window_frames, generator)
+            windows.append(self._window(tensors, start, window_frames))
+            shape_a.append(self._shape(clip, pick(draws)))
+            if float(torch.rand((), generator=generator)) < self_prob:
+                is_self.append(True)
+                offsets.append(windows[-1].offsets.float())
+                shape_b.append(shape_a[-1])
+                mesh.append(self.mesh_index[clip.character] if clip.mesh_matches else -1)
+            else:
+                target = pick(self.num_targets)
+                is_self.append(False)
+                offsets.append(self.target_offsets[target])
+                shape_b.append(self.shapes[target, pick(draws)])
+                mesh.append(target)
+        frames = None
+        if lp_frames is not None:
+            frames = torch.stack([
+                torch.randperm(window_frames, generator=generator)[:lp_frames].sort().values
+                for _ in range(batch_size)
+            ])  # fmt: skip
+        source = MotionBatch.from_clips(windows, window_frames)
+        if frames is not None:  # a padded frame is never measured: clamp into the clip
+            frames = torch.minimum(frames, source.mask.sum(1, keepdim=True) - 1)
+        return TrainBatch(
+            source,
+            torch.stack(offsets),
+            torch.stack(shape_a),
+            torch.stack(shape_b),
+            torch.tensor(is_self),
+            torch.tensor(mesh),
+            frames,
+        )
+
+    def penetration_groups(
+        self, batch: TrainBatch, items: Tensor, device: torch.device
+    ) -> list[PenetrationGroup]:
+        """L_lp groups of the items ``items`` (global indices) of ``batch``, one per mesh,
+        with item indices local to that slice."""
+        groups = []
+        local_mesh = batch.mesh[items]
+        for index in torch.unique(local_mesh).tolist():
+            if index < 0:
+                continue
+            local = torch.nonzero(local_mesh == index).flatten()
+            frames = None if batch.lp_frames is None else batch.lp_frames[items][local]
+            groups.append(
+                PenetrationGroup(
+                    local.to(device),
+                    self.mesh_offsets[index].to(device),
+                    self.samples[index].to(device),
+                    frames=None if frames is None else frames.to(device),
+                )
+            )
+        return groups

@@ -1,0 +1,319 @@
+"""The training loop of STaR (Decisions 3, 7, 9, 12), as one story (STYLE §8).
+
+seed -> data (the Decision 12 training set, frozen shape features, quaternion statistics)
+-> model (fresh, or ``resume`` from ``OUT/last.safetensors``) -> optimiser and schedule ->
+loop: a global batch, the network, L_all (``losses.retarget_loss``), backward, clip, step;
+a validation every ``val_every`` steps (Pen + curvature, Decision 7's selection rule) and a
+resume checkpoint every ``checkpoint_every`` steps.
+
+Several processes: run under ``torchrun`` (DDP, gloo on the CPU, NCCL on CUDA). Every process
+draws the same global batch from the same generator and takes its own slice; the shape
+encoder runs on the whole batch (``StarNet``'s ``shape_index``), so BatchNorm sees what one
+process would see, and DDP's mean of the gradients equals one process's gradient of the
+global batch. Rank 0 alone logs and writes files.
+
+Outputs in ``OUT``: ``config.json``, ``log.csv`` (one row per step: every loss term, lr,
+seconds), ``val.csv``, ``last.safetensors`` (resume), ``best.safetensors`` and
+``model.safetensors`` (the best and the final network as model files, ``checkpoint``),
+TensorBoard scalars under ``OUT/tb`` when tensorboard is installed.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.distributed as dist
+from torch import Tensor
+from tqdm.auto import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
+
+from ..config import config_from_dict
+from ..core import CANONICAL_PARENTS, CURVATURE_JOINTS
+from ..data.clips import training_set
+from ..data.protocol import DEFAULT_BENCHMARK, load_benchmark
+from ..data.scoring import PenetrationScorer
+from ..errors import StarError, StarInputError
+from ..geometry import forward_kinematics
+from ..io import atomic_write
+from ..losses import TERMS, loss_preset, retarget_loss
+from ..metrics import joint_curvature
+from ..model.pct import PCT, load_pct, random_pct
+from ..model.star import StarNet
+from .checkpoint import load_training_state, save_model, save_training_state
+from .config import TrainConfig
+from .data import TrainBatch, TrainingData
+
+__all__ = ["lr_at", "train"]
+
+log = logging.getLogger(__name__)
+
+_LOG_COLUMNS = ("step", "epoch", "lr", "loss", *TERMS, "seconds")
+
+
+def lr_at(step: int, steps_per_epoch: int, config: TrainConfig) -> float:
+    """The learning rate of a step: MultiStepLR over epochs (Decision 7)."""
+    epoch = step // steps_per_epoch
+    return config.lr * config.lr_gamma ** sum(epoch >= m for m in config.lr_milestones)
+
+
+def _device(config: TrainConfig) -> torch.device:
+    if config.device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if config.device == "cuda" and not torch.cuda.is_available():
+        raise StarError("device 'cuda' asked for, but torch sees no CUDA device")
+    return torch.device(config.device)
+
+
+def _pct(config: TrainConfig) -> tuple[PCT, dict[str, str]]:
+    if config.pct == "random":
+        return random_pct(config.seed), {"weights": "random", "seed": str(config.seed)}
+    try:
+        return load_pct(config.pct)
+    except ValueError as err:
+        raise StarInputError(config.pct or "<packaged PCT>", str(err)) from err
+
+
+def _world() -> tuple[int, int]:
+    """(rank, world size) of a torchrun launch, (0, 1) otherwise; starts the process group."""
+    if "WORLD_SIZE" not in os.environ or int(os.environ["WORLD_SIZE"]) == 1:
+        return 0, 1
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), dist.get_world_size()
+
+
+def _slices(batch_size: int, rank: int, world: int) -> Tensor:
+    if batch_size % world:
+        raise StarError(f"batch_size {batch_size} does not split over {world} processes")
+    share = batch_size // world
+    return torch.arange(rank * share, (rank + 1) * share)
+
+
+class _Validation:
+    """Decision 7's validation: Pen + 0.02 · mean_j |curv_ret − curv_src| over fixed windows.
+
+    Windows are drawn once with their own seed: a clip of the validation split, a random
+    start, a random seen target (gamma_B its npz skeleton), so every evaluation scores the
+    same retargetings.
+    """
+
+    def __init__(self, data: TrainingData, config: TrainConfig) -> None:
+        generator = torch.Generator().manual_seed(config.seed + 1)
+        self.items = []
+        clips = data.validation_clips or data.train_clips
+        for i in range(config.val_windows):
+            clip = clips[i % len(clips)]
+            tensors = data.clips[clip.path]
+            start = int(torch.randint(max(1, tensors.num_frames - config.window_frames), (),
+                                      generator=generator))  # fmt: skip
+            target = int(torch.randint(data.num_targets, (), generator=generator))
+            self.items.append((clip, start, target))
+        self.scorers = [PenetrationScorer(m) for m in data.meshes[: data.num_targets]]
+
+    @torch.no_grad()
+    def __call__(self, net: StarNet, data: TrainingData, config: TrainConfig) -> dict[str, float]:
+        net.eval()
+        pens, gaps = [], []
+        for clip, start, target in self.items:
+            window = data._window(data.clips[clip.path], start, config.window_frames)
+            q_a = window.rotations.float()[None]
+            shape_a = data._shape(clip, 0)[None]
+            shape_b = data.shapes[target, 0][None]
+            q_b = net(q_a, shape_a, shape_b)[0]
+            offsets = data.target_offsets[target]
+            pens.append(float(self.scorers[target](q_b, offsets).mean()))
+            _, local_b = forward_kinematics(q_b.double(), offsets.double(), CANONICAL_PARENTS)
+            curv_b = joint_curvature(local_b, 60.0)[list(CURVATURE_JOINTS)]
+            curv_a = joint_curvature(window.local_positions, 60.0)[list(CURVATURE_JOINTS)]
+            gaps.append(float((curv_b - curv_a).abs().mean()))
+        net.train()
+        pen = 100.0 * sum(pens) / len(pens)
+        gap = sum(gaps) / len(gaps)
+        return {"pen_pct": pen, "curv_gap": gap, "score": pen + 0.02 * gap}
+
+
+def _log_rows(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
+    new = not path.exists()
+    with path.open("a", newline="", encoding="utf-8") as stream:
+        writer = csv.DictWriter(stream, fieldnames=columns, extrasaction="ignore")
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+
+
+def _truncate_log(path: Path, step: int) -> None:
+    """Drop rows after ``step`` (a resumed run continues the curve from its checkpoint)."""
+    if not path.exists():
+        return
+    with path.open(newline="", encoding="utf-8") as stream:
+        rows = list(csv.DictReader(stream))
+        columns = tuple(rows[0]) if rows else ()
+    with atomic_write(path, "w") as stream:
+        writer = csv.DictWriter(stream, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(r for r in rows if int(r["step"]) < step)
+
+
+def _tensorboard(out: Path) -> Any:
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # the optional extra [train] is not installed
+        return None
+    return SummaryWriter(str(out / "tb"))
+
+
+def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False) -> Path:
+    """Train STaR; returns the final model file ``OUT/model.safetensors``.
+
+    Raises:
+        StarInputError: for missing data, a bad PCT file, or a resume checkpoint that does
+            not match the config's architecture.
+        StarError: for an impossible setting (CUDA absent, a batch that does not split).
+    """
+    out = Path(out)
+    rank, world = _world()
+    device = _device(config)
+    torch.manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)  # the global batches: every rank
+
+    benchmark = load_benchmark(config.benchmark or DEFAULT_BENCHMARK)
+    if not Path(config.data).is_dir():
+        raise StarInputError(config.data, "data folder not found (set data: in the config)")
+    losses = loss_preset(config.losses)
+    pct, pct_metadata = _pct(config)
+    data = TrainingData(
+        training_set(benchmark, config.data, config.validation_fraction),
+        pct,
+        losses,
+        config.shape_draws,
+        config.max_clips,
+    )
+    steps_per_epoch = math.ceil(len(data.train_clips) / config.batch_size)
+    total_steps = steps_per_epoch * config.epochs
+
+    net = StarNet(config.model)
+    net.set_quat_stats(*data.stats)
+    net.to(device)
+    model: torch.nn.Module = net
+    if world > 1:
+        model = torch.nn.parallel.DistributedDataParallel(net)
+    optimizer = torch.optim.Adam(
+        net.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay
+    )
+    scheduler = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda step: lr_at(step, steps_per_epoch, config) / config.lr
+    )
+    state: dict[str, Any] = {"step": 0, "best_score": None}
+    if resume:
+        last = out / "last.safetensors"
+        if not last.is_file():
+            raise StarInputError(last, "no checkpoint to resume from")
+        state, saved = load_training_state(last, net, optimizer, scheduler, generator)
+        if config_from_dict(TrainConfig, saved, str(last)) != config:
+            raise StarInputError(
+                last, "the config differs from the resumed run's (config.json); use a new --out"
+            )
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_write(out / "config.json", "w") as stream:
+            json.dump(asdict(config), stream, indent=1)
+        _truncate_log(out / "log.csv", state["step"])
+        _truncate_log(out / "val.csv", state["step"])
+    board = _tensorboard(out) if rank == 0 else None
+    validate = _Validation(data, config)
+    mine = _slices(config.batch_size, rank, world)
+    info = f"{len(data.train_clips)} clips, {steps_per_epoch} steps per epoch, {total_steps} steps"
+    log.info("training on %s, %d process(es): %s", device, world, info)
+
+    def card() -> dict[str, Any]:
+        return {"config": asdict(config), "step": state["step"], "best": state["best_score"]}
+
+    def batches() -> Iterator[tuple[int, TrainBatch]]:
+        for step in range(state["step"], total_steps):
+            if step % steps_per_epoch == 0 or not data.samples:
+                # Decision 4: L_lp vertices drawn once per epoch; its own seed per epoch, so a
+                # resumed run draws the same ones.
+                data.resample_limbs(
+                    torch.Generator().manual_seed(config.seed + step // steps_per_epoch)
+                )
+            yield step, data.batch(
+                generator, config.batch_size, config.window_frames, config.self_prob,
+                config.lp_frames,
+            )  # fmt: skip
+
+    net.train()
+    bar = tqdm(total=total_steps, initial=state["step"], desc="train", unit="step",
+               disable=None if rank == 0 else True)  # fmt: skip
+    with logging_redirect_tqdm():
+        for step, batch in batches():
+            started = time.perf_counter()
+            batch = batch.to(device)
+            source = batch.source
+            q_a = source.rotations[mine]
+            q_b = model(q_a, batch.shape_a, batch.shape_b, source.mask[mine], mine.to(device))
+            loss, terms = retarget_loss(
+                losses,
+                q_b,
+                q_a,
+                batch.target_offsets[mine],
+                source.offsets[mine],
+                source.local_positions[mine],
+                data.penetration_groups(batch, mine, device),
+                source.mask[mine],
+                batch.is_self[mine],
+            )
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
+            optimizer.step()
+            scheduler.step()
+            state["step"] = step + 1
+            if rank != 0:
+                continue
+            row = {"step": step, "epoch": step // steps_per_epoch, "lr": scheduler.get_last_lr()[0],
+                   "loss": loss.item(), **{k: v.item() for k, v in terms.items()},
+                   "seconds": time.perf_counter() - started}  # fmt: skip
+            _log_rows(out / "log.csv", _LOG_COLUMNS, [row])
+            if board is not None:
+                for key in ("loss", *terms):
+                    board.add_scalar(f"loss/{key}", row[key], step)
+            bar.update()
+            bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", *terms)})
+            if state["step"] % config.val_every == 0 or state["step"] == total_steps:
+                scores = validate(net, data, config)
+                _log_rows(out / "val.csv", ("step", "pen_pct", "curv_gap", "score"),
+                          [{"step": state["step"], **scores}])  # fmt: skip
+                if board is not None:
+                    board.add_scalar("val/pen_pct", scores["pen_pct"], state["step"])
+                    board.add_scalar("val/curv_gap", scores["curv_gap"], state["step"])
+                log.info(
+                    "step %d: validation Pen %.2f %%, curvature gap %.3f, score %.3f",
+                    state["step"],
+                    scores["pen_pct"],
+                    scores["curv_gap"],
+                    scores["score"],
+                )
+                if state["best_score"] is None or scores["score"] < state["best_score"]:
+                    state["best_score"] = scores["score"]
+                    save_model(out / "best.safetensors", net, pct, pct_metadata, card())
+            if state["step"] % config.checkpoint_every == 0 or state["step"] == total_steps:
+                save_training_state(out / "last.safetensors", net, optimizer, scheduler, state,
+                                    config, generator)  # fmt: skip
+    bar.close()
+    if rank == 0:
+        save_model(out / "model.safetensors", net, pct, pct_metadata, card())
+        if board is not None:
+            board.close()
+    if world > 1:
+        dist.barrier()
+    return out / "model.safetensors"
