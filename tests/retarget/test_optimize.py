@@ -129,3 +129,40 @@ def test_copy_rejects_options(stout_clap) -> None:
     motion, slim, stout = stout_clap
     with pytest.raises(StarError, match="'copy' takes no options"):
         retarget(motion, slim, stout, "copy", options={"lambda_lp": 1})
+
+
+def test_guard_returns_the_last_candidate_not_above_copy() -> None:
+    from star_retarget.retarget.optimize import _guard
+
+    copy = torch.zeros(4, 22, 4, dtype=torch.float64)
+    candidates = [copy + k for k in (3.0, 2.0, 1.0)]  # last iterate first
+
+    def scorer(rotations: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+        return rotations[:, 0, 0] * 0.1 + 0.15  # a fake Pen: 0.45, 0.35, 0.25; Copy 0.15
+
+    assert _guard(candidates, copy, torch.zeros(22, 3), scorer) is copy  # all above Copy
+    assert _guard(candidates, copy + 5, torch.zeros(22, 3), scorer) is candidates[0]
+    picked = _guard(candidates, copy + 2, torch.zeros(22, 3), scorer)
+    assert picked is candidates[1]  # the first (latest) one at or below Copy's 0.35
+
+
+@pytest.mark.slow
+def test_optimize_never_adds_penetration_on_a_thin_unseen_character(shared_data) -> None:
+    """Issue 13's window: Kaya "Baseball Pitching" 120-239 onto Sporty_Granny."""
+    from star_retarget.bench.definition import Pair
+    from star_retarget.bench.runner import Runner
+
+    mixamo = shared_data / "mixamo"
+    pair = Pair(
+        "x",
+        mixamo / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz",
+        mixamo / "characters" / "Kaya.npz",
+        mixamo / "characters" / "Sporty_Granny.npz",
+    )
+    unguarded = Runner(["copy", "optimize"], options={"optimize": {"guard": False}})
+    result = unguarded.run(pair, starts=[120]).methods
+    # Measured: Copy 2.03 %; with the 3 cm depth cap optimize alone gives 1.90 % (without the
+    # cap: 3.24 %, the issue's regression).
+    assert result["optimize"][0].pen < result["copy"][0].pen
+    uncapped = Runner(["optimize"], options={"optimize": {"lp_max_depth_cm": 1000}})
+    assert uncapped.run(pair, starts=[120]).methods["optimize"][0].pen <= result["copy"][0].pen

@@ -1,33 +1,143 @@
-"""The STaR network as a retargeting method (Decisions 3 and 9)."""
+"""The STaR network as retargeting methods: ``star`` and ``star_optimize`` (Decisions 3, 9).
+
+``star`` loads a model file once (``train.checkpoint``: weights, quaternion statistics and
+the frozen PCT shape encoder), encodes each character's shape once per built method (1024
+points drawn with a fixed seed, Decision 5; a mesh-less source has a zero code, Decision 6)
+and runs the network over the clip in one pass. The network has no positional encoding, so
+it runs on any length; a long clip goes through in overlapping windows of
+``window_frames`` whose residuals are cross-faded, which bounds memory (the temporal
+attention is quadratic in the window). Global motion is not learned (Decision 12).
+
+``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
+instead of Copy, with its guard (never above Copy's Pen on any window).
+
+The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
+with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
+"""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
 
 import torch
+from torch import Tensor
 
-from ..errors import StarError
-from .methods import RetargetMethod, register_method
+from ..config import config_from_dict
+from ..core import Character
+from ..data.scoring import PenetrationScorer
+from ..errors import StarInputError
+from ..model.pct import encode_shape, shape_points
+from ..train.checkpoint import LoadedModel, load_model
+from .methods import RetargetMethod, RetargetRequest, register_method
+from .optimize import OptimizeConfig, _cross_fade, _limb_delta, optimize_rotations, window_spans
 
-__all__ = ["build_star"]
+__all__ = ["DEFAULT_MODEL", "StarOptions", "build_star", "build_star_optimize", "default_model"]
+
+DEFAULT_MODEL = "star_v1.safetensors"
+SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
+
+
+def default_model() -> Path:
+    """The packaged model file."""
+    return Path(str(resources.files("star_retarget.model") / "weights" / DEFAULT_MODEL))
+
+
+@dataclass(frozen=True)
+class StarOptions:
+    """Settings of ``star`` (``--option KEY=VALUE``)."""
+
+    window_frames: int = 240  # frames per network pass of a long clip
+    overlap_frames: int = 40  # shared by consecutive passes, cross-faded
+
+    def __post_init__(self) -> None:
+        if self.window_frames < 3 or not 0 <= self.overlap_frames < self.window_frames // 2:
+            raise ValueError("window_frames must be >= 3, overlap_frames in [0, window_frames / 2)")
+
+
+class _Network:
+    """A loaded model with its per-character shape codes (computed once each)."""
+
+    def __init__(self, checkpoint: str | os.PathLike | None, device: torch.device) -> None:
+        path = Path(checkpoint) if checkpoint is not None else default_model()
+        if not path.is_file():
+            what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
+            raise StarInputError(path, f"{what} not found")
+        self.model: LoadedModel = load_model(path, device)
+        self.device = device
+        self._codes: dict[int, tuple[Character, Tensor]] = {}
+
+    def shape_code(self, character: Character | None) -> Tensor:
+        """(1024,) frozen PCT feature of the character, zero for a mesh-less rig."""
+        if character is None:
+            return torch.zeros(self.model.net.config.shape_feature_dim, device=self.device)
+        key = id(character)  # the entry holds the character, so the id stays its own
+        if key not in self._codes:
+            generator = torch.Generator().manual_seed(SHAPE_SEED)
+            points = shape_points(
+                torch.tensor(character.rest_vertices_cm, dtype=torch.float32), generator
+            )
+            self._codes[key] = (character, encode_shape(self.model.pct, points.to(self.device)))
+        return self._codes[key][1]
+
+    @torch.no_grad()
+    def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
+        q_a = request.source.rotations
+        shape_a = self.shape_code(request.source_character)[None]
+        shape_b = self.shape_code(request.target_character)[None]
+        spans = window_spans(q_a.shape[0], options.window_frames, options.overlap_frames)
+        outputs = [
+            self.model.net(q_a[start:stop].to(self.device, torch.float32)[None], shape_a, shape_b)[
+                0
+            ].to(q_a)
+            for start, stop in spans
+        ]
+        if len(spans) == 1:  # the network's own output, bit for bit
+            return outputs[0]
+        deltas = [_limb_delta(q_a[a:b], q_b) for (a, b), q_b in zip(spans, outputs, strict=True)]
+        return _cross_fade(q_a, spans, deltas)
 
 
 @register_method("star")
 def build_star(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
-    """STaR: Q_B = Q_A ⊗ ΔQ from a trained network.
+    """STaR: Q_B = Q_A ⊗ ΔQ from the trained network (the packaged one by default).
 
     Raises:
-        StarError: in this version, which has no network to load a checkpoint into.
+        StarInputError: for a missing, corrupt, truncated or mismatched model file, or a
+            bad option.
     """
-    if checkpoint is None:
-        raise StarError(
-            "method 'star' needs a trained checkpoint (checkpoint=PATH, or --checkpoint PATH"
-            " on the command line); none is given, and this version ships no trained network"
-        )
-    raise StarError(
-        f"{checkpoint}: cannot run method 'star': this version of star-retarget has"
-        " no STaR network to load the checkpoint into (use method 'copy')"
-    )
+    settings = config_from_dict(StarOptions, options, "--option")
+    network = _Network(checkpoint, device)
+
+    def run(request: RetargetRequest) -> Tensor:
+        return network(request, settings)
+
+    return run
+
+
+@register_method("star_optimize")
+def build_star_optimize(
+    checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
+) -> RetargetMethod:
+    """Test-time optimisation warm-started at the network's output; ``options`` are
+    ``OptimizeConfig`` fields."""
+    config = OptimizeConfig.from_options(options)
+    network = _Network(checkpoint, device)
+    scorers: dict[int, PenetrationScorer] = {}
+
+    def run(request: RetargetRequest) -> Tensor:
+        start = network(request, StarOptions())
+        scorer = None
+        if config.guard:
+            key = id(request.target_character)
+            if key not in scorers:
+                scorers[key] = PenetrationScorer(request.target_character)
+            scorer = scorers[key]
+        return optimize_rotations(request, config, start=start, scorer=scorer)
+
+    return run

@@ -172,8 +172,20 @@ def _tensorboard(out: Path) -> Any:
     return SummaryWriter(str(out / "tb"))
 
 
-def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False) -> Path:
+def train(
+    config: TrainConfig,
+    out: str | os.PathLike,
+    resume: bool = False,
+    max_steps: int | None = None,
+) -> Path:
     """Train STaR; returns the final model file ``OUT/model.safetensors``.
+
+    Args:
+        config: the run.
+        out: the run folder.
+        resume: continue from ``OUT/last.safetensors``.
+        max_steps: stop after this global step (as an interruption would, after writing a
+            resume checkpoint); None runs to the end of the schedule.
 
     Raises:
         StarInputError: for missing data, a bad PCT file, or a resume checkpoint that does
@@ -239,7 +251,8 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False) -> 
         return {"config": asdict(config), "step": state["step"], "best": state["best_score"]}
 
     def batches() -> Iterator[tuple[int, TrainBatch]]:
-        for step in range(state["step"], total_steps):
+        stop = total_steps if max_steps is None else min(total_steps, max_steps)
+        for step in range(state["step"], stop):
             if step % steps_per_epoch == 0 or not data.samples:
                 # Decision 4: L_lp vertices drawn once per epoch; its own seed per epoch, so a
                 # resumed run draws the same ones.
@@ -306,7 +319,10 @@ def train(config: TrainConfig, out: str | os.PathLike, resume: bool = False) -> 
                 if state["best_score"] is None or scores["score"] < state["best_score"]:
                     state["best_score"] = scores["score"]
                     save_model(out / "best.safetensors", net, pct, pct_metadata, card())
-            if state["step"] % config.checkpoint_every == 0 or state["step"] == total_steps:
+            if state["step"] % config.checkpoint_every == 0 or state["step"] in (
+                total_steps,
+                max_steps,
+            ):
                 save_training_state(out / "last.safetensors", net, optimizer, scheduler, state,
                                     config, generator)  # fmt: skip
     bar.close()

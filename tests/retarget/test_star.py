@@ -1,0 +1,82 @@
+"""--method star and star_optimize: a model file in, Q_B out, on characters outside training."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+import star_retarget.retarget.star as star_method
+from star_retarget.core import LIMB_JOINTS
+from star_retarget.errors import StarInputError
+from star_retarget.io import load_character, load_motion
+from star_retarget.model.config import ModelConfig
+from star_retarget.model.pct import random_pct
+from star_retarget.model.star import StarNet
+from star_retarget.retarget import build_method, retarget
+from star_retarget.train import save_model
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory) -> Path:
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("model") / "m.safetensors"
+    save_model(path, StarNet(ModelConfig()).eval(), random_pct(0), {"weights": "random"}, {})
+    return path
+
+
+@pytest.fixture(scope="module")
+def cmu_onto_xbot(shared_data: Path):
+    motion = load_motion(shared_data / "mocap" / "cmu" / "02_01.bvh")
+    return motion, load_character(shared_data / "gltf" / "Xbot.glb")
+
+
+def test_star_on_a_gltf_character_from_a_cmu_clip(model_file, cmu_onto_xbot, monkeypatch) -> None:
+    motion, xbot = cmu_onto_xbot
+    encoded = []
+    monkeypatch.setattr(
+        star_method, "encode_shape", lambda pct, p: encoded.append(1) or torch.zeros(1024)
+    )
+    run = build_method("star", model_file)
+    result = retarget(motion, None, xbot, run)
+    again = retarget(motion.slice(0, 120), None, xbot, run)
+    copy = retarget(motion, None, xbot, "copy")
+    others = [j for j in range(22) if j not in LIMB_JOINTS]
+    # Decision 3 (a): outside the 10 limb joints Q_B is Q_A, so the result is Copy there.
+    assert torch.equal(
+        torch.tensor(result.rotations[:, others]), torch.tensor(copy.rotations[:, others])
+    )
+    assert result.num_frames == motion.num_frames == 343  # in two overlapping passes of 240
+    assert not torch.allclose(torch.tensor(result.rotations), torch.tensor(copy.rotations))
+    assert again.num_frames == 120
+    assert len(encoded) == 1  # Xbot's shape once per built method; a mesh-less source has none
+
+
+def test_star_model_errors_are_one_line(tmp_path: Path, monkeypatch) -> None:
+    with pytest.raises(StarInputError, match="checkpoint not found"):
+        build_method("star", tmp_path / "missing.safetensors")
+    monkeypatch.setattr(star_method, "default_model", lambda: tmp_path / "none.safetensors")
+    with pytest.raises(StarInputError, match="the packaged STaR model not found"):
+        build_method("star")
+    with pytest.raises(StarInputError, match="unknown key 'window'"):
+        build_method("star", tmp_path / "x", {"window": "3"})
+
+
+@pytest.mark.slow
+def test_star_optimize_never_above_copy(model_file, shared_data: Path) -> None:
+    from star_retarget.bench.definition import Pair
+    from star_retarget.bench.runner import Runner
+
+    mixamo = shared_data / "mixamo"
+    pair = Pair(
+        "x",
+        mixamo / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz",
+        mixamo / "characters" / "Kaya.npz",
+        mixamo / "characters" / "Sporty_Granny.npz",
+    )
+    result = Runner(["copy", "star", "star_optimize"], checkpoint=model_file).run(
+        pair, starts=[0, 120]
+    )
+    for copy, warm in zip(result.methods["copy"], result.methods["star_optimize"], strict=True):
+        assert warm.pen <= copy.pen

@@ -1,0 +1,175 @@
+"""star train on tiny runs of real clips: the Decision 12 split, overfitting one batch,
+save -> load, resume on the same curve, DDP against one process, bad checkpoints."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import torch
+
+from star_retarget.cli import main
+from star_retarget.data.clips import training_set
+from star_retarget.data.protocol import load_benchmark
+from star_retarget.errors import StarInputError
+from star_retarget.losses import loss_preset, retarget_loss
+from star_retarget.model.config import ModelConfig
+from star_retarget.model.pct import random_pct
+from star_retarget.model.star import StarNet
+from star_retarget.train import TrainConfig, load_model, save_model, train
+from star_retarget.train.data import TrainingData
+
+
+def _config(shared_data: Path, **changes) -> TrainConfig:
+    tiny = TrainConfig(
+        data=str(shared_data),
+        pct="random",
+        epochs=2,
+        batch_size=4,
+        window_frames=12,
+        lp_frames=4,
+        shape_draws=1,
+        max_clips=8,  # 2 steps per epoch
+        val_windows=2,
+        val_every=2,
+        checkpoint_every=1,
+        model=ModelConfig(dropout=0.0),
+    )
+    return replace(tiny, **changes)
+
+
+def test_training_never_sees_an_unseen_motion_or_character(shared_data: Path) -> None:
+    benchmark = load_benchmark()
+    split = training_set(benchmark, shared_data)
+    clips = split.train + split.validation
+    unseen_chars = set(benchmark.unseen_characters)
+    assert {p.stem for p in split.targets} == set(benchmark.seen_characters)
+    for clip in clips:
+        motion_set = next(
+            m for m in benchmark.motion_sets.values() if clip.path.parent.parent.name in m.dir
+        )
+        assert not motion_set.is_unseen(clip.path.name.removesuffix(".bvh.gz")), clip.path
+        assert clip.character is None or clip.character.stem not in unseen_chars, clip.path
+        assert clip.rig not in ("Ortiz", "Sporty_Granny")  # UC rigs are test-only sources
+    assert not set(split.train) & set(split.validation)
+    assert len(clips) == 603 and len(split.validation) == 60  # measured on the shared data
+
+
+def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
+    torch.manual_seed(0)
+    losses = loss_preset("code")
+    data = TrainingData(
+        training_set(load_benchmark(), shared_data), random_pct(0), losses, 1, max_clips=4
+    )
+    data.resample_limbs(torch.Generator().manual_seed(0))
+    batch = data.batch(torch.Generator().manual_seed(0), 4, 16, 0.5, 4)
+    net = StarNet(ModelConfig(dropout=0.0))
+    net.set_quat_stats(*data.stats)
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3, betas=(0.5, 0.999))
+    history = []
+    for _ in range(150):
+        q_a = batch.source.rotations
+        q_b = net(q_a, batch.shape_a, batch.shape_b, batch.source.mask)
+        loss, _ = retarget_loss(
+            losses, q_b, q_a, batch.target_offsets, batch.source.offsets,
+            batch.source.local_positions, data.penetration_groups(batch, torch.arange(4), "cpu"),
+            batch.source.mask, batch.is_self,
+        )  # fmt: skip
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        history.append(loss.item())
+    # Measured: 60 steps take L_all from ~100 (the all-zero output decodes to the mean
+    # rotation, far from identity) to under 5.
+    copy, _ = retarget_loss(
+        losses, batch.source.rotations, batch.source.rotations, batch.target_offsets,
+        batch.source.offsets, batch.source.local_positions,
+        data.penetration_groups(batch, torch.arange(4), "cpu"), batch.source.mask, batch.is_self,
+    )  # fmt: skip
+    # Measured: 69.8 at the start, 10.2 after 150 steps, below Copy's 13.1 on this batch.
+    assert history[-1] < 0.2 * history[0] and history[-1] < copy.item()
+
+
+def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    net = StarNet(ModelConfig()).eval()
+    pct = random_pct(0)
+    save_model(tmp_path / "m.safetensors", net, pct, {"weights": "random"}, {"note": "test"})
+    loaded = load_model(tmp_path / "m.safetensors")
+    q = torch.nn.functional.normalize(torch.randn(2, 5, 22, 4), dim=-1)
+    shape = torch.randn(2, 1024)
+    assert torch.equal(loaded.net(q, shape, shape), net(q, shape, shape))
+    assert loaded.metadata["card"] == {"note": "test"}
+    blob = (tmp_path / "m.safetensors").read_bytes()
+    (tmp_path / "cut.safetensors").write_bytes(blob[: len(blob) // 2])
+    (tmp_path / "junk.safetensors").write_bytes(b"not a checkpoint")
+    for name in ("cut", "junk"):
+        with pytest.raises(StarInputError, match="not a readable checkpoint"):
+            load_model(tmp_path / f"{name}.safetensors")
+    other = StarNet(ModelConfig(hidden_channels=32))
+    save_model(tmp_path / "other.safetensors", other, pct, {}, {})
+    raw = (
+        (tmp_path / "other.safetensors")
+        .read_bytes()
+        .replace(b'"hidden_channels": 32', b'"hidden_channels": 64')
+    )
+    (tmp_path / "mismatch.safetensors").write_bytes(raw)
+    with pytest.raises(StarInputError, match="do not fit the network"):
+        load_model(tmp_path / "mismatch.safetensors")
+
+
+def test_bad_checkpoint_through_the_cli_is_one_line(tmp_path: Path, capsys, shared_data) -> None:
+    (tmp_path / "bad.safetensors").write_bytes(b"\x00" * 100)
+    clip = shared_data / "mixamo" / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz"
+    kaya = shared_data / "mixamo" / "characters" / "Kaya.npz"
+    out, bad = tmp_path / "o.bvh", tmp_path / "bad.safetensors"
+    code = main(["retarget", str(clip), "--target", str(kaya), "-o", str(out),
+                 "--method", "star", "--checkpoint", str(bad)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and "bad.safetensors: not a readable" in err
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def _log(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as stream:
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(stream)]
+
+
+@pytest.mark.slow
+def test_resume_continues_the_same_loss_curve(tmp_path: Path, shared_data: Path) -> None:
+    config = _config(shared_data, model=ModelConfig())  # dropout on: its RNG is resumed too
+    train(config, tmp_path / "whole")
+    train(config, tmp_path / "cut", max_steps=2)
+    assert len(_log(tmp_path / "cut" / "log.csv")) == 2
+    train(config, tmp_path / "cut", resume=True)
+    assert _log(tmp_path / "cut" / "log.csv") == _log(tmp_path / "whole" / "log.csv")
+    with pytest.raises(StarInputError, match="config differs"):
+        train(replace(config, lr=0.5), tmp_path / "cut", resume=True)
+
+
+@pytest.mark.slow
+def test_two_ddp_processes_match_one_process(tmp_path: Path, shared_data: Path) -> None:
+    config = _config(shared_data, epochs=1)
+    train(config, tmp_path / "one")
+    overrides = [f"--set={k}={v}" for k, v in (
+        ("data", shared_data), ("pct", "random"), ("epochs", 1), ("batch_size", 4),
+        ("window_frames", 12), ("lp_frames", 4), ("shape_draws", 1), ("max_clips", 8),
+        ("val_windows", 2), ("val_every", 2), ("checkpoint_every", 1), ("model.dropout", 0.0),
+    )]  # fmt: skip
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
+         "--master_port", "29561", "-m", "star_retarget", "train", "--out",
+         str(tmp_path / "two"), *overrides],
+        check=True, env=env, capture_output=True, timeout=600,
+    )  # fmt: skip
+    one = load_model(tmp_path / "one" / "model.safetensors").net.state_dict()
+    two = load_model(tmp_path / "two" / "model.safetensors").net.state_dict()
+    for key in one:
+        # float32 sums of two half-batch gradients vs one: rounding only.
+        torch.testing.assert_close(two[key], one[key], rtol=1e-4, atol=1e-5, msg=key)
