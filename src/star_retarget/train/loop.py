@@ -15,7 +15,8 @@ global batch. Rank 0 alone logs and writes files.
 Outputs in ``OUT``: ``config.json``, ``log.csv`` (one row per step: every loss term, lr,
 seconds), ``val.csv``, ``last.safetensors`` (resume), ``best.safetensors`` and
 ``model.safetensors`` (the best and the final network as model files, ``checkpoint``),
-TensorBoard scalars under ``OUT/tb`` when tensorboard is installed.
+``curves.png`` (``curves``), TensorBoard scalars under ``OUT/tb`` when tensorboard is
+installed (``pip install 'star-retarget[train]'``).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from ..model.pct import PCT, load_pct, random_pct
 from ..model.star import StarNet
 from .checkpoint import load_training_state, save_model, save_training_state
 from .config import TrainConfig
+from .curves import plot_curves
 from .data import TrainBatch, TrainingData
 
 __all__ = ["lr_at", "train"]
@@ -328,6 +330,7 @@ def train(
     bar.close()
     if rank == 0:
         save_model(out / "model.safetensors", net, pct, pct_metadata, card())
+        plot_curves(out)
         if board is not None:
             board.close()
     if world > 1:
