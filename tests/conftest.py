@@ -16,3 +16,18 @@ def shared_data() -> Path:
     if not (SHARED_DATA / "README.md").is_file():
         pytest.skip("../shared/data not found (real-data tests need it beside the project)")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def thin_target_pair(shared_data: Path):
+    """Issue 13's ordinary clip onto a thin unseen build: Kaya "Baseball Pitching" onto
+    Sporty_Granny (its window 120-239 is where optimize used to add penetration)."""
+    from star_retarget.bench.definition import Pair
+
+    mixamo = shared_data / "mixamo"
+    return Pair(
+        "x",
+        mixamo / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz",
+        mixamo / "characters" / "Kaya.npz",
+        mixamo / "characters" / "Sporty_Granny.npz",
+    )

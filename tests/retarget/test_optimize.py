@@ -147,18 +147,11 @@ def test_guard_returns_the_last_candidate_not_above_copy() -> None:
 
 
 @pytest.mark.slow
-def test_optimize_never_adds_penetration_on_a_thin_unseen_character(shared_data) -> None:
+def test_optimize_never_adds_penetration_on_a_thin_unseen_character(thin_target_pair) -> None:
     """Issue 13's window: Kaya "Baseball Pitching" 120-239 onto Sporty_Granny."""
-    from star_retarget.bench.definition import Pair
     from star_retarget.bench.runner import Runner
 
-    mixamo = shared_data / "mixamo"
-    pair = Pair(
-        "x",
-        mixamo / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz",
-        mixamo / "characters" / "Kaya.npz",
-        mixamo / "characters" / "Sporty_Granny.npz",
-    )
+    pair = thin_target_pair
     unguarded = Runner(["copy", "optimize"], options={"optimize": {"guard": False}})
     result = unguarded.run(pair, starts=[120]).methods
     # Measured: Copy 2.03 %; with the 3 cm depth cap optimize alone gives 1.90 % (without the

@@ -64,17 +64,10 @@ def test_star_model_errors_are_one_line(tmp_path: Path, monkeypatch) -> None:
 
 
 @pytest.mark.slow
-def test_star_optimize_never_above_copy(model_file, shared_data: Path) -> None:
-    from star_retarget.bench.definition import Pair
+def test_star_optimize_never_above_copy(model_file, thin_target_pair) -> None:
     from star_retarget.bench.runner import Runner
 
-    mixamo = shared_data / "mixamo"
-    pair = Pair(
-        "x",
-        mixamo / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz",
-        mixamo / "characters" / "Kaya.npz",
-        mixamo / "characters" / "Sporty_Granny.npz",
-    )
+    pair = thin_target_pair
     result = Runner(["copy", "star", "star_optimize"], checkpoint=model_file).run(
         pair, starts=[0, 120]
     )

@@ -21,7 +21,6 @@ GT clip driven from several sources), which changes no definition.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import os
 from collections.abc import Mapping, Sequence
@@ -99,16 +98,6 @@ class PairResult:
 class _Clip:
     tensors: MotionTensors
     fps: float
-
-
-def _window(clip: MotionTensors, start: int, length: int) -> MotionTensors:
-    frames = slice(start, start + length)
-    return dataclasses.replace(
-        clip,
-        rotations=clip.rotations[frames],
-        displacement=clip.displacement[frames],
-        local_positions=clip.local_positions[frames],
-    )
 
 
 def _digest(*tensors: Tensor) -> bytes:
@@ -288,8 +277,8 @@ class Runner:
         elif any(not 0 <= s <= num_frames - self.window_frames for s in starts):
             raise ValueError(f"window starts {list(starts)} outside the clip's {num_frames} frames")
         for start in starts:
-            window_a = _window(source.tensors, start, self.window_frames)
-            window_b = None if gt is None else _window(gt.tensors, start, self.window_frames)
+            window_a = source.tensors.window(start, self.window_frames)
+            window_b = None if gt is None else gt.tensors.window(start, self.window_frames)
             if window_b is None:
                 offsets = npz_offsets
             else:

@@ -16,7 +16,7 @@ from ..core import CANONICAL_PARENTS, Character, Skeleton
 from ..geometry import forward_kinematics, skin
 from ..metrics import penetration_rate
 
-__all__ = ["PenetrationScorer"]
+__all__ = ["PenetrationScorer", "PenetrationScorers"]
 
 
 class PenetrationScorer:
@@ -74,3 +74,17 @@ class PenetrationScorer:
         """(F,) float64 penetration rate of each frame (a fraction, not percent)."""
         vertices, normals = self.skin(rotations, offsets)
         return penetration_rate(vertices, normals, self.limb_groups)
+
+
+class PenetrationScorers:
+    """A ``PenetrationScorer`` per character, built on first use: a built method's own cache
+    (STYLE §8: no module-level caches)."""
+
+    def __init__(self) -> None:
+        # Keyed by identity; each scorer holds its character, so an id is never reused here.
+        self._scorers: dict[int, PenetrationScorer] = {}
+
+    def __call__(self, character: Character) -> PenetrationScorer:
+        if id(character) not in self._scorers:
+            self._scorers[id(character)] = PenetrationScorer(character)
+        return self._scorers[id(character)]

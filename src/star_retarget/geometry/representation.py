@@ -18,7 +18,7 @@ Shapes: T frames, J = 22 canonical joints. Units: cm, radians. Quaternions (w, x
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
@@ -71,6 +71,16 @@ class MotionTensors:
     @property
     def num_frames(self) -> int:
         return int(self.rotations.shape[0])
+
+    def window(self, start: int, length: int) -> MotionTensors:
+        """Frames [start, start + length) of the clip (its offsets, height and start kept)."""
+        frames = slice(start, start + length)
+        return replace(
+            self,
+            rotations=self.rotations[frames],
+            displacement=self.displacement[frames],
+            local_positions=self.local_positions[frames],
+        )
 
 
 def height_cm(offsets: Tensor) -> Tensor:

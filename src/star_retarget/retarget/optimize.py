@@ -50,7 +50,7 @@ from tqdm.auto import tqdm
 
 from ..config import config_from_dict
 from ..core import LIMB_JOINTS
-from ..data.scoring import PenetrationScorer
+from ..data.scoring import PenetrationScorer, PenetrationScorers
 from ..geometry import quat_conjugate, quat_mul, quat_normalize
 from ..losses import (
     LossConfig,
@@ -351,15 +351,10 @@ def build_optimize(
     """Test-time optimisation from Copy; ``options`` are ``OptimizeConfig`` fields."""
     _check_no_checkpoint("optimize", checkpoint)
     config = OptimizeConfig.from_options(options)
-    scorers: dict[int, PenetrationScorer] = {}  # per target character, for this method only
+    scorers = PenetrationScorers()
 
     def run(request: RetargetRequest) -> Tensor:
-        scorer = None
-        if config.guard:
-            key = id(request.target_character)
-            if key not in scorers:
-                scorers[key] = PenetrationScorer(request.target_character)
-            scorer = scorers[key]
+        scorer = scorers(request.target_character) if config.guard else None
         return optimize_rotations(request, config, scorer=scorer)
 
     return run

@@ -28,7 +28,7 @@ from torch import Tensor
 
 from ..config import config_from_dict
 from ..core import Character
-from ..data.scoring import PenetrationScorer
+from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
 from ..model.pct import encode_shape, shape_points
 from ..train.checkpoint import LoadedModel, load_model
@@ -128,16 +128,12 @@ def build_star_optimize(
     ``OptimizeConfig`` fields."""
     config = OptimizeConfig.from_options(options)
     network = _Network(checkpoint, device)
-    scorers: dict[int, PenetrationScorer] = {}
+    scorers = PenetrationScorers()
 
     def run(request: RetargetRequest) -> Tensor:
-        start = network(request, StarOptions())
-        scorer = None
-        if config.guard:
-            key = id(request.target_character)
-            if key not in scorers:
-                scorers[key] = PenetrationScorer(request.target_character)
-            scorer = scorers[key]
-        return optimize_rotations(request, config, start=start, scorer=scorer)
+        scorer = scorers(request.target_character) if config.guard else None
+        return optimize_rotations(
+            request, config, start=network(request, StarOptions()), scorer=scorer
+        )
 
     return run

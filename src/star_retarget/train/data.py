@@ -146,15 +146,6 @@ class TrainingData:
             for m in self.meshes
         ]
 
-    def _window(self, clip: MotionTensors, start: int, length: int) -> MotionTensors:
-        frames = slice(start, start + length)
-        return dataclasses.replace(
-            clip,
-            rotations=clip.rotations[frames],
-            displacement=clip.displacement[frames],
-            local_positions=clip.local_positions[frames],
-        )
-
     def _shape(self, clip: TrainingClip, draw: int) -> Tensor:
         if clip.character is None:  # Decision 6: a mesh-less rig has a zero shape encoding
             return torch.zeros(self.shapes.shape[-1])
@@ -179,7 +170,7 @@ class TrainingData:
             clip = self.train_clips[pick(len(self.train_clips))]
             tensors = self.clips[clip.path]
             start = random_window_start(tensors.num_frames, window_frames, generator)
-            windows.append(self._window(tensors, start, window_frames))
+            windows.append(tensors.window(start, window_frames))
             shape_a.append(self._shape(clip, pick(draws)))
             if float(torch.rand((), generator=generator)) < self_prob:
                 is_self.append(True)

@@ -127,7 +127,7 @@ class _Validation:
         net.eval()
         pens, gaps = [], []
         for clip, start, target in self.items:
-            window = data._window(data.clips[clip.path], start, config.window_frames)
+            window = data.clips[clip.path].window(start, config.window_frames)
             q_a = window.rotations.float()[None]
             shape_a = data._shape(clip, 0)[None]
             shape_b = data.shapes[target, 0][None]
