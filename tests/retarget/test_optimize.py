@@ -16,8 +16,8 @@ from star_retarget.retarget import retarget
 from star_retarget.retarget.humanoid import SLIM, STOUT, humanoid_skeleton, make_humanoid
 from star_retarget.retarget.optimize import (
     OptimizeConfig,
-    _cross_fade,
     _exp_map,
+    cross_fade,
     spline_basis,
     window_spans,
 )
@@ -78,10 +78,10 @@ def test_cross_fade_is_exact_where_windows_agree_and_blends_between() -> None:
     spans = window_spans(250, 120, 20)
     turn = torch.tensor([0.0, 1.0, 0.0, 0.0], dtype=torch.float64)  # 180° about x
     same = [turn.expand(stop - start, 10, 4) for start, stop in spans]
-    assert_close(_cross_fade(q_start, spans, same)[:, list(LIMB_JOINTS)], turn.expand(250, 10, 4))
+    assert_close(cross_fade(q_start, spans, same)[:, list(LIMB_JOINTS)], turn.expand(250, 10, 4))
     identity = q_start[0, 0]
     half = [(turn if i == 0 else identity).expand(b - a, 10, 4) for i, (a, b) in enumerate(spans)]
-    blended = _cross_fade(q_start, spans, half)[:, LIMB_JOINTS[0], 1]
+    blended = cross_fade(q_start, spans, half)[:, LIMB_JOINTS[0], 1]
     assert blended[0] == 1.0 and blended[-1] == 0.0  # each window's own residual at its core
     overlap = blended[spans[1][0] : spans[0][1]]
     assert (overlap[1:] < overlap[:-1]).all()  # the first window's residual fades out

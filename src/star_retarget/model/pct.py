@@ -31,6 +31,7 @@ __all__ = [
     "PCT_SCALE",
     "PRETRAINED_PCT",
     "encode_shape",
+    "encoder_state",
     "farthest_point_sample",
     "freeze",
     "knn",
@@ -326,7 +327,7 @@ def encode_shape(pct: PCT, points: Tensor) -> Tensor:
         return pct.global_feature(points)
 
 
-def _encoder_state(pct: PCT) -> dict[str, Tensor]:
+def encoder_state(pct: PCT) -> dict[str, Tensor]:
     """The state of everything but the pretraining head (layers after ``conv_fuse``)."""
     head = ("linear1.", "bn6.", "linear2.", "bn7.", "linear3.")
     return {k: v for k, v in pct.state_dict().items() if not k.startswith(head)}
@@ -349,7 +350,7 @@ def pct_from_pytorch_state_dict(state: Mapping[str, Tensor]) -> PCT:
             raise ValueError(f"{key} is not tied to {q_key} (offset attention shares them)")
     pct = PCT()
     expected = pct.state_dict()
-    missing = sorted(set(_encoder_state(pct)) - set(plain))
+    missing = sorted(set(encoder_state(pct)) - set(plain))
     unexpected = sorted(set(plain) - set(expected))
     if missing or unexpected:
         raise ValueError(
@@ -373,7 +374,7 @@ def pct_to_bytes(pct: PCT, metadata: Mapping[str, str], dtype: torch.dtype) -> b
     """
     tensors = {
         k: (v.to(dtype) if v.is_floating_point() else v).contiguous()
-        for k, v in _encoder_state(pct).items()
+        for k, v in encoder_state(pct).items()
     }
     return save(tensors, metadata={"format": FORMAT, **metadata})
 
@@ -401,7 +402,7 @@ def load_pct(path: str | Path | None = None) -> tuple[PCT, dict[str, str]]:
             f"{path}: not a PCT shape-encoder file (format {metadata.get('format')!r})"
         )
     pct = PCT()
-    expected = _encoder_state(pct)
+    expected = encoder_state(pct)
     if set(tensors) != set(expected):
         raise ValueError(f"{path}: its tensors are not those of the PCT encoder")
     for key, value in tensors.items():

@@ -61,7 +61,14 @@ from ..losses import (
 )
 from .methods import RetargetMethod, RetargetRequest, register_method
 
-__all__ = ["OptimizeConfig", "optimize_rotations", "spline_basis", "window_spans"]
+__all__ = [
+    "OptimizeConfig",
+    "cross_fade",
+    "limb_residual",
+    "optimize_rotations",
+    "spline_basis",
+    "window_spans",
+]
 
 log = logging.getLogger(__name__)
 
@@ -177,14 +184,14 @@ def window_spans(num_frames: int, window_frames: int, overlap_frames: int) -> li
     return [(s, s + window_frames) for s in starts]
 
 
-def _limb_delta(q_start: Tensor, q_b: Tensor) -> Tensor:
+def limb_residual(q_start: Tensor, q_b: Tensor) -> Tensor:
     """(T, 10, 4) residual ΔQ = Q_S⁻¹ ⊗ Q_B of the limb joints, in the hemisphere of w >= 0."""
     limbs = list(LIMB_JOINTS)
     delta = quat_mul(quat_conjugate(q_start[:, limbs]), q_b[:, limbs])
     return torch.where(delta[..., :1] < 0, -delta, delta)
 
 
-def _cross_fade(q_start: Tensor, spans: list[tuple[int, int]], deltas: list[Tensor]) -> Tensor:
+def cross_fade(q_start: Tensor, spans: list[tuple[int, int]], deltas: list[Tensor]) -> Tensor:
     """Q_B of the whole clip from each window's limb residual, blended (nlerp) where windows
     overlap: linear ramps that sum to 1 across each overlap."""
     total = q_start.new_zeros(q_start.shape[0], len(LIMB_JOINTS), 4)
@@ -232,7 +239,7 @@ def optimize_rotations(
     began = time.perf_counter()
     bar = tqdm(total=len(spans) * config.steps, desc="optimize", unit="step", disable=None)
     for i, (first, stop) in enumerate(spans):
-        deltas.append(_limb_delta(q_start[first:stop], _fit_window(
+        deltas.append(limb_residual(q_start[first:stop], _fit_window(
             request, config, q_start, first, stop, scorer, bar
         )))  # fmt: skip
         if len(spans) > 1:
@@ -243,7 +250,7 @@ def optimize_rotations(
                 elapsed / (i + 1) * (len(spans) - i - 1),
             )  # fmt: skip
     bar.close()
-    return _cross_fade(q_start, spans, deltas).detach()
+    return cross_fade(q_start, spans, deltas).detach()
 
 
 def _fit_window(

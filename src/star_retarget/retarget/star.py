@@ -33,7 +33,7 @@ from ..errors import StarInputError
 from ..model.pct import encode_shape, shape_points
 from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
-from .optimize import OptimizeConfig, _cross_fade, _limb_delta, optimize_rotations, window_spans
+from .optimize import OptimizeConfig, cross_fade, limb_residual, optimize_rotations, window_spans
 
 __all__ = ["DEFAULT_MODEL", "StarOptions", "build_star", "build_star_optimize", "default_model"]
 
@@ -97,8 +97,8 @@ class _Network:
         ]
         if len(spans) == 1:  # the network's own output, bit for bit
             return outputs[0]
-        deltas = [_limb_delta(q_a[a:b], q_b) for (a, b), q_b in zip(spans, outputs, strict=True)]
-        return _cross_fade(q_a, spans, deltas)
+        deltas = [limb_residual(q_a[a:b], q_b) for (a, b), q_b in zip(spans, outputs, strict=True)]
+        return cross_fade(q_a, spans, deltas)
 
 
 @register_method("star")

@@ -33,7 +33,7 @@ from ..config import config_from_dict
 from ..errors import StarInputError
 from ..io import atomic_write
 from ..model.config import ModelConfig
-from ..model.pct import PCT, _encoder_state
+from ..model.pct import PCT, encoder_state, freeze
 from ..model.star import StarNet
 
 __all__ = [
@@ -90,7 +90,7 @@ def save_model(
     """Write a self-contained model file (weights, statistics, float16 PCT, config, card)."""
     tensors = {f"model.{k}": v for k, v in net.state_dict().items()}
     tensors.update({f"pct.{k}": v.half() if v.is_floating_point() else v
-                    for k, v in _encoder_state(pct).items()})  # fmt: skip
+                    for k, v in encoder_state(pct).items()})  # fmt: skip
     _write(
         Path(path),
         tensors,
@@ -119,8 +119,6 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
         StarInputError: if the file is unreadable, truncated, not a model file, of another
             format version, or its tensors do not fit the network its config describes.
     """
-    from ..model.pct import freeze
-
     path = Path(path)
     tensors, metadata = _read(path, _KIND_MODEL)
     config = config_from_dict(ModelConfig, metadata.get("model_config"), f"{path} model_config")
@@ -130,7 +128,7 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
         net.load_state_dict(_prefixed(tensors, "model."))
         pct_state = {k: v.float() if v.is_floating_point() else v
                      for k, v in _prefixed(tensors, "pct.").items()}  # fmt: skip
-        missing = set(_encoder_state(pct)) - set(pct_state)
+        missing = set(encoder_state(pct)) - set(pct_state)
         if missing:
             raise RuntimeError(f"missing PCT tensors {sorted(missing)[:3]}")
         pct.load_state_dict(pct_state, strict=False)
