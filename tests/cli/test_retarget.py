@@ -123,8 +123,7 @@ def test_a_folder_with_a_progress_bar_and_a_bad_file(files, tmp_path, capsys) ->
     ("extra", "message"),
     [
         (["--format", "glb"], "--format is for a folder of motions"),
-        (["--method", "star"], "method 'star' needs a trained checkpoint"),
-        (["--method", "star", "--checkpoint", "model.pt"], "no STaR network"),
+        (["--method", "star", "--checkpoint", "model.pt"], "model.pt: checkpoint not found"),
         (["--option", "lambda_lp"], "--option: expected KEY=VALUE, got 'lambda_lp'"),
         (["--option", "lambda_lp=30"], "method 'copy' takes no options"),
         (["--method", "optimize", "--option", "step=3"], "did you mean 'steps'?"),

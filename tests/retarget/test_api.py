@@ -118,14 +118,32 @@ def test_unknown_method_lists_the_known_ones(clip, stout) -> None:
         retarget(clip, None, stout, method="magic")
 
 
-def test_star_without_a_network_says_so(clip, stout, tmp_path) -> None:
-    assert "star" in METHODS
-    with pytest.raises(StarError, match="needs a trained checkpoint"):
-        retarget(clip, None, stout, method="star")
+def test_star_uses_the_shipped_model_and_refuses_a_bad_file(clip, stout, tmp_path) -> None:
+    assert {"star", "star_optimize"} <= set(METHODS)
+    result = retarget(clip, None, stout, method="star")  # the packaged model
+    assert result.num_frames == clip.num_frames
     checkpoint = tmp_path / "model.pt"
     checkpoint.write_bytes(b"not a network")
-    with pytest.raises(StarError, match="no STaR network"):
+    with pytest.raises(StarError, match=r"model\.pt: not a readable checkpoint"):
         retarget(clip, None, stout, method="star", checkpoint=checkpoint)
+
+
+def test_io_save_writes_every_output_suffix_and_needs_a_character_for_glb(
+    clip, stout, tmp_path
+) -> None:
+    from star_retarget import io
+    from star_retarget.errors import StarInputError
+
+    result = retarget(clip, None, stout)
+    assert set(io.supported_suffixes()["output"]) == {".bvh", ".bvh.gz", ".glb"}
+    for suffix in io.supported_suffixes()["output"]:
+        path = io.save(result, tmp_path / f"walk{suffix}", stout)
+        assert path.stat().st_size > 0
+    assert (tmp_path / "walk.bvh.gz").read_bytes()[:2] == b"\x1f\x8b"
+    with pytest.raises(StarInputError, match="needs the character"):
+        io.save(result, tmp_path / "bare.glb")
+    with pytest.raises(StarInputError, match="unsupported file type"):
+        io.save(result, tmp_path / "walk.fbx", stout)
 
 
 def test_save_result_bvh_round_trip(clip, slim, stout, tmp_path) -> None:
