@@ -20,6 +20,7 @@ import json
 import os
 from collections.abc import Mapping
 from dataclasses import asdict
+from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,6 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save
 from torch import Tensor, nn
 
-from .. import __version__
 from ..config import config_from_dict
 from ..errors import StarInputError
 from ..io import atomic_write
@@ -97,7 +97,7 @@ def save_model(
         {
             "kind": _KIND_MODEL,
             "format_version": FORMAT_VERSION,
-            "star_version": __version__,
+            "star_version": version("star-retarget"),
             "model_config": asdict(net.config),
             "pct": dict(pct_metadata),
             "card": dict(card),
@@ -166,7 +166,7 @@ def save_training_state(
         {
             "kind": _KIND_STATE,
             "format_version": FORMAT_VERSION,
-            "star_version": __version__,
+            "star_version": version("star-retarget"),
             "config": asdict(config),
             "state": dict(state),
             "optimizer": {"param_groups": optim_state["param_groups"], "scalars": slots},
