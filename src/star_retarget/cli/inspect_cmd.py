@@ -100,7 +100,11 @@ def run(args: argparse.Namespace) -> int:
             args.path, f"canonical joints missing: {', '.join(report['missing_canonical'])}"
         )
     if args.json:
-        print(json.dumps(report))
+        try:  # strict JSON: NaN and Infinity are not JSON, whatever a reader let through
+            text = json.dumps(report, allow_nan=False)
+        except ValueError as err:
+            raise StarInputError(args.path, f"cannot report it as JSON: {err}") from err
+        print(text)
         return 0
     rows = [
         ("file", str(args.path)),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import io
 import os
+import zlib
 from pathlib import Path
 
 from ..errors import StarInputError
@@ -26,7 +27,7 @@ def read_bytes(path: str | os.PathLike) -> bytes:
     if data[:2] == _GZIP_MAGIC:
         try:
             data = gzip.decompress(data)
-        except (OSError, EOFError) as err:
+        except (OSError, EOFError, zlib.error) as err:  # zlib.error: corrupt deflate data
             raise StarInputError(path, f"broken gzip stream: {err}") from err
     return data
 

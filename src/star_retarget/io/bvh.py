@@ -29,12 +29,16 @@ import torch
 from ..core import Motion, Skeleton
 from ..errors import StarInputError
 from ..geometry import euler_to_quat, quat_to_euler
+from ._limits import check_finite_cm
 from .canonical import from_canonical, strip_namespace
 
-__all__ = ["CONSTANT_POSITION_TOL_CM", "read", "write"]
+__all__ = ["CONSTANT_POSITION_TOL_CM", "FRAME_TIME_RANGE_S", "read", "write"]
 
 # Task spec: a non-root joint's position channels count as a constant offset to this tolerance.
 CONSTANT_POSITION_TOL_CM = 1e-4
+# The Frame Times accepted: 10,000 fps (beyond high-speed capture) down to one frame an hour.
+# 1e-300 would give fps 1e300 and durations of 0 s.
+FRAME_TIME_RANGE_S = (1e-4, 3600.0)
 
 _AXES = "XYZ"
 _CHANNELS = {f"{axis}{kind}": (axis, kind) for axis in _AXES for kind in ("position", "rotation")}
@@ -245,8 +249,9 @@ def read(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> Motion:
         frame_time_s = float(time_text)
     except ValueError:
         raise StarInputError(source, f"Frame Time: {time_text!r} is not a number") from None
-    if not (np.isfinite(frame_time_s) and frame_time_s > 0):
-        raise StarInputError(source, f"Frame Time: {time_text} must be positive")
+    low, high = FRAME_TIME_RANGE_S
+    if not low <= frame_time_s <= high:  # False for NaN as well
+        raise StarInputError(source, f"Frame Time: {time_text} is not within {low:g} to {high:g} s")
 
     num_channels = sum(len(joint.channels) for joint in joints)
     values = _parse_frames(lines, tokens.motion_line + 3, num_frames, num_channels, source)
@@ -321,6 +326,8 @@ def _assemble(
         angles_rad = torch.from_numpy(np.deg2rad(angles_deg[:, idx]))  # (T, n, 3)
         rotations[:, idx] = euler_to_quat(angles_rad, order).numpy()
 
+    check_finite_cm(source, "OFFSET", offsets)
+    check_finite_cm(source, "root position", root_positions)
     names = [strip_namespace(joint.name) for joint in joints]
     if len(set(names)) != len(names):
         duplicate = next(name for name in names if names.count(name) > 1)

@@ -51,6 +51,9 @@ _TRIANGLES = 4
 # clip's span is known to ~1e-6 relative: this close to an integer it is that integer (30 fps
 # keys give 29.99999...). Tight enough to keep a BVH's 1 / 0.016667 = 59.9988 apart from 60.
 _FPS_SNAP_REL = 2e-6
+# A clip is sampled on a grid at its median key spacing; keys far sparser than that grid (a
+# stray key time hours away) would allocate a frame array without bound, so they are refused.
+_MAX_FRAMES_PER_KEY = 100
 
 
 def _node_trs(node: JsonObject) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -75,17 +78,25 @@ def _parents(gltf: JsonObject) -> dict[int, int]:
     return {c: i for i, node in enumerate(gltf.nodes) for c in node.children or ()}
 
 
-def _world_matrices(gltf: JsonObject, local: np.ndarray) -> np.ndarray:
-    """(..., N, 4, 4) world transforms from (..., N, 4, 4) local ones of all N nodes."""
+def _world_matrices(file: GltfFile, local: np.ndarray) -> np.ndarray:
+    """(..., N, 4, 4) world transforms from (..., N, 4, 4) local ones of all N nodes.
+
+    Raises:
+        StarInputError: if a product overflows (finite but huge translations or scales).
+    """
+    gltf = file.gltf
     parents = _parents(gltf)
     children: dict[int, list[int]] = {}
     for c, p in parents.items():
         children.setdefault(p, []).append(c)
     roots = [i for i in range(len(gltf.nodes)) if i not in parents]
     world = local.copy()
-    for i in depth_first_order(roots, children):
-        if i in parents:
-            world[..., i, :, :] = world[..., parents[i], :, :] @ local[..., i, :, :]
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        for i in depth_first_order(roots, children):
+            if i in parents:
+                world[..., i, :, :] = world[..., parents[i], :, :] @ local[..., i, :, :]
+    if not np.isfinite(world).all():
+        raise file.error("node transforms overflow (translations or scales too large)")
     return world
 
 
@@ -108,7 +119,8 @@ def _rig(file: GltfFile, rest_world: np.ndarray) -> _Rig:
         if skin.inverseBindMatrices is None:
             ibm = np.broadcast_to(np.eye(4), (len(skin.joints), 4, 4))
         else:
-            ibm = file.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+            ibm = file.accessor(skin.inverseBindMatrices, ("MAT4",))
+            ibm = ibm.reshape(-1, 4, 4).transpose(0, 2, 1)
         if len(ibm) != len(skin.joints):
             raise file.error(
                 f"skin {s}: {len(ibm)} inverse bind matrices, {len(skin.joints)} joints"
@@ -127,17 +139,24 @@ def _rig(file: GltfFile, rest_world: np.ndarray) -> _Rig:
                 for i, n in enumerate(gltf.nodes)}  # fmt: skip
     nodes = depth_first_order(tops, children)
     index = {n: j for j, n in enumerate(nodes)}
+    if outside := [n for n in bind_of if n not in index]:
+        raise file.error(f"skin joint node {outside[0]} is not in the skeleton under its root")
     root = tops[0]
     placement = rest_world[root] @ bind_of[root] if bind_of else np.eye(4)  # C
     bind_world = np.empty((len(nodes), 4, 4))
-    for j, n in enumerate(nodes):
-        if n in bind_of:
-            bind_world[j] = placement @ np.linalg.inv(bind_of[n])
-        elif j == 0:
-            bind_world[j] = rest_world[n]
-        else:
-            p = index[parents[n]]
-            bind_world[j] = bind_world[p] @ np.linalg.inv(rest_world[parents[n]]) @ rest_world[n]
+    try:
+        for j, n in enumerate(nodes):
+            if n in bind_of:
+                bind_world[j] = placement @ np.linalg.inv(bind_of[n])
+            elif j == 0:
+                bind_world[j] = rest_world[n]
+            else:
+                p = index[parents[n]]
+                bind_world[j] = (
+                    bind_world[p] @ np.linalg.inv(rest_world[parents[n]]) @ rest_world[n]
+                )
+    except np.linalg.LinAlgError as err:
+        raise file.error(f"node {n}: singular bind or rest transform ({err})") from err
     rig_parents = [-1] + [index[parents[n]] for n in nodes[1:]]
     ibm_lists = {s: list(m.items()) for s, m in inverse_bind.items()}
     return _Rig(nodes, rig_parents, bind_world, ibm_lists)
@@ -155,7 +174,7 @@ def _rest(file: GltfFile) -> tuple[np.ndarray, _Rig]:
     if not file.gltf.nodes:
         raise file.error("no nodes, so no skeleton")
     local = np.stack([_local_matrix(n) for n in file.gltf.nodes])  # (N, 4, 4)
-    rest_world = _world_matrices(file.gltf, local)
+    rest_world = _world_matrices(file, local)
     return rest_world, _rig(file, rest_world)
 
 
@@ -203,14 +222,23 @@ def read_character(
             attrs = prim.attributes
             if attrs.POSITION is None or attrs.JOINTS_0 is None or attrs.WEIGHTS_0 is None:
                 raise file.error(f"{where}: needs POSITION, JOINTS_0 and WEIGHTS_0")
-            v = file.accessor(attrs.POSITION)
+            v = file.accessor(attrs.POSITION, ("VEC3",))
             w_full = np.zeros((len(v), len(rig.nodes)))
             skin_w = np.zeros((len(v), len(joints)))
             for jn, wn in (("JOINTS_0", "WEIGHTS_0"), ("JOINTS_1", "WEIGHTS_1")):
                 if getattr(attrs, jn, None) is None:
                     continue
-                jidx, wv = file.accessor(getattr(attrs, jn)), file.accessor(getattr(attrs, wn))
-                if jidx.shape != wv.shape or len(jidx) != len(v) or jidx.max() >= len(joints):
+                if getattr(attrs, wn, None) is None:
+                    raise file.error(f"{where}: {jn} without {wn}")
+                jidx = file.accessor(getattr(attrs, jn), ("VEC4",))
+                wv = file.accessor(getattr(attrs, wn), ("VEC4",))
+                if (
+                    jidx.dtype.kind != "i"
+                    or len(jidx) != len(v)
+                    or len(wv) != len(v)
+                    or jidx.min() < 0
+                    or jidx.max() >= len(joints)
+                ):
                     raise file.error(f"{where}: {jn}/{wn} do not match the vertices or skin")
                 np.add.at(skin_w, (np.arange(len(v))[:, None], jidx), wv)
             np.add.at(w_full.T, to_rig, skin_w.T)
@@ -221,27 +249,30 @@ def read_character(
                 raise file.error(f"{where}: {int((sums <= 0).sum())} vertices have no weight")
             vertices.append(world / sums * CM_PER_METRE)  # the skin formula with sum(w) = 1
             weights.append(w_full / sums)
-            tri = file.accessor(prim.indices).reshape(-1) if prim.indices is not None else None
-            tri = np.arange(len(v)) if tri is None else tri
-            if len(tri) % 3 or (tri.size and tri.max() >= len(v)):
+            if prim.indices is None:
+                tri = np.arange(len(v))
+            else:
+                tri = file.accessor(prim.indices, ("SCALAR",)).reshape(-1)
+            if tri.dtype.kind != "i" or len(tri) % 3 or (tri.size and tri.max() >= len(v)):
                 raise file.error(f"{where}: indices are not triangles over its vertices")
             faces.append(tri.reshape(-1, 3) + count)
             count += len(v)
-    skeleton, _ = bind_skeleton(
-        [gltf.nodes[n].name or f"node{n}" for n in rig.nodes],
-        rig.parents,
-        rig.bind_world,
-        CM_PER_METRE,
-    )
-    name = source.name.split(".")[0]
-    character = Character(
-        name,
-        skeleton,
-        np.concatenate(vertices),
-        np.concatenate(faces),
-        np.concatenate(weights),
-        {"source_unit": "m"},
-    )
+    if not vertices:
+        raise file.error("the skinned meshes have no primitives")
+    try:
+        skeleton, _ = bind_skeleton(
+            _joint_names(gltf, rig), rig.parents, rig.bind_world, CM_PER_METRE
+        )
+        character = Character(
+            source.name.split(".")[0],
+            skeleton,
+            np.concatenate(vertices),
+            np.concatenate(faces),
+            np.concatenate(weights),
+            {"source_unit": "m"},
+        )
+    except ValueError as err:  # core's checks: duplicate joint names, non-finite values
+        raise file.error(f"malformed character: {err}") from err
     return fold_character(character, source) if canonical else character
 
 
@@ -252,7 +283,7 @@ def clip_names(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> list
 
 
 def _frame_times(file: GltfFile, animation: JsonObject) -> tuple[np.ndarray, float]:
-    inputs = [file.accessor(s.input).reshape(-1) for s in animation.samplers]
+    inputs = [file.accessor(s.input, ("SCALAR",)).reshape(-1) for s in animation.samplers]
     if not inputs or not all(len(t) for t in inputs):
         raise file.error(f"animation {animation.name!r} has no keys")
     keys = np.unique(np.concatenate(inputs))
@@ -260,6 +291,11 @@ def _frame_times(file: GltfFile, animation: JsonObject) -> tuple[np.ndarray, flo
     if len(keys) == 1:
         return keys, 30.0  # a one-key pose: any rate describes it; glTF players use 30
     num_frames = round((stop - start) / float(np.median(np.diff(keys)))) + 1
+    if num_frames > _MAX_FRAMES_PER_KEY * len(keys):
+        raise file.error(
+            f"animation {animation.name!r}: its {len(keys)} key times span {num_frames} frames"
+            " at their median spacing (not a sampled clip)"
+        )
     fps = (num_frames - 1) / (stop - start)  # from the whole span: float32 noise / duration
     if abs(fps - round(fps)) < _FPS_SNAP_REL * fps:
         fps = float(round(fps))
@@ -268,8 +304,8 @@ def _frame_times(file: GltfFile, animation: JsonObject) -> tuple[np.ndarray, flo
 
 def _sample(file: GltfFile, sampler: JsonObject, path: str, times: np.ndarray):
     """Values of one sampler at ``times``: (T, 3) or (T, 4) xyzw."""
-    keys = file.accessor(sampler.input).reshape(-1)
-    values = file.accessor(sampler.output)
+    keys = file.accessor(sampler.input, ("SCALAR",)).reshape(-1)
+    values = file.accessor(sampler.output, ("VEC4",) if path == "rotation" else ("VEC3",))
     mode = sampler.interpolation or "LINEAR"
     cubic = mode == "CUBICSPLINE"
     if len(values) != len(keys) * (3 if cubic else 1):
@@ -344,11 +380,15 @@ def read_motion(
     local = np.empty((num_frames, len(gltf.nodes), 4, 4))
     for i, node in enumerate(gltf.nodes):
         local[:, i] = trs_matrices(*tracks[i]) if i in tracks else _local_matrix(node)
-    world = _world_matrices(gltf, local)[:, rig.nodes]  # (T, J, 4, 4)
-    skeleton, bind_rotations = bind_skeleton(
-        [gltf.nodes[n].name or f"node{n}" for n in rig.nodes],
-        rig.parents,
-        rig.bind_world,
-        CM_PER_METRE,
-    )
-    return rig_motion(skeleton, bind_rotations, world, CM_PER_METRE, fps, names[clip])
+    world = _world_matrices(file, local)[:, rig.nodes]  # (T, J, 4, 4)
+    try:
+        skeleton, bind = bind_skeleton(
+            _joint_names(gltf, rig), rig.parents, rig.bind_world, CM_PER_METRE
+        )
+        return rig_motion(skeleton, bind, world, CM_PER_METRE, fps, names[clip])
+    except ValueError as err:  # core's checks: duplicate joint names, non-finite values
+        raise file.error(f"malformed animation: {err}") from err
+
+
+def _joint_names(gltf: JsonObject, rig: _Rig) -> list[str]:
+    return [gltf.nodes[n].name or f"node{n}" for n in rig.nodes]

@@ -12,8 +12,10 @@ shared meshes; the reader renormalises them so that the rest pose skins to the r
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
+import zlib
 from pathlib import Path
 from typing import BinaryIO
 
@@ -21,10 +23,48 @@ import numpy as np
 
 from ..core import CANONICAL_JOINTS, Character, Skeleton
 from ..errors import StarInputError
+from ._limits import check_finite_cm
 
 __all__ = ["read_character"]
 
 _REQUIRED = ("rest_vertices", "rest_faces", "skinning_weights", "skeleton", "joint_names")
+
+
+def _checked_field(archive: np.lib.npyio.NpzFile, key: str, source: Path) -> np.ndarray:
+    """One array of the archive, its npy header checked against the member's size first.
+
+    A header may declare any shape: (1e11, 3) would make numpy allocate 2.4 TB before
+    finding the data missing, so the declared size must fit in the member's bytes.
+    """
+    member = f"{key}.npy"
+    info = archive.zip.getinfo(member)
+    with archive.zip.open(member) as stream:
+        version = np.lib.format.read_magic(stream)
+        read_header = (
+            np.lib.format.read_array_header_1_0
+            if version == (1, 0)
+            else np.lib.format.read_array_header_2_0
+        )
+        shape, _, dtype = read_header(stream)
+        available = info.file_size - stream.tell()
+    if dtype.hasobject:
+        raise StarInputError(source, f"{key}: object arrays are not supported")
+    declared = math.prod(shape) * dtype.itemsize
+    if declared > available:
+        raise StarInputError(
+            source, f"{key}: header declares shape {shape} ({declared} bytes), data has {available}"
+        )
+    return archive[key]
+
+
+def _numbers(source: Path, key: str, array: np.ndarray) -> np.ndarray:
+    """``array`` as float64 if it holds real numbers (float or integer), all finite."""
+    if array.dtype.kind not in "fiu":
+        raise StarInputError(source, f"{key}: dtype {array.dtype} is not a real number type")
+    values = np.asarray(array, dtype=np.float64)
+    if not np.isfinite(values).all():
+        raise StarInputError(source, f"{key}: non-finite values")
+    return values
 
 
 def read_character(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> Character:
@@ -37,8 +77,8 @@ def read_character(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> 
         The character: canonical skeleton, world bind-pose vertices (V, 3) cm, faces (F, 3),
         weights (V, 22) with rows renormalised to 1; name from ``subject`` or the file stem.
     Raises:
-        StarInputError: if the file is not a readable npz, a field is missing or malformed,
-            or the joints are not the canonical 22.
+        StarInputError: if the file is not a readable npz, a field is missing, malformed,
+            non-finite or larger than its data, or the joints are not the canonical 22.
     """
     source = Path(source)
     try:
@@ -49,28 +89,39 @@ def read_character(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> 
             missing = [key for key in _REQUIRED if key not in data.files]
             if missing:
                 raise StarInputError(source, f"missing npz field {', '.join(map(repr, missing))}")
-            fields = {key: data[key] for key in _REQUIRED}
-            subject = str(data["subject"]) if "subject" in data.files else source.stem
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as err:
+            fields = {key: _checked_field(data, key, source) for key in _REQUIRED}
+            subject = _checked_field(data, "subject", source) if "subject" in data.files else None
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as err:
         raise StarInputError(source, f"not a readable npz file ({err})") from err
 
-    names = tuple(str(name) for name in fields["joint_names"])
+    names = fields["joint_names"]
+    if names.ndim != 1 or names.dtype.kind not in "US":
+        raise StarInputError(source, f"joint_names: expected (22,) strings, got {names.dtype}")
+    names = tuple(str(name) for name in names)
     if names != CANONICAL_JOINTS:
-        raise StarInputError(source, f"joint_names are not the canonical 22: {', '.join(names)}")
-    weights = np.asarray(fields["skinning_weights"], dtype=np.float64)
-    sums = weights.sum(axis=1, keepdims=True) if weights.ndim == 2 else None
-    if sums is not None and not (sums > 0).all():
-        raise StarInputError(source, "a vertex has skinning weights summing to 0")
+        shown = ", ".join(names) if len(names) <= 64 else f"{len(names)} names"
+        raise StarInputError(source, f"joint_names are not the canonical 22: {shown}")
+    if subject is not None and (subject.ndim != 0 or subject.dtype.kind not in "US"):
+        raise StarInputError(source, f"subject: expected a string, got {subject.dtype}")
+    weights = _numbers(source, "skinning_weights", fields["skinning_weights"])
+    skeleton_cm = _numbers(source, "skeleton", fields["skeleton"])
+    vertices = _numbers(source, "rest_vertices", fields["rest_vertices"])
+    faces = fields["rest_faces"]
+    if faces.dtype.kind not in "iu":
+        raise StarInputError(source, f"rest_faces: dtype {faces.dtype} is not an integer type")
+    check_finite_cm(source, "skeleton", skeleton_cm)
+    check_finite_cm(source, "rest_vertices", vertices)
+    if weights.ndim != 2 or (weights < 0).any() or not (weights.sum(axis=1) > 0).all():
+        raise StarInputError(source, "skinning_weights: need (V, 22) rows >= 0 with a positive sum")
     try:
-        skeleton = Skeleton.canonical(np.asarray(fields["skeleton"], dtype=np.float64))
-        vertices = np.asarray(fields["rest_vertices"], dtype=np.float64)
+        skeleton = Skeleton.canonical(skeleton_cm)
         return Character(
-            name=subject,
+            name=source.stem if subject is None else str(subject),
             skeleton=skeleton,
             # core.Character holds world vertices; the npz stores them relative to the hips.
             rest_vertices_cm=vertices + skeleton.offsets_cm[0],
-            faces=fields["rest_faces"],
-            skinning_weights=weights / sums if sums is not None else weights,
+            faces=faces,
+            skinning_weights=weights / weights.sum(axis=1, keepdims=True),
         )
     except ValueError as err:
         raise StarInputError(source, f"malformed character: {err}") from err

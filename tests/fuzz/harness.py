@@ -1,0 +1,230 @@
+"""Fuzz every reader through ``star inspect --json``: the checks, a worker and a runner.
+
+A case passes when ``star inspect --json FILE`` either exits 0 with one strict JSON object
+on stdout (``json.loads`` rejecting NaN and Infinity) and no Python warning on stderr, or
+exits 1 with at most two stderr lines, the error line naming the file. Anything else fails:
+an internal error (exit 3), another exit code, a hang (no answer within ``--timeout``
+seconds), a worker killed by a signal.
+
+Cases run in-process in a worker subprocess (``main([...])``, stdout and stderr captured),
+which the runner watches: a hang or a crash costs one worker, which is restarted. The worker's
+address space is capped (``_MEMORY_LIMIT``), so runaway allocation fails fast instead of
+swapping the machine. The long job (documented in README.md)::
+
+    nice -n 19 python -m tests.fuzz.harness --cases 10000 --format bvh --seed 1
+
+prints a summary per format and every failing case as (format, seed, case, what mutated).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import logging
+import os
+import resource
+import select
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .mutators import FORMATS, load_seeds, mutate
+
+__all__ = ["CaseResult", "check", "run_cases"]
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+_MEMORY_LIMIT = 6 * 2**30  # bytes of address space per worker
+HANG_S = 30.0
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def check(path: Path, rc: int, out: str, err: str) -> str | None:
+    """Why one ``star inspect --json`` run fails the contract, or None when it passes."""
+    lines = err.splitlines()
+    if rc == 0:
+        try:
+            report = json.loads(out, parse_constant=_reject_constant)
+        except ValueError as error:
+            return f"exit 0 without strict JSON: {error}"
+        if not isinstance(report, dict):
+            return "exit 0 and the JSON is not an object"
+        if "Warning" in err or "Traceback" in err:
+            return f"exit 0 with a warning on stderr: {lines[:2]}"
+        return None
+    if rc == 1:
+        if len(lines) > 2:
+            return f"exit 1 with {len(lines)} stderr lines: {lines[:3]}"
+        if not any(line.startswith("star: error: ") and str(path) in line for line in lines):
+            return f"exit 1 and no error line names the file: {lines}"
+        return None
+    return f"exit {rc}: {lines[-1] if lines else '(no stderr)'}"
+
+
+# ----------------------------------------------------------------------------- the worker
+
+
+def _worker() -> None:
+    """Read one path per stdin line, inspect it in-process, answer one JSON line per path."""
+    resource.setrlimit(resource.RLIMIT_AS, (_MEMORY_LIMIT, _MEMORY_LIMIT))
+    from star_retarget.cli import main
+
+    warnings.simplefilter("always")  # every warning shows, not only its first time
+    for line in sys.stdin:
+        path = line.rstrip("\n")
+        out, err = io.StringIO(), io.StringIO()
+        logging.root.handlers.clear()  # main's basicConfig then logs into this case's stderr
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(["inspect", "--json", path])
+            except SystemExit as exit_:
+                rc = exit_.code if isinstance(exit_.code, int) else 2
+            except BaseException as error:  # reported as the case's failure, not the worker's
+                rc = -1
+                print(f"escaped main: {type(error).__name__}: {error}", file=sys.stderr)
+        answer = {"rc": rc, "out": out.getvalue(), "err": err.getvalue()}
+        sys.__stdout__.write(json.dumps(answer) + "\n")
+        sys.__stdout__.flush()
+
+
+class _Worker:
+    def __init__(self) -> None:
+        env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), OMP_NUM_THREADS="1")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "tests.fuzz.harness", "--worker"],
+            cwd=ROOT,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+
+    def run(self, path: Path, timeout_s: float) -> tuple[int, str, str] | str:
+        """(rc, stdout, stderr) of one case, or "hang" / "signal N" when the worker is lost."""
+        assert self.process.stdin is not None and self.process.stdout is not None
+        self.process.stdin.write(f"{path}\n")
+        self.process.stdin.flush()
+        ready, _, _ = select.select([self.process.stdout], [], [], timeout_s)
+        if not ready:
+            self.process.kill()
+            self.process.wait()
+            return "hang"
+        line = self.process.stdout.readline()
+        if not line:
+            return f"worker died ({self.process.wait()})"
+        answer = json.loads(line)
+        return answer["rc"], answer["out"], answer["err"]
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            assert self.process.stdin is not None
+            self.process.stdin.close()
+            self.process.wait()
+
+
+# ----------------------------------------------------------------------------- the runner
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One fuzz case: where it came from, what it did, and why it failed (None: passed)."""
+
+    fmt: str
+    seed: int
+    case: int
+    what: str
+    rc: int | None
+    failure: str | None
+
+
+def run_cases(
+    fmt: str,
+    num_cases: int,
+    seed: int,
+    folder: Path,
+    timeout_s: float = HANG_S,
+    keep: Path | None = None,
+) -> list[CaseResult]:
+    """Mutate and inspect ``num_cases`` files of format ``fmt``; one result per case.
+
+    Failing cases are moved to ``keep`` (as ``FMT_CASE/``) when it is given, for replay.
+    """
+    seeds = load_seeds(SHARED_DATA)
+    worker = _Worker()
+    results = []
+    try:
+        for case in range(num_cases):
+            rng = np.random.default_rng([seed, FORMATS.index(fmt), case])
+            mutated = mutate(fmt, seeds, rng)
+            case_dir = folder / f"{fmt.replace('.', '_')}_{case}"
+            case_dir.mkdir()
+            path = case_dir / f"fuzz{mutated.suffix}"
+            path.write_bytes(mutated.data)
+            if mutated.sidecar is not None:
+                (case_dir / mutated.sidecar[0]).write_bytes(mutated.sidecar[1])
+            outcome = worker.run(path, timeout_s)
+            if isinstance(outcome, str):
+                results.append(CaseResult(fmt, seed, case, mutated.what, None, outcome))
+                worker = _Worker()
+            else:
+                rc, out, err = outcome
+                failure = check(path, rc, out, err)
+                results.append(CaseResult(fmt, seed, case, mutated.what, rc, failure))
+            if keep is not None and results[-1].failure is not None:
+                keep.mkdir(parents=True, exist_ok=True)
+                case_dir.rename(keep / case_dir.name)
+                continue
+            for file in case_dir.iterdir():
+                file.unlink()
+            case_dir.rmdir()
+    finally:
+        worker.close()
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--format", dest="formats", action="append", choices=FORMATS)
+    parser.add_argument("--cases", type=int, default=100, help="cases per format")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout", type=float, default=HANG_S, help="seconds = a hang")
+    parser.add_argument("--keep", type=Path, help="move failing cases into this folder")
+    args = parser.parse_args(argv)
+    if args.worker:
+        _worker()
+        return 0
+    failed = 0
+    for fmt in args.formats or FORMATS:
+        start = time.perf_counter()
+        with tempfile.TemporaryDirectory(prefix="star-fuzz-") as folder:
+            results = run_cases(fmt, args.cases, args.seed, Path(folder), args.timeout, args.keep)
+        codes = Counter(r.rc for r in results)
+        bad = [r for r in results if r.failure is not None]
+        failed += len(bad)
+        print(
+            f"{fmt}: {len(results)} cases, exit 0: {codes[0]}, exit 1: {codes[1]},"
+            f" failures: {len(bad)} ({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
+        for r in bad:
+            print(
+                f"  FAIL {r.fmt} seed {r.seed} case {r.case}: {r.failure}  [{r.what}]", flush=True
+            )
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
