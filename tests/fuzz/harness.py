@@ -39,7 +39,7 @@ import numpy as np
 
 from .mutators import FORMATS, load_seeds, mutate
 
-__all__ = ["CaseResult", "check", "run_cases"]
+__all__ = ["CaseResult", "Worker", "check", "run_cases"]
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED_DATA = ROOT.parent / "shared" / "data"
@@ -99,8 +99,13 @@ def _worker() -> None:
         sys.__stdout__.flush()
 
 
-class _Worker:
+class Worker:
+    """A worker subprocess that inspects one path per request (restarted when lost)."""
+
     def __init__(self) -> None:
+        self.restart()
+
+    def restart(self) -> None:
         env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), OMP_NUM_THREADS="1")
         self.process = subprocess.Popen(
             [sys.executable, "-m", "tests.fuzz.harness", "--worker"],
@@ -156,13 +161,16 @@ def run_cases(
     folder: Path,
     timeout_s: float = HANG_S,
     keep: Path | None = None,
+    worker: Worker | None = None,
 ) -> list[CaseResult]:
     """Mutate and inspect ``num_cases`` files of format ``fmt``; one result per case.
 
     Failing cases are moved to ``keep`` (as ``FMT_CASE/``) when it is given, for replay.
+    A given ``worker`` is used (and left running); else one is started and closed here.
     """
-    seeds = load_seeds(SHARED_DATA)
-    worker = _Worker()
+    seeds = load_seeds(SHARED_DATA, fmt)
+    own = worker is None
+    worker = Worker() if worker is None else worker
     results = []
     try:
         for case in range(num_cases):
@@ -177,7 +185,7 @@ def run_cases(
             outcome = worker.run(path, timeout_s)
             if isinstance(outcome, str):
                 results.append(CaseResult(fmt, seed, case, mutated.what, None, outcome))
-                worker = _Worker()
+                worker.restart()
             else:
                 rc, out, err = outcome
                 failure = check(path, rc, out, err)
@@ -190,7 +198,8 @@ def run_cases(
                 file.unlink()
             case_dir.rmdir()
     finally:
-        worker.close()
+        if own:
+            worker.close()
     return results
 
 

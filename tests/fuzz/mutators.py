@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FORMATS", "Case", "load_seeds", "mutate"]
+__all__ = ["FORMATS", "Case", "build_glb", "load_seeds", "mutate", "split_glb"]
 
 FORMATS = ("bvh", "bvh.gz", "glb", "gltf", "npz", "fbx")
 
@@ -63,35 +63,27 @@ def _cut_bvh(text: str, num_frames: int) -> str:
     return "\n".join([*lines[:at], f"Frames: {len(frames)}", lines[at + 1], *frames]) + "\n"
 
 
-def load_seeds(data: Path) -> dict[str, list[tuple[str, bytes]]]:
-    """The seed files of each format, as (label, bytes), read from the shared data folder."""
-    mixamo = sorted((data / "mixamo/motions/r2et_demo/Ortiz").glob("*.bvh.gz"))[:2]
-    mixamo += sorted((data / "mixamo/motions/san/Goblin_m").glob("*.bvh.gz"))[:1]
-    mocap = (
-        sorted((data / "mocap/bandai").glob("*.bvh"))[:1]
-        + sorted((data / "mocap/cmu").glob("*.bvh"))[:2]
-    )
-    bvh = [
-        (p.name, _cut_bvh(gzip.decompress(p.read_bytes()).decode(), _SEED_FRAMES).encode())
-        for p in mixamo
-    ] + [(p.name, _cut_bvh(p.read_text(), _SEED_FRAMES).encode()) for p in mocap]
-    glb = [(p.name, p.read_bytes()) for p in sorted((data / "gltf").glob("*.glb"))]
-    npz = [
-        (f"{name}.npz", (data / "mixamo/characters" / f"{name}.npz").read_bytes())
-        for name in ("Castle_Guard", "XBot")
-    ]
-    fbx = [
-        ("Situp To Idle.fbx", (data / "mixamo/fbx/clips/Ortiz/Situp To Idle.fbx").read_bytes()),
-        ("x_bot.fbx", (data / "fbx/x_bot.fbx").read_bytes()),
-    ]
-    return {
-        "bvh": bvh,
-        "bvh.gz": [(label, gzip.compress(b, mtime=0)) for label, b in bvh[:3]],
-        "glb": glb,
-        "gltf": glb,
-        "npz": npz,
-        "fbx": fbx,
-    }
+def load_seeds(data: Path, fmt: str) -> list[tuple[str, bytes]]:
+    """The seed files of format ``fmt``, as (label, bytes), read from the shared data folder."""
+    if fmt in ("bvh", "bvh.gz"):
+        mixamo = sorted((data / "mixamo/motions/r2et_demo/Ortiz").glob("*.bvh.gz"))[:2]
+        mixamo += sorted((data / "mixamo/motions/san/Goblin_m").glob("*.bvh.gz"))[:1]
+        cut = [
+            (p.name, _cut_bvh(gzip.decompress(p.read_bytes()).decode(), _SEED_FRAMES).encode())
+            for p in mixamo
+        ]
+        if fmt == "bvh.gz":
+            return [(label, gzip.compress(b, mtime=0)) for label, b in cut]
+        mocap = sorted((data / "mocap/bandai").glob("*.bvh"))[:1]
+        mocap += sorted((data / "mocap/cmu").glob("*.bvh"))[:2]
+        return cut + [(p.name, _cut_bvh(p.read_text(), _SEED_FRAMES).encode()) for p in mocap]
+    if fmt in ("glb", "gltf"):
+        return [(p.name, p.read_bytes()) for p in sorted((data / "gltf").glob("*.glb"))]
+    if fmt == "npz":
+        names = ("Castle_Guard", "XBot")
+        return [(f"{n}.npz", (data / f"mixamo/characters/{n}.npz").read_bytes()) for n in names]
+    paths = (data / "mixamo/fbx/clips/Ortiz/Situp To Idle.fbx", data / "fbx/x_bot.fbx")
+    return [(p.name, p.read_bytes()) for p in paths]
 
 
 # ---------------------------------------------------------------------------- byte level
@@ -196,14 +188,14 @@ def _mutate_bvh_gz(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[s
 # ---------------------------------------------------------------------------------- glTF
 
 
-def _split_glb(data: bytes) -> tuple[dict[str, Any], bytes]:
+def split_glb(data: bytes) -> tuple[dict[str, Any], bytes]:
     size = struct.unpack_from("<I", data, 12)[0]
     document = json.loads(data[20 : 20 + size])
     rest = data[20 + size :]
     return document, rest[8 : 8 + struct.unpack_from("<I", rest, 0)[0]] if rest else b""
 
 
-def _glb(document: dict[str, Any], binary: bytes) -> bytes:
+def build_glb(document: dict[str, Any], binary: bytes) -> bytes:
     text = json.dumps(document, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 4)
     binary += b"\0" * (-len(binary) % 4)
@@ -273,7 +265,7 @@ def _json_mutation(document: dict[str, Any], rng: np.random.Generator) -> str:
 
 
 def _mutate_gltf(seed: bytes, rng: np.random.Generator, suffix: str) -> Case:
-    document, binary = _split_glb(seed)
+    document, binary = split_glb(seed)
     whats = []
     mode = rng.random()
     if mode < 0.75:
@@ -291,7 +283,7 @@ def _mutate_gltf(seed: bytes, rng: np.random.Generator, suffix: str) -> Case:
             text, what = _bytes_mutation(text, rng)
             whats.append(f"JSON text: {what}")
         return Case(suffix, text, "; ".join(whats), ("fuzz.bin", binary))
-    data = _glb(document, binary)
+    data = build_glb(document, binary)
     if mode >= 0.9:
         data, what = _bytes_mutation(data, rng)
         whats.append(f"GLB bytes: {what}")
@@ -416,9 +408,9 @@ _BYTE_MUTATORS: dict[str, Callable[[bytes, np.random.Generator], tuple[bytes, li
 }
 
 
-def mutate(fmt: str, seeds: dict[str, list[tuple[str, bytes]]], rng: np.random.Generator) -> Case:
-    """One mutated file of format ``fmt`` (see ``FORMATS``) drawn from ``rng``."""
-    label, seed = seeds[fmt][int(rng.integers(len(seeds[fmt])))]
+def mutate(fmt: str, seeds: list[tuple[str, bytes]], rng: np.random.Generator) -> Case:
+    """One mutated file of format ``fmt`` (see ``FORMATS``) from its ``seeds``, drawn by ``rng``."""
+    label, seed = seeds[int(rng.integers(len(seeds)))]
     if fmt in ("glb", "gltf"):
         case = _mutate_gltf(seed, rng, f".{fmt}")
         return Case(case.suffix, case.data, f"{label}: {case.what}", case.sidecar)
