@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from star_retarget.errors import StarInputError
 from star_retarget.io._atomic import atomic_write
 
 
@@ -23,11 +24,16 @@ def test_success_renames_and_follows_the_umask(tmp_path: Path) -> None:
     assert os.listdir(tmp_path) == ["out.bin"]
 
 
-@pytest.mark.parametrize("error", [OSError("disk full"), KeyboardInterrupt()])
-def test_failure_leaves_the_old_file_and_no_temporary(tmp_path: Path, error: BaseException) -> None:
+@pytest.mark.parametrize(
+    ("error", "raised"),
+    [(OSError("disk full"), StarInputError), (KeyboardInterrupt(), KeyboardInterrupt)],
+)
+def test_failure_leaves_the_old_file_and_no_temporary(
+    tmp_path: Path, error: BaseException, raised: type[BaseException]
+) -> None:
     target = tmp_path / "out.bin"
     target.write_bytes(b"old")
-    with pytest.raises(type(error)), atomic_write(target) as stream:
+    with pytest.raises(raised), atomic_write(target) as stream:
         stream.write(b"half")
         raise error
     assert target.read_bytes() == b"old"

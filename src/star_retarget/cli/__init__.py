@@ -1,18 +1,25 @@
 """The ``star`` command: argv in, one line per error, exit codes out (httpie style).
 
 Each subcommand is a module with ``register(subparsers)`` that sets ``run`` on its parser.
+SIGTERM is handled like Ctrl-C (``Terminated`` is a ``KeyboardInterrupt``, so every cleanup
+written for Ctrl-C, such as removing a half-written temporary file, runs), exit status 143.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from enum import IntEnum
+from types import FrameType
 
 from ..errors import StarError
 
-__all__ = ["ExitStatus", "build_parser", "main"]
+__all__ = ["ExitStatus", "Terminated", "build_parser", "main"]
 
 
 class ExitStatus(IntEnum):
@@ -21,6 +28,28 @@ class ExitStatus(IntEnum):
     USAGE = 2  # argparse
     INTERNAL = 3  # a bug
     INTERRUPTED = 130
+    TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process that SIGTERM ended
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by the SIGTERM handler: a Ctrl-C that came from ``kill``."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into ``Terminated`` while ``main`` runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,10 +73,14 @@ def main(argv: list[str] | None = None) -> int:
         level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr
     )
     try:
-        return int(args.run(args))
+        with _sigterm_as_interrupt():
+            return int(args.run(args))
     except StarError as err:
         print(f"star: error: {err}", file=sys.stderr)
         return ExitStatus.ERROR
+    except Terminated:
+        print("star: terminated", file=sys.stderr)
+        return ExitStatus.TERMINATED
     except KeyboardInterrupt:
         print("star: interrupted", file=sys.stderr)
         return ExitStatus.INTERRUPTED

@@ -103,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
         raise StarError("--format is for a folder of motions; name each output file with -o")
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
+    io.check_outputs(args.output, (args.motion, args.target, args.source))  # all, before any
     motion = io.load_motion(args.motion)
     result = retarget(motion, source, target, args.method, args.checkpoint, options)
     for path in args.output:

@@ -24,7 +24,7 @@ from typing import BinaryIO, Literal
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from . import bvh, fbx, gltf, gltf_write, npz
-from ._atomic import atomic_write
+from ._atomic import atomic_write, check_outputs
 from ._stream import open_binary
 from .canonical import (
     CanonicalMapping,
@@ -40,6 +40,7 @@ __all__ = [
     "CanonicalMapping",
     "atomic_write",
     "canonical_mapping",
+    "check_outputs",
     "file_kind",
     "file_kinds",
     "fold_skeleton",

@@ -1,13 +1,65 @@
-"""Atomic writes: a temporary file in the target folder, renamed over the target on success."""
+"""Atomic writes: a temporary file in the target folder, renamed over the target on success.
+
+The temporary file is ``.NAME.PID.XXXXXXXX.tmp`` beside the target. Any exception (Ctrl-C, and
+SIGTERM, which the CLI turns into one) removes it; a process killed outright (``kill -9``)
+cannot, so each write first removes the stale temporary files of ours in its folder: those
+whose writer process is gone. A live writer's file is never touched.
+
+Every OS failure (an unwritable folder, a parent that is a file, a target that is a folder,
+a full disk) is a ``StarInputError`` naming the path, so the CLI prints it as one line.
+``check_outputs`` finds most of them before any work is done.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
+
+from ..errors import StarInputError
+
+__all__ = ["atomic_write", "check_outputs", "remove_stale_temporaries"]
+
+_TEMP_NAME = re.compile(r"\.(?P<name>.+)\.(?P<pid>\d+)\.[A-Za-z0-9_]{8}\.tmp")
+
+
+def _cannot_write(path: Path, err: OSError) -> StarInputError:
+    return StarInputError(path, f"cannot write: {err.strerror or err}")
+
+
+def _is_running(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Remove our temporary files in ``folder`` whose writing process no longer runs.
+
+    Returns:
+        The files removed.
+    """
+    removed = []
+    with contextlib.suppress(OSError), os.scandir(folder) as entries:
+        for entry in entries:
+            match = _TEMP_NAME.fullmatch(entry.name)
+            if match is None or not entry.is_file(follow_symlinks=False):
+                continue
+            if not _is_running(int(match["pid"])):
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(entry.path)
+                    removed.append(Path(entry.path))
+    return removed
 
 
 @contextlib.contextmanager
@@ -16,10 +68,22 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
 
     On any exception (KeyboardInterrupt included) the temporary file is removed and
     ``path`` is left as it was, so no reader ever sees half a file.
+
+    Raises:
+        StarInputError: if the folder cannot be made or written, or ``path`` is a folder
+            (an ``OSError`` of the write itself, such as a full disk, becomes one as well).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    if path.is_dir():
+        raise StarInputError(path, "cannot write: it is a folder")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path.parent)
+        fd, tmp = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp"
+        )
+    except OSError as err:
+        raise _cannot_write(path, err) from err
     try:
         # mkstemp creates 0600; a written file gets the permissions open() would give it.
         umask = os.umask(0)
@@ -28,7 +92,48 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
         with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as stream:
             yield stream
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise _cannot_write(path, err) from err
         raise
+
+
+def check_outputs(
+    outputs: Iterable[str | os.PathLike], inputs: Iterable[str | os.PathLike | None] = ()
+) -> None:
+    """Check, before any work, that every output can be written and none is an input.
+
+    An output is refused if it resolves to an input file (or the same file through a link),
+    is named twice, is a folder, has a file where a parent folder should be, or would go into
+    a folder this process may not write. A write can still fail later (a full disk), but
+    never half-way through a list of outputs for a reason known in advance.
+
+    Args:
+        outputs: the files to be written.
+        inputs: the files read (None entries are skipped).
+    Raises:
+        StarInputError: naming the first output that cannot be written, and why.
+    """
+    inputs = [Path(p) for p in inputs if p is not None]
+    seen: set[Path] = set()
+    for output in map(Path, outputs):
+        resolved = output.resolve()
+        for source in inputs:
+            if resolved == source.resolve() or (
+                output.exists() and source.exists() and os.path.samefile(output, source)
+            ):
+                raise StarInputError(output, f"refusing to overwrite the input {source}")
+        if resolved in seen:
+            raise StarInputError(output, "named twice as an output")
+        seen.add(resolved)
+        if output.is_dir():
+            raise StarInputError(output, "cannot write: it is a folder")
+        folder = resolved.parent
+        while not folder.exists():  # the nearest existing ancestor must be a writable folder
+            folder = folder.parent
+        if not folder.is_dir():
+            raise StarInputError(output, f"cannot write: {folder} is a file, not a folder")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise StarInputError(output, f"cannot write: no permission to write in {folder}")
