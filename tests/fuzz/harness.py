@@ -162,11 +162,13 @@ def run_cases(
     timeout_s: float = HANG_S,
     keep: Path | None = None,
     worker: Worker | None = None,
+    progress: bool = False,
 ) -> list[CaseResult]:
     """Mutate and inspect ``num_cases`` files of format ``fmt``; one result per case.
 
     Failing cases are moved to ``keep`` (as ``FMT_CASE/``) when it is given, for replay.
     A given ``worker`` is used (and left running); else one is started and closed here.
+    ``progress`` prints a line every 1000 cases.
     """
     seeds = load_seeds(SHARED_DATA, fmt)
     own = worker is None
@@ -197,6 +199,9 @@ def run_cases(
             for file in case_dir.iterdir():
                 file.unlink()
             case_dir.rmdir()
+            if progress and (case + 1) % 1000 == 0:
+                bad = sum(r.failure is not None for r in results)
+                print(f"  {fmt}: {case + 1} cases, {bad} failures", flush=True)
     finally:
         if own:
             worker.close()
@@ -219,7 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     for fmt in args.formats or FORMATS:
         start = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="star-fuzz-") as folder:
-            results = run_cases(fmt, args.cases, args.seed, Path(folder), args.timeout, args.keep)
+            results = run_cases(
+                fmt, args.cases, args.seed, Path(folder), args.timeout, args.keep, progress=True
+            )
         codes = Counter(r.rc for r in results)
         bad = [r for r in results if r.failure is not None]
         failed += len(bad)

@@ -13,6 +13,7 @@ Mixamo and mocap BVH clips are cut to their first frames (``Frames:`` rewritten)
 
 from __future__ import annotations
 
+import copy
 import gzip
 import io
 import json
@@ -236,7 +237,9 @@ def _json_mutation(document: dict[str, Any], rng: np.random.Generator) -> str:
         prop = ("translation", "rotation", "scale", "matrix")[int(rng.integers(4))]
         size = int(rng.integers(0, 17))
         fill = _INTERESTING_JSON[int(rng.integers(len(_INTERESTING_JSON)))]
-        value = [fill if rng.random() < 0.3 else float(rng.normal()) for _ in range(size)]
+        value = [
+            copy.deepcopy(fill) if rng.random() < 0.3 else float(rng.normal()) for _ in range(size)
+        ]
         nodes[i][prop] = value
         return f"nodes[{i}].{prop} = {value!r}"
     top = [k for k, v in document.items() if isinstance(v, list) and v]
@@ -251,7 +254,7 @@ def _json_mutation(document: dict[str, Any], rng: np.random.Generator) -> str:
         return f"delete {path}"
     if kind == 3 and isinstance(parent, list):  # an element list changes length
         if rng.random() < 0.5:
-            parent.append(parent[last])
+            parent.append(copy.deepcopy(parent[last]))
             return f"append a copy of {path}"
         del parent[last]
         return f"delete {path}"
@@ -259,7 +262,7 @@ def _json_mutation(document: dict[str, Any], rng: np.random.Generator) -> str:
         value = _get(document, path) + int(rng.choice((-1, 1, 2, 1000)))
         parent[last] = value
         return f"{path} = {value}"
-    value = _INTERESTING_JSON[int(rng.integers(len(_INTERESTING_JSON)))]
+    value = copy.deepcopy(_INTERESTING_JSON[int(rng.integers(len(_INTERESTING_JSON)))])
     parent[last] = value
     return f"{path} = {value!r}"
 
