@@ -163,19 +163,24 @@ def run_cases(
     keep: Path | None = None,
     worker: Worker | None = None,
     progress: bool = False,
+    budget_s: float | None = None,
 ) -> list[CaseResult]:
     """Mutate and inspect ``num_cases`` files of format ``fmt``; one result per case.
 
     Failing cases are moved to ``keep`` (as ``FMT_CASE/``) when it is given, for replay.
     A given ``worker`` is used (and left running); else one is started and closed here.
-    ``progress`` prints a line every 1000 cases.
+    ``progress`` prints a line every 1000 cases; ``budget_s`` stops after that many seconds
+    (the results say how many cases ran).
     """
+    start = time.perf_counter()
     seeds = load_seeds(SHARED_DATA, fmt)
     own = worker is None
     worker = Worker() if worker is None else worker
     results = []
     try:
         for case in range(num_cases):
+            if budget_s is not None and time.perf_counter() - start > budget_s:
+                break
             rng = np.random.default_rng([seed, FORMATS.index(fmt), case])
             mutated = mutate(fmt, seeds, rng)
             case_dir = folder / f"{fmt.replace('.', '_')}_{case}"
@@ -216,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=HANG_S, help="seconds = a hang")
     parser.add_argument("--keep", type=Path, help="move failing cases into this folder")
+    parser.add_argument("--minutes", type=float, help="stop each format after this long")
     args = parser.parse_args(argv)
     if args.worker:
         _worker()
@@ -225,7 +231,14 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="star-fuzz-") as folder:
             results = run_cases(
-                fmt, args.cases, args.seed, Path(folder), args.timeout, args.keep, progress=True
+                fmt,
+                args.cases,
+                args.seed,
+                Path(folder),
+                args.timeout,
+                args.keep,
+                progress=True,
+                budget_s=None if args.minutes is None else 60 * args.minutes,
             )
         codes = Counter(r.rc for r in results)
         bad = [r for r in results if r.failure is not None]

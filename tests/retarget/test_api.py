@@ -173,6 +173,7 @@ def test_a_failing_writer_leaves_no_file(clip, stout, tmp_path, monkeypatch, exc
     else:
         monkeypatch.setattr(gltf_write, "write", lambda c, m, s: _fail_midway(exception)(m, s))
     result = retarget(clip, None, stout)
-    with pytest.raises(type(exception)):
+    # An OSError of the write is reported as one StarInputError line (io/_atomic.py).
+    with pytest.raises(StarInputError if isinstance(exception, OSError) else type(exception)):
         save_result(result, stout, tmp_path / f"walk.{suffix}")
     assert list(tmp_path.iterdir()) == []  # neither the file nor a temporary one

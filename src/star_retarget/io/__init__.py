@@ -176,7 +176,8 @@ def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
     path = Path(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
-    motion = _MOTION_READERS[suffix](open_binary(path), path)
+    with open_binary(path) as stream:
+        motion = _MOTION_READERS[suffix](stream, path)
     return canonicalize_motion(motion, path) if canonical else motion
 
 
@@ -189,7 +190,8 @@ def load_character(path: str | os.PathLike) -> Character:
     path = Path(path)
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
-    return _CHARACTER_READERS[suffix](open_binary(path), path)
+    with open_binary(path) as stream:
+        return _CHARACTER_READERS[suffix](stream, path)
 
 
 def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None = None) -> None:

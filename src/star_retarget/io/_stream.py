@@ -7,6 +7,7 @@ import io
 import os
 import zlib
 from pathlib import Path
+from typing import BinaryIO
 
 from ..errors import StarInputError
 
@@ -32,6 +33,24 @@ def read_bytes(path: str | os.PathLike) -> bytes:
     return data
 
 
-def open_binary(path: str | os.PathLike) -> io.BytesIO:
-    """A binary stream over the (gunzipped) file contents."""
+def open_binary(path: str | os.PathLike) -> BinaryIO:
+    """A binary stream over the file's contents, gunzipped when it starts with the gzip magic.
+
+    A plain file is returned open, so that a reader may stream it (a long BVH clip is never
+    held whole in memory); a gzip file is decompressed into memory first, so that a broken
+    stream is found here. Use it as a context manager.
+
+    Raises:
+        StarInputError: if the file cannot be opened or its gzip stream is broken.
+    """
+    path = Path(path)
+    try:
+        stream = path.open("rb")
+        magic = stream.read(2)
+        stream.seek(0)
+    except OSError as err:
+        raise StarInputError(path, f"cannot read file: {err.strerror or err}") from err
+    if magic != _GZIP_MAGIC:
+        return stream
+    stream.close()
     return io.BytesIO(read_bytes(path))

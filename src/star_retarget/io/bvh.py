@@ -41,6 +41,8 @@ CONSTANT_POSITION_TOL_CM = 1e-4
 FRAME_TIME_RANGE_S = (1e-4, 3600.0)
 
 _AXES = "XYZ"
+_BLOCK_BYTES = 1 << 22  # frame text parsed per block (a few thousand frames)
+_EULER_BLOCK_FRAMES = 4096  # frames per block of the Euler conversions (read and write)
 _CHANNELS = {f"{axis}{kind}": (axis, kind) for axis in _AXES for kind in ("position", "rotation")}
 
 
@@ -166,45 +168,137 @@ def _header_value(lines: list[str], index: int, label: str, source: Path) -> str
     return line[len(label) :].strip()
 
 
-def _parse_frames(
-    lines: list[str], start: int, num_frames: int, num_channels: int, source: Path
-) -> np.ndarray:
-    """(T, C) float64 channel values of the frame lines from 0-based line ``start``."""
-    rows = lines[start:]
-    while rows and not rows[-1].strip():
-        rows.pop()
-    if len(rows) != num_frames:
-        hint = " (file truncated?)" if len(rows) < num_frames else ""
-        raise StarInputError(
-            source, f"Frames: {num_frames} but the file has {len(rows)} frame lines{hint}"
-        )
-    words = [row.split() for row in rows]
-    for t, row in enumerate(words):
-        if len(row) != num_channels:
-            raise StarInputError(
-                source,
-                f"line {start + t + 1}: expected {num_channels} values, got {len(row)}",
+def _header_lines(stream: BinaryIO, source: Path) -> tuple[list[str], bytes]:
+    """The decoded lines up to the MOTION line and the two after it; the bytes read past them.
+
+    Only this header is decoded and split into lines (as ``str.splitlines`` splits); the
+    frames are read from the stream by ``_parse_frames``. Without a MOTION line, every line of
+    the file.
+    """
+    lines: list[str] = []
+    motion_line = -1
+    while motion_line < 0 or len(lines) < motion_line + 3:
+        raw = stream.readline()
+        if not raw:
+            return lines, b""
+        try:
+            new = raw.decode("utf-8").splitlines()  # a line ending in \r alone splits here
+        except UnicodeDecodeError as err:
+            raise StarInputError(source, f"not a text BVH file ({err.reason})") from err
+        if motion_line < 0:
+            motion_line = next(
+                (len(lines) + k for k, line in enumerate(new) if line.split()[:1] == ["MOTION"]),
+                -1,
             )
-    flat = [word for row in words for word in row]
-    try:
-        values = np.array(flat, dtype=np.float64).reshape(num_frames, num_channels)
-    except ValueError:
-        for t, row in enumerate(words):
-            for word in row:
-                try:
-                    float(word)
-                except ValueError:
-                    raise StarInputError(
-                        source, f"line {start + t + 1} (frame {t}): {word!r} is not a number"
-                    ) from None
-        raise
+        lines.extend(new)
+    keep = motion_line + 3  # MOTION, Frames:, Frame Time:
+    return lines[:keep], "\n".join(lines[keep:]).encode("utf-8")
+
+
+def _parse_frames(
+    stream: BinaryIO,
+    pending: bytes,
+    first_line: int,
+    num_frames: int,
+    num_channels: int,
+    source: Path,
+) -> np.ndarray:
+    """(T, C) float64 channel values of the frame lines: ``pending``, then the rest of ``stream``.
+
+    Read and parsed in blocks of ``_BLOCK_BYTES``, so that memory beyond the result stays small
+    whatever the clip's length (a 100k-frame clip is ~200 MB of text). Trailing blank lines are
+    ignored. The line count is checked first (``Frames: N but the file has M frame lines``),
+    then the first line with a wrong word count or a word that is not a number, then finiteness.
+
+    Args:
+        stream: the file, positioned after ``pending``.
+        pending: frame bytes already read from it.
+        first_line: the 1-based line number of the first frame line, for messages.
+    """
+    here = stream.tell()
+    remaining = stream.seek(0, os.SEEK_END) - here + len(pending)
+    stream.seek(here)
+    # A frame line holds C words and a separator after each, so T lines need about 2 C T
+    # bytes: a header promising more frames than that gets no array (the count check fails).
+    fits = num_frames * 2 * max(num_channels, 1) - 1 <= remaining
+    values = np.empty((num_frames, num_channels)) if fits else None
+    num_rows = blank = 0  # frame lines so far (blank ones pending until a line follows them)
+    first_error: str | None = None
+    carry, at_end = pending, False
+    while not at_end:
+        chunk = stream.read(_BLOCK_BYTES)
+        at_end = not chunk
+        data = carry + chunk
+        cut = len(data) if at_end else data.rfind(b"\n") + 1
+        block, carry = data[:cut], data[cut:]
+        if not block:
+            continue
+        rows = block.split(b"\n")
+        if not at_end or rows[-1] == b"":
+            rows.pop()  # the empty piece after the block's last newline
+        block_start = num_rows + blank  # index of the block's first line among frame lines
+        lines = []  # (frame index, line) of the non-blank lines
+        for k, row in enumerate(rows):
+            if not (count := len(row.split())):
+                blank += 1
+                continue
+            if blank and first_error is None:
+                first_error = f"line {first_line + num_rows}: expected {num_channels} values, got 0"
+            num_rows += blank + 1
+            blank = 0
+            if count != num_channels and first_error is None:
+                line = first_line + block_start + k
+                first_error = f"line {line}: expected {num_channels} values, got {count}"
+            lines.append((num_rows - 1, row))
+        if values is not None and first_error is None and num_rows <= num_frames and lines:
+            first_error = _parse_rows(block, lines, num_channels, first_line, values)
+    if num_rows != num_frames:
+        hint = " (file truncated?)" if num_rows < num_frames else ""
+        raise StarInputError(
+            source, f"Frames: {num_frames} but the file has {num_rows} frame lines{hint}"
+        )
+    if first_error is not None:
+        raise StarInputError(source, first_error)
     bad = ~np.isfinite(values)
     if bad.any():
         t, c = np.argwhere(bad)[0]
         raise StarInputError(
-            source, f"line {start + t + 1} (frame {t}): non-finite value {words[t][c]!r}"
+            source, f"line {first_line + t} (frame {t}): non-finite value '{values[t, c]}'"
         )
     return values
+
+
+def _parse_rows(
+    block: bytes,
+    rows: list[tuple[int, bytes]],
+    num_channels: int,
+    first_line: int,
+    values: np.ndarray,
+) -> str | None:
+    """Parse the frame ``rows`` (frame index, line) of ``block`` into ``values``.
+
+    numpy's C parser takes the whole block first; where it stops (a word that is not a
+    number for it), each word goes through ``float``, which names the first it refuses.
+
+    Returns:
+        None, or the message naming the line and word that is not a number.
+    """
+    t0 = rows[0][0]
+    try:
+        parsed = np.fromstring(block, dtype=np.float64, sep=" ")
+        if parsed.size == len(rows) * num_channels:
+            values[t0 : t0 + len(rows)] = parsed.reshape(len(rows), num_channels)
+            return None
+    except ValueError:
+        pass
+    for t, row in rows:
+        for c, word in enumerate(row.split()):
+            try:
+                values[t, c] = float(word)
+            except ValueError:
+                text = word.decode("utf-8", "replace")
+                return f"line {first_line + t} (frame {t}): {text!r} is not a number"
+    return None
 
 
 def _motion_name(source: Path) -> str:
@@ -228,11 +322,7 @@ def read(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> Motion:
         StarInputError: on any malformed, truncated, non-finite or unsupported content.
     """
     source = Path(source)
-    try:
-        text = stream.read().decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise StarInputError(source, f"not a text BVH file ({err.reason})") from err
-    lines = text.splitlines()
+    lines, pending = _header_lines(stream, source)
     tokens = _Tokens(lines, source)
     if tokens.peek() != "HIERARCHY":
         raise StarInputError(source, "not a BVH file: it does not start with HIERARCHY")
@@ -254,7 +344,8 @@ def read(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> Motion:
         raise StarInputError(source, f"Frame Time: {time_text} is not within {low:g} to {high:g} s")
 
     num_channels = sum(len(joint.channels) for joint in joints)
-    values = _parse_frames(lines, tokens.motion_line + 3, num_frames, num_channels, source)
+    first_line = tokens.motion_line + 4  # 1-based number of the first frame line
+    values = _parse_frames(stream, pending, first_line, num_frames, num_channels, source)
     joints, values = _drop_static_root(joints, values)
     skeleton, rotations, root_positions = _assemble(joints, values, source)
     return Motion(skeleton, rotations, root_positions, 1.0 / frame_time_s, _motion_name(source))
@@ -285,8 +376,7 @@ def _assemble(
     """Skeleton, (T, J, 4) local rotations and (T, 3) root positions from channel values."""
     num_frames = values.shape[0]
     offsets = np.array([joint.offset for joint in joints], dtype=np.float64)  # (J, 3)
-    angles_deg = np.zeros((num_frames, len(joints), 3))
-    orders: dict[str, list[int]] = {}
+    orders: dict[str, tuple[list[int], list[list[int]]]] = {}  # order -> (joints, columns)
     root_positions = np.broadcast_to(offsets[0], (num_frames, 3)).copy()
     column = 0
     for j, joint in enumerate(joints):
@@ -317,14 +407,18 @@ def _assemble(
                     )
                 offsets[j] = positions[0]
         if cols["rotation"]:
-            angles_deg[:, j] = values[:, cols["rotation"]]
-            orders.setdefault(axes["rotation"], []).append(j)
+            idx, columns = orders.setdefault(axes["rotation"], ([], []))
+            idx.append(j)
+            columns.append(cols["rotation"])
 
     rotations = np.zeros((num_frames, len(joints), 4))
     rotations[..., 0] = 1.0  # joints without rotation channels stay at rest
-    for order, idx in orders.items():
-        angles_rad = torch.from_numpy(np.deg2rad(angles_deg[:, idx]))  # (T, n, 3)
-        rotations[:, idx] = euler_to_quat(angles_rad, order).numpy()
+    for order, (idx, columns) in orders.items():
+        # In blocks of frames: the conversion's temporaries stay small on long clips.
+        for t in range(0, num_frames, _EULER_BLOCK_FRAMES):
+            block = values[t : t + _EULER_BLOCK_FRAMES, columns]  # (t, n, 3) degrees
+            angles_rad = torch.from_numpy(np.deg2rad(block))
+            rotations[t : t + _EULER_BLOCK_FRAMES, idx] = euler_to_quat(angles_rad, order).numpy()
 
     check_finite_cm(source, "OFFSET", offsets)
     check_finite_cm(source, "root position", root_positions)
@@ -405,15 +499,20 @@ def write(
     order = order.upper()
     if rig is not None:
         motion = from_canonical(motion, rig)
-    angles_rad = quat_to_euler(torch.tensor(motion.rotations), order)
     out, written = ["HIERARCHY"], []
     rotation_channels = " ".join(f"{axis}rotation" for axis in order)
     _hierarchy_lines(motion.skeleton, 0, 0, rotation_channels, out, written)
-    angles_deg = np.rad2deg(angles_rad.numpy())[:, written]  # (T, J, 3) in file order
-    values = np.concatenate(
-        (motion.root_positions_cm, angles_deg.reshape(motion.num_frames, -1)), axis=1
-    )  # (T, 3 + 3J)
     out += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {_frame_time_text(motion.fps)}"]
-    row = " ".join(["%.6f"] * values.shape[1])
-    out += [row % tuple(frame) for frame in values]
-    stream.write(("\n".join(out) + "\n").encode("utf-8"))
+    row = " ".join(["%.6f"] * (3 + 3 * motion.skeleton.num_joints))
+    # In blocks of frames, so that a long clip's text and Euler temporaries stay small; the
+    # first block is converted before anything is written (a bad order raises first).
+    for t in range(0, motion.num_frames, _EULER_BLOCK_FRAMES):
+        block = slice(t, t + _EULER_BLOCK_FRAMES)
+        angles_rad = quat_to_euler(torch.tensor(motion.rotations[block]), order)
+        angles_deg = np.rad2deg(angles_rad.numpy())[:, written]  # (t, J, 3) in file order
+        values = np.concatenate(
+            (motion.root_positions_cm[block], angles_deg.reshape(len(angles_deg), -1)), axis=1
+        )  # (t, 3 + 3J)
+        out += [row % tuple(frame) for frame in values]
+        stream.write(("\n".join(out) + "\n").encode("utf-8"))
+        out = []
