@@ -113,6 +113,16 @@ def test_gltf_structure_errors(
     assert_error(mutated_glb(shared_data, tmp_path, edit), cause, capsys)
 
 
+def test_gltf_buffer_uri_that_is_not_a_file(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    document, _ = split_glb((shared_data / GLB).read_bytes())
+    document["buffers"][0]["uri"] = "/dev/zero"  # read_bytes would never return
+    path = tmp_path / "device.gltf"
+    path.write_text(json.dumps(document))
+    assert_error(path, "buffers[0].uri: '/dev/zero' is not a file", capsys)
+
+
 # --------------------------------------------------------------------------------- bvh.gz
 
 

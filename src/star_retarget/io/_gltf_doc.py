@@ -324,8 +324,11 @@ def load_document(stream: BinaryIO, source: Path) -> GltfFile:
             except (IndexError, binascii.Error) as err:
                 raise StarInputError(source, f"buffers[{i}].uri: bad data URI ({err})") from err
         else:
+            path = source.parent / buffer.uri
+            if not path.is_file():  # a device (/dev/zero) or a FIFO would never end
+                raise StarInputError(source, f"buffers[{i}].uri: {buffer.uri!r} is not a file")
             try:
-                buffers.append((source.parent / buffer.uri).read_bytes())
+                buffers.append(path.read_bytes())
             except OSError as err:
                 raise StarInputError(source, f"buffer {i}: cannot read {buffer.uri!r}") from err
     return GltfFile(gltf, buffers, source)
