@@ -45,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 _MEMORY_LIMIT = 6 * 2**30  # bytes of address space per worker
 HANG_S = 30.0
+_START_S = 600.0  # seconds a worker may take to import everything
 
 
 def _reject_constant(name: str) -> float:
@@ -79,9 +80,14 @@ def check(path: Path, rc: int, out: str, err: str) -> str | None:
 def _worker() -> None:
     """Read one path per stdin line, inspect it in-process, answer one JSON line per path."""
     resource.setrlimit(resource.RLIMIT_AS, (_MEMORY_LIMIT, _MEMORY_LIMIT))
-    from star_retarget.cli import main
+    import torch  # noqa: F401  (imported up front: a slow start is not a slow case)
 
+    from star_retarget.cli import build_parser, main
+
+    build_parser()  # imports every subcommand
     warnings.simplefilter("always")  # every warning shows, not only its first time
+    sys.__stdout__.write("ready\n")
+    sys.__stdout__.flush()
     for line in sys.stdin:
         path = line.rstrip("\n")
         out, err = io.StringIO(), io.StringIO()
@@ -115,6 +121,11 @@ class Worker:
             stdout=subprocess.PIPE,
             text=True,
         )
+        assert self.process.stdout is not None
+        # Start-up (imports) can take long on a loaded machine; only cases are timed.
+        ready, _, _ = select.select([self.process.stdout], [], [], _START_S)
+        if not ready or self.process.stdout.readline() != "ready\n":
+            raise RuntimeError("the fuzz worker did not start")
 
     def run(self, path: Path, timeout_s: float) -> tuple[int, str, str] | str:
         """(rc, stdout, stderr) of one case, or "hang" / "signal N" when the worker is lost."""
