@@ -3,8 +3,8 @@
 A case passes when ``star inspect --json FILE`` either exits 0 with one strict JSON object
 on stdout (``json.loads`` rejecting NaN and Infinity) and no Python warning on stderr, or
 exits 1 with at most two stderr lines, the error line naming the file. Anything else fails:
-an internal error (exit 3), another exit code, a hang (no answer within ``--timeout``
-seconds), a worker killed by a signal.
+an internal error (exit 3), another exit code, a hang (``--timeout`` seconds of CPU time, or
+ten times that in wall-clock time), a worker killed by a signal.
 
 Cases run in-process in a worker subprocess (``main([...])``, stdout and stderr captured),
 which the runner watches: a hang or a crash costs one worker, which is restarted. The worker's
@@ -127,16 +127,28 @@ class Worker:
         if not ready or self.process.stdout.readline() != "ready\n":
             raise RuntimeError("the fuzz worker did not start")
 
+    def cpu_s(self) -> float:
+        """CPU seconds of the worker and its finished children (FBX's ufbx processes)."""
+        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return sum(int(x) for x in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
     def run(self, path: Path, timeout_s: float) -> tuple[int, str, str] | str:
-        """(rc, stdout, stderr) of one case, or "hang" / "signal N" when the worker is lost."""
+        """(rc, stdout, stderr) of one case, or "hang" / "worker died" when the worker is lost.
+
+        A hang is ``timeout_s`` of CPU time (an endless loop computes), or ten times that
+        in wall-clock time (a read that blocks): on a loaded machine a normal case can take
+        minutes of wall time at nice 19.
+        """
         assert self.process.stdin is not None and self.process.stdout is not None
         self.process.stdin.write(f"{path}\n")
         self.process.stdin.flush()
-        ready, _, _ = select.select([self.process.stdout], [], [], timeout_s)
-        if not ready:
-            self.process.kill()
-            self.process.wait()
-            return "hang"
+        start_cpu, start_wall = self.cpu_s(), time.perf_counter()
+        while not select.select([self.process.stdout], [], [], 1.0)[0]:
+            cpu_s, wall_s = self.cpu_s() - start_cpu, time.perf_counter() - start_wall
+            if cpu_s > timeout_s or wall_s > 10 * timeout_s:
+                self.process.kill()
+                self.process.wait()
+                return f"hang ({cpu_s:.0f} s CPU, {wall_s:.0f} s wall)"
         line = self.process.stdout.readline()
         if not line:
             return f"worker died ({self.process.wait()})"
