@@ -24,7 +24,7 @@ from typing import BinaryIO, Literal
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from . import bvh, fbx, gltf, gltf_write, npz
-from ._atomic import atomic_write
+from ._atomic import atomic_write, check_outputs
 from ._stream import open_binary
 from .canonical import (
     CanonicalMapping,
@@ -40,6 +40,7 @@ __all__ = [
     "CanonicalMapping",
     "atomic_write",
     "canonical_mapping",
+    "check_outputs",
     "file_kind",
     "file_kinds",
     "fold_skeleton",
@@ -175,7 +176,8 @@ def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
     path = Path(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
-    motion = _MOTION_READERS[suffix](open_binary(path), path)
+    with open_binary(path) as stream:
+        motion = _MOTION_READERS[suffix](stream, path)
     return canonicalize_motion(motion, path) if canonical else motion
 
 
@@ -188,7 +190,8 @@ def load_character(path: str | os.PathLike) -> Character:
     path = Path(path)
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
-    return _CHARACTER_READERS[suffix](open_binary(path), path)
+    with open_binary(path) as stream:
+        return _CHARACTER_READERS[suffix](stream, path)
 
 
 def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None = None) -> None:
