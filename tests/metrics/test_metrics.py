@@ -12,6 +12,7 @@ from star_retarget.metrics import (
     mse,
     mse_sq,
     penetration_counts,
+    penetration_mask,
     penetration_rate,
 )
 
@@ -107,6 +108,16 @@ def test_sphere_body_counts_the_points_inside(search: str) -> None:
         penetration_rate(vertices, normals, groups, search=search),
         torch.full((3,), 0.4, dtype=torch.float64),
     )
+
+
+def test_penetration_mask_marks_the_counted_vertices() -> None:
+    vertices, normals, groups = _sphere_body()
+    mask = penetration_mask(vertices, normals, groups)
+    assert mask.shape == (3, 2010) and mask.dtype == torch.bool
+    assert torch.equal(mask.sum(-1), penetration_counts(vertices, normals, groups))
+    assert not mask[:, :2000].any()  # references that are no limb's query are never marked
+    inside = (vertices[0, 2000:] - vertices[0, :2000].mean(0)).norm(dim=-1) < 1.0
+    assert torch.equal(mask[0, 2000:], inside)
 
 
 def test_a_point_on_the_surface_does_not_count() -> None:

@@ -24,7 +24,7 @@ distance. Coincident vertices, the exact ties seen on real meshes, are a single 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import torch
 from torch import Tensor
@@ -32,10 +32,35 @@ from torch import Tensor
 from ..geometry._checks import check_last_dims
 from ..geometry.nearest import Search, penetration_depth
 
-__all__ = ["LimbGroup", "penetration_counts", "penetration_rate"]
+__all__ = ["LimbGroup", "penetration_counts", "penetration_mask", "penetration_rate"]
 
 LimbGroup = tuple[Tensor, Tensor]
 """(query vertex idx (N,), reference vertex idx (M,)) int64 of one limb (Decision 4)."""
+
+
+def _limb_phi(
+    vertices: Tensor, normals: Tensor, limb_groups: Sequence[LimbGroup], search: Search
+) -> Iterator[tuple[Tensor, Tensor]]:
+    """Per limb with queries: (query idx (N,), phi (T, N)), the one phi of this metric."""
+    check_last_dims("vertices", vertices, (3,))
+    check_last_dims("normals", normals, tuple(vertices.shape[-2:]))
+    if vertices.ndim != 3:
+        raise ValueError(f"vertices must have shape (T, V, 3), got {tuple(vertices.shape)}")
+    vertices, normals = vertices.detach(), normals.detach()
+    for query_idx, ref_idx in limb_groups:
+        if query_idx.numel() == 0:
+            continue
+        if ref_idx.numel() == 0:
+            raise ValueError("a limb has query vertices but no reference vertices")
+        yield (
+            query_idx,
+            penetration_depth(
+                vertices.index_select(1, query_idx),  # index_select: 1.9x faster than [:, idx]
+                vertices.index_select(1, ref_idx),
+                normals.index_select(1, ref_idx),
+                search=search,
+            ),
+        )  # (T, N)
 
 
 def penetration_counts(
@@ -58,25 +83,33 @@ def penetration_counts(
     Raises:
         ValueError: on bad shapes, an unknown search, or queries with no reference.
     """
-    check_last_dims("vertices", vertices, (3,))
-    check_last_dims("normals", normals, tuple(vertices.shape[-2:]))
-    if vertices.ndim != 3:
-        raise ValueError(f"vertices must have shape (T, V, 3), got {tuple(vertices.shape)}")
-    vertices, normals = vertices.detach(), normals.detach()
     counts = torch.zeros(vertices.shape[0], dtype=torch.int64, device=vertices.device)
-    for query_idx, ref_idx in limb_groups:
-        if query_idx.numel() == 0:
-            continue
-        if ref_idx.numel() == 0:
-            raise ValueError("a limb has query vertices but no reference vertices")
-        phi = penetration_depth(
-            vertices.index_select(1, query_idx),  # index_select: 1.9x faster than [:, idx]
-            vertices.index_select(1, ref_idx),
-            normals.index_select(1, ref_idx),
-            search=search,
-        )  # (T, N)
+    for _, phi in _limb_phi(vertices, normals, limb_groups, search):
         counts += (phi > 0).sum(dim=-1)
     return counts
+
+
+def penetration_mask(
+    vertices: Tensor,
+    normals: Tensor,
+    limb_groups: Sequence[LimbGroup],
+    search: Search = "kdtree",
+) -> Tensor:
+    """Which vertices penetrate in each frame: the same phi > 0 test as ``penetration_counts``.
+
+    For limb groups with disjoint query sets (``core.LIMBS``' query parts are disjoint),
+    ``mask.sum(-1)`` equals ``penetration_counts``. Same arguments as ``penetration_counts``.
+
+    Returns:
+        (T, V) bool, True where a limb's query vertex has phi > 0; False elsewhere (every
+        vertex that is no limb's query).
+    Raises:
+        ValueError: as ``penetration_counts``.
+    """
+    mask = torch.zeros(vertices.shape[:2], dtype=torch.bool, device=vertices.device)
+    for query_idx, phi in _limb_phi(vertices, normals, limb_groups, search):
+        mask[:, query_idx] |= phi > 0
+    return mask
 
 
 def penetration_rate(
