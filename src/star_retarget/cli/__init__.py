@@ -24,14 +24,30 @@ class ExitStatus(IntEnum):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import demo_cmd, evaluate_cmd, inspect_cmd, pretrain_cmd, retarget_cmd, train_cmd
+    from . import (
+        demo_cmd,
+        evaluate_cmd,
+        inspect_cmd,
+        pretrain_cmd,
+        render_cmd,
+        retarget_cmd,
+        train_cmd,
+    )
 
     parser = argparse.ArgumentParser(prog="star", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("-q", "--quiet", action="store_true", help="only errors")
     parser.add_argument("--traceback", action="store_true", help="re-raise internal errors")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (inspect_cmd, retarget_cmd, demo_cmd, evaluate_cmd, train_cmd, pretrain_cmd):
+    for module in (
+        inspect_cmd,
+        retarget_cmd,
+        demo_cmd,
+        evaluate_cmd,
+        train_cmd,
+        pretrain_cmd,
+        render_cmd,
+    ):
         module.register(subparsers)
     return parser
 

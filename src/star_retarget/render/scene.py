@@ -1,0 +1,173 @@
+"""What is drawn: one ``Panel`` per character, its posed mesh and penetration per frame.
+
+A panel is a character driven by a motion on its own bind skeleton: the source clip on the
+source character, or a retargeted clip on the target (Copy and each method), or the
+character and clip of a GLB already written. Vertices are posed by linear blend skinning
+with every weight (``geometry.skin_character``). Which vertices are red is the Pen metric's
+own test, ``metrics.penetration_mask`` (phi > 0 against the nearest reference, Decision 5),
+on those posed vertices; a frame's Pen is the share of limb vertices marked, so it is the
+rate ``star evaluate`` reports for the same pose (root translation changes no phi).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import io
+from ..core import Character, Motion
+from ..errors import StarError, StarInputError
+from ..geometry.posing import motion_fk, skin_character
+from ..metrics import penetration_mask
+from ..retarget import retarget
+
+__all__ = ["SOURCE_LABEL", "Panel", "glb_panel", "pose_panel", "retarget_panels"]
+
+SOURCE_LABEL = "Source"
+
+# Frames skinned and tested at once: 64 frames of Ortiz (24,798 vertices) in float32 is
+# 38 MB of vertices and normals.
+_FRAMES_PER_CHUNK = 64
+
+
+@dataclass(frozen=True, eq=False)
+class Panel:
+    """One character to draw, posed in some or all frames of its clip.
+
+    Attributes:
+        label: what the panel shows ("Source", or the method: "copy", "optimize", ...).
+        character: the skinned character (its faces are drawn).
+        motion: the whole clip driving it, on ``character.skeleton``.
+        frame_idx: (T,) int64 the frames of ``motion`` posed here, in drawing order.
+        vertices_cm: (T, V, 3) float32 world vertices, cm.
+        joints_cm: (T, J, 3) float32 world joint positions, cm.
+        penetrating: (T, V) bool, phi > 0 (Decision 5); False on vertices of no limb.
+        pen: (T,) float64 per-frame penetration rate, a fraction of the limb vertices.
+    """
+
+    label: str
+    character: Character
+    motion: Motion
+    frame_idx: np.ndarray
+    vertices_cm: np.ndarray
+    joints_cm: np.ndarray
+    penetrating: np.ndarray
+    pen: np.ndarray
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.vertices_cm.shape[0])
+
+
+def _chunks(num_frames: int) -> Iterator[slice]:
+    for start in range(0, num_frames, _FRAMES_PER_CHUNK):
+        yield slice(start, min(start + _FRAMES_PER_CHUNK, num_frames))
+
+
+def pose_panel(
+    label: str, character: Character, motion: Motion, frames: Sequence[int] | None = None
+) -> Panel:
+    """Skin ``character`` by ``motion`` and mark its penetrating vertices in each frame.
+
+    Args:
+        label: the panel's name.
+        character: a canonical character (Pen's limbs are defined on the 22 joints).
+        motion: a canonical clip; it is played on ``character.skeleton`` (the mesh's own
+            bind skeleton), keeping its rotations and root positions.
+        frames: the frames to pose (Pen costs about 20-250 ms a frame, so only those drawn
+            are posed); None: all.
+    Returns:
+        The panel.
+    Raises:
+        StarError: if the character is not on the canonical skeleton or a frame is outside
+            the clip.
+    """
+    if not character.skeleton.is_canonical:
+        raise StarError(f"character {character.name!r} is not on the canonical 22-joint skeleton")
+    motion = dataclasses.replace(motion, skeleton=character.skeleton)
+    limb_groups = [
+        (torch.from_numpy(q), torch.from_numpy(r)) for q, r in character.limb_vertex_idx.values()
+    ]
+    num_queries = sum(len(q) for q, _ in limb_groups)
+    frame_idx = np.arange(motion.num_frames) if frames is None else np.asarray(frames, np.int64)
+    if frame_idx.size and (frame_idx.min() < 0 or frame_idx.max() >= motion.num_frames):
+        raise StarError(f"frames must be in 0..{motion.num_frames - 1} for clip {motion.name!r}")
+    rotations, positions = motion_fk(motion, torch.float32)
+    rotations, positions = rotations[frame_idx], positions[frame_idx]
+    num_frames = len(frame_idx)
+    vertices = np.empty((num_frames, character.num_vertices, 3), dtype=np.float32)
+    penetrating = np.empty((num_frames, character.num_vertices), dtype=bool)
+    for frames in _chunks(num_frames):
+        posed, normals = skin_character(
+            character, rotations[frames], positions[frames], with_normals=True
+        )
+        assert normals is not None  # with_normals=True
+        penetrating[frames] = penetration_mask(posed, normals, limb_groups).numpy()
+        vertices[frames] = posed.numpy()
+    counts = penetrating.sum(axis=1)
+    return Panel(
+        label=label,
+        character=character,
+        motion=motion,
+        frame_idx=frame_idx,
+        vertices_cm=vertices,
+        joints_cm=positions.numpy(),
+        penetrating=penetrating,
+        pen=counts / max(num_queries, 1),
+    )
+
+
+def retarget_panels(
+    motion: Motion,
+    source: Character,
+    target: Character,
+    methods: Sequence[str],
+    checkpoint: str | os.PathLike | None = None,
+    options: dict[str, object] | None = None,
+    frames: Sequence[int] | None = None,
+) -> list[Panel]:
+    """The source on its own character, then one panel per method on the target.
+
+    Args:
+        motion: the source clip (canonical or a full rig, folded by ``retarget``).
+        source: the source character.
+        target: the target character.
+        methods: registered method names, in panel order ("copy" is not added: name it).
+        checkpoint, options: as ``retarget``.
+        frames: the frames to pose, as ``pose_panel`` (the methods see the whole clip).
+    Returns:
+        ``1 + len(methods)`` panels, all with the same frames.
+    Raises:
+        StarError: as ``retarget``.
+    """
+    motion = io.to_canonical(motion, motion.name or "<motion>")
+    panels = [pose_panel(SOURCE_LABEL, source, motion, frames)]
+    for method in methods:
+        result = retarget(motion, source, target, method, checkpoint, options)
+        panels.append(pose_panel(method, target, result, frames))
+    return panels
+
+
+def glb_panel(path: str | os.PathLike, frames: Sequence[int] | None = None) -> Panel:
+    """The character of a GLB (e.g. one ``star retarget -o out.glb`` wrote) played by its clip.
+
+    The label is the file stem; ``frames`` as ``pose_panel``.
+
+    Raises:
+        StarInputError: if the file cannot be read, holds no clip, or its character is not
+            on the canonical 22 joints.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".glb", ".gltf"):
+        raise StarInputError(path, "expected a .glb or .gltf file with a character and a clip")
+    character = io.load_character(path)
+    if not character.skeleton.is_canonical:
+        raise StarInputError(path, "the character is not on the canonical 22 joints")
+    motion = io.load_motion(path)
+    return pose_panel(path.stem, character, motion, frames)
