@@ -21,7 +21,14 @@ from .. import io
 from ..errors import StarError, StarInputError
 from ..render.raster import CAMERAS
 from ..render.scene import glb_panel, retarget_panels
-from ..render.video import IMAGE_FORMATS, image_format, parse_frames, render_file, video_frames
+from ..render.video import (
+    IMAGE_FORMATS,
+    check_panel_size,
+    image_format,
+    parse_frames,
+    render_file,
+    video_frames,
+)
 from ..retarget import METHODS
 from .retarget_cmd import _options
 
@@ -130,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
         raise StarError("give exactly one output file (.mp4, .gif or .png)")
     output = outputs[0] if outputs else glbs[0].with_suffix(".mp4")
     fmt = image_format(output)
+    check_panel_size(fmt, args.size)
     check_writable(output)
     if glbs:
         clip = io.load_motion(glbs[0])

@@ -22,7 +22,14 @@ from ..io._atomic import atomic_write
 from .raster import Camera, CameraMode, PanelRenderer
 from .scene import Panel
 
-__all__ = ["IMAGE_FORMATS", "image_format", "parse_frames", "render_file", "video_frames"]
+__all__ = [
+    "IMAGE_FORMATS",
+    "check_panel_size",
+    "image_format",
+    "parse_frames",
+    "render_file",
+    "video_frames",
+]
 
 IMAGE_FORMATS = ("mp4", "gif", "png")
 _GIF_DEFAULT_FPS = 20.0  # GIF frame delays are in 10 ms steps; 60 fps GIFs play slowly
@@ -39,6 +46,13 @@ def image_format(path: str | os.PathLike) -> str:
         expected = ", ".join(f".{fmt}" for fmt in IMAGE_FORMATS)
         raise StarInputError(path, f"unsupported output type; expected one of {expected}")
     return suffix
+
+
+def check_panel_size(fmt: str, panel_size: tuple[int, int]) -> None:
+    """Raise StarError unless (width, height) is at least 16x16, and even for H.264 MP4."""
+    width, height = panel_size
+    if width < 16 or height < 16 or (fmt == "mp4" and (width % 2 or height % 2)):
+        raise StarError(f"--size {width}x{height}: need at least 16x16, even for MP4")
 
 
 def parse_frames(spec: str, num_frames: int) -> list[int]:
@@ -131,9 +145,8 @@ def render_file(
     """
     path = Path(path)
     fmt = image_format(path)
+    check_panel_size(fmt, panel_size)
     width, height = panel_size
-    if width < 16 or height < 16 or (fmt == "mp4" and (width % 2 or height % 2)):
-        raise StarError(f"--size {width}x{height}: need at least 16x16, even for MP4")
     clip_fps = panels[0].motion.fps
     if fps is None:
         fps = _GIF_DEFAULT_FPS if fmt == "gif" else clip_fps
