@@ -14,29 +14,24 @@ from star_retarget.cli import ExitStatus, main
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import load_character, load_motion, save_motion
-from star_retarget.io.gltf_write import write_glb
 from star_retarget.metrics import penetration_rate
 from star_retarget.render.raster import is_red
 from star_retarget.render.scene import pose_panel
 from star_retarget.render.video import parse_frames, video_frames
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
-from star_retarget.retarget.procedural import walk_and_clap
 
 from ..retarget._files import write_clip, write_npz
+from ._files import CLAP, STANDING, WALK, write_clap_glb
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("render")
-    stout = make_humanoid(STOUT)
-    # The slim build's clap on the stout build: its hands go through each other.
-    clap = walk_and_clap(make_humanoid(SLIM).skeleton, 20.0, walk_s=0.5, clap_s=1.0)
-    write_glb(stout, dataclasses.replace(clap, skeleton=stout.skeleton), root / "stout.glb")
     return {
         "clip": write_clip(SLIM, root / "walk.bvh"),
         "slim": write_npz(make_humanoid(SLIM), root / "slim.npz"),
-        "stout": write_npz(stout, root / "stout.npz"),
-        "glb": root / "stout.glb",
+        "stout": write_npz(make_humanoid(STOUT), root / "stout.npz"),
+        "glb": write_clap_glb(root / "stout.glb"),
     }
 
 
@@ -59,13 +54,14 @@ def test_video_frames_keep_real_time() -> None:
 def test_panel_pen_is_the_metric(files) -> None:
     glb = files["glb"]
     character, motion = load_character(glb), load_motion(glb)
-    panel = pose_panel("stout", character, motion, frames=[0, 16, 25])
+    frames = [WALK, STANDING, CLAP]
+    panel = pose_panel("stout", character, motion, frames=frames)
     rotations, positions = motion_fk(dataclasses.replace(motion, skeleton=character.skeleton))
     vertices, normals = skin_character(character, rotations, positions, with_normals=True)
     groups = [
         (torch.from_numpy(q), torch.from_numpy(r)) for q, r in character.limb_vertex_idx.values()
     ]
-    expected = penetration_rate(vertices[[0, 16, 25]], normals[[0, 16, 25]], groups).numpy()
+    expected = penetration_rate(vertices[frames], normals[frames], groups).numpy()
     np.testing.assert_allclose(panel.pen, expected, atol=1e-3)  # float32 vs float64 skinning
     assert panel.pen[0] > 0.01 and panel.pen[2] > 0.01  # swinging arms, then the clap
     assert panel.pen[1] == 0.0  # standing between the two
@@ -74,7 +70,15 @@ def test_panel_pen_is_the_metric(files) -> None:
 
 def test_png_of_a_glb_is_red_only_where_it_penetrates(gl, files, tmp_path, capsys) -> None:
     out = tmp_path / "sheet.png"
-    argv = ["render", str(files["glb"]), str(out), "--frames", "16,25", "--size", "320x240"]
+    argv = [
+        "render",
+        str(files["glb"]),
+        str(out),
+        "--frames",
+        f"{STANDING},{CLAP}",
+        "--size",
+        "320x240",
+    ]
     assert main(argv) == ExitStatus.OK
     assert "wrote" in capsys.readouterr().out
     image = np.asarray(Image.open(out).convert("RGB"))

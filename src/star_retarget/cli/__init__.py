@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         render_cmd,
         retarget_cmd,
         train_cmd,
+        view_cmd,
     )
 
     parser = argparse.ArgumentParser(prog="star", description=__doc__.splitlines()[0])
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         train_cmd,
         pretrain_cmd,
         render_cmd,
+        view_cmd,
     ):
         module.register(subparsers)
     return parser

@@ -152,13 +152,14 @@ def run(args: argparse.Namespace) -> int:
     if fmt != "png" and args.fps is not None:
         frames = video_frames(frames, clip.fps, args.fps)
     if glbs:
-        panels = [glb_panel(path, frames) for path in glbs]
+        panels = [glb_panel(path, frames, not args.quiet) for path in glbs]
         if len({p.motion.num_frames for p in panels}) != 1:
             raise StarError("the GLB clips differ in length; render them one by one")
     else:
         panels = retarget_panels(
-            clip, source, target, scene_methods(args), args.checkpoint, options, frames
-        )
+            clip, source, target, scene_methods(args), args.checkpoint, options, frames,
+            not args.quiet,
+        )  # fmt: skip
     render_file(
         panels, output, fps=args.fps, panel_size=args.size, camera=args.camera,
         progress=not args.quiet,

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from .. import io
 from ..core import Character, Motion
@@ -71,7 +72,11 @@ def _chunks(num_frames: int) -> Iterator[slice]:
 
 
 def pose_panel(
-    label: str, character: Character, motion: Motion, frames: Sequence[int] | None = None
+    label: str,
+    character: Character,
+    motion: Motion,
+    frames: Sequence[int] | None = None,
+    progress: bool = False,
 ) -> Panel:
     """Skin ``character`` by ``motion`` and mark its penetrating vertices in each frame.
 
@@ -82,6 +87,7 @@ def pose_panel(
             bind skeleton), keeping its rotations and root positions.
         frames: the frames to pose (Pen costs about 20-250 ms a frame, so only those drawn
             are posed); None: all.
+        progress: a tqdm bar on stderr (when it is a terminal).
     Returns:
         The panel.
     Raises:
@@ -103,13 +109,17 @@ def pose_panel(
     num_frames = len(frame_idx)
     vertices = np.empty((num_frames, character.num_vertices, 3), dtype=np.float32)
     penetrating = np.empty((num_frames, character.num_vertices), dtype=bool)
+    bar = tqdm(total=num_frames, desc=f"pose {label}", unit="frame",
+               disable=None if progress else True)  # fmt: skip
     for frames in _chunks(num_frames):
+        bar.update(frames.stop - frames.start)
         posed, normals = skin_character(
             character, rotations[frames], positions[frames], with_normals=True
         )
         assert normals is not None  # with_normals=True
         penetrating[frames] = penetration_mask(posed, normals, limb_groups).numpy()
         vertices[frames] = posed.numpy()
+    bar.close()
     counts = penetrating.sum(axis=1)
     return Panel(
         label=label,
@@ -131,6 +141,7 @@ def retarget_panels(
     checkpoint: str | os.PathLike | None = None,
     options: dict[str, object] | None = None,
     frames: Sequence[int] | None = None,
+    progress: bool = False,
 ) -> list[Panel]:
     """The source on its own character, then one panel per method on the target.
 
@@ -140,24 +151,26 @@ def retarget_panels(
         target: the target character.
         methods: registered method names, in panel order ("copy" is not added: name it).
         checkpoint, options: as ``retarget``.
-        frames: the frames to pose, as ``pose_panel`` (the methods see the whole clip).
+        frames, progress: as ``pose_panel`` (the methods see the whole clip).
     Returns:
         ``1 + len(methods)`` panels, all with the same frames.
     Raises:
         StarError: as ``retarget``.
     """
     motion = io.to_canonical(motion, motion.name or "<motion>")
-    panels = [pose_panel(SOURCE_LABEL, source, motion, frames)]
+    panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress)]
     for method in methods:
         result = retarget(motion, source, target, method, checkpoint, options)
-        panels.append(pose_panel(method, target, result, frames))
+        panels.append(pose_panel(method, target, result, frames, progress))
     return panels
 
 
-def glb_panel(path: str | os.PathLike, frames: Sequence[int] | None = None) -> Panel:
+def glb_panel(
+    path: str | os.PathLike, frames: Sequence[int] | None = None, progress: bool = False
+) -> Panel:
     """The character of a GLB (e.g. one ``star retarget -o out.glb`` wrote) played by its clip.
 
-    The label is the file stem; ``frames`` as ``pose_panel``.
+    The label is the file stem; ``frames`` and ``progress`` as ``pose_panel``.
 
     Raises:
         StarInputError: if the file cannot be read, holds no clip, or its character is not
@@ -170,4 +183,4 @@ def glb_panel(path: str | os.PathLike, frames: Sequence[int] | None = None) -> P
     if not character.skeleton.is_canonical:
         raise StarInputError(path, "the character is not on the canonical 22 joints")
     motion = io.load_motion(path)
-    return pose_panel(path.stem, character, motion, frames)
+    return pose_panel(path.stem, character, motion, frames, progress)

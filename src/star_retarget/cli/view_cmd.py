@@ -1,0 +1,76 @@
+"""``star view``: the source and each method in the browser, scrubbable, offline.
+
+Retarget and view:  star view --motion CLIP --source A --target B [--method M ...] -o DIR
+Files written:      star view RESULT.glb [MORE.glb ...] -o DIR
+
+Writes a self-contained folder (DIR/index.html, three.js, the GLBs and per-frame
+penetration masks) and serves it on http://127.0.0.1:PORT/ until Ctrl-C (--no-serve only
+writes it). The page plays every panel in step: play / pause / scrub / speed, penetrating
+vertices in red (phi > 0, the Pen metric's test, Decision 5), a skeleton toggle, an orbit
+camera, and a per-frame Pen plot whose cursor follows playback.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .. import io
+from ..errors import StarError
+from ..render.scene import glb_panel, retarget_panels
+from ..render.viewer import serve, write_viewer
+from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
+from .retarget_cmd import _options
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "view",
+        help="write and serve a browser viewer of the source and methods",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("glbs", type=Path, nargs="*", metavar="RESULT.glb", help="GLBs to view")
+    add_scene_arguments(parser)
+    parser.add_argument("-o", "--output", type=Path, required=True, help="the folder to write")
+    parser.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (8000)")
+    parser.add_argument("--no-serve", action="store_true", help="only write the folder")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    glbs, others = split_paths(args.glbs)
+    if others:
+        raise StarError(f"{others[0]}: expected .glb or .gltf files (the folder is -o DIR)")
+    check_scene_arguments(args, glbs)
+    if not args.no_serve and not 0 <= args.port <= 65535:
+        raise StarError(f"--port {args.port}: expected 0..65535")
+    # Bind first: a port in use fails before any work (the folder is served once written).
+    server = None if args.no_serve else serve(args.output, args.port)
+    try:
+        if glbs:
+            panels = [glb_panel(path, progress=not args.quiet) for path in glbs]
+        else:
+            options = _options(args.options)
+            source, target = io.load_character(args.source), io.load_character(args.target)
+            panels = retarget_panels(
+                io.load_motion(args.motion), source, target, scene_methods(args),
+                args.checkpoint, options, progress=not args.quiet,
+            )  # fmt: skip
+        index = write_viewer(panels, args.output)
+        if not args.quiet:
+            print(f"wrote {index} ({len(panels)} panels, {panels[0].num_frames} frames)")
+        if server is None:
+            return 0
+        host, port = server.server_address[:2]
+        print(f"serving http://{host}:{port}/ (Ctrl-C to stop)", flush=True)
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            print("stopped")
+        return 0
+    finally:
+        if server is not None:
+            server.server_close()
