@@ -4,7 +4,8 @@ Runs the packaged Mixamo benchmark (mixamo_v1.yaml, Decision 12) on the shared d
 list of pairs (``--pairs FILE.csv``), and writes report.md (Table 1 layout: MSE, MSE_lc, Pen %,
 Curv per subset and pooled, with a Source Curv row), report.json (``--method``), a
 report_NAME.json per ``--baseline``, pairs.csv (re-runnable with ``--pairs``), windows.csv
-(every window's numbers) and PNG plots.
+(every window's numbers), PNG plots, and report.html: the table, the plots, and the --views
+windows where the method penetrates most, each as a rendered still and a viewer page.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from ..bench import (
     write_report,
     write_windows_csv,
 )
+from ..bench.html_report import write_html_report
 from ..config import parse_overrides
 from ..errors import StarError, StarInputError
 from ..retarget.methods import METHODS
@@ -92,6 +94,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         " (k-d tree queries add OpenMP threads; OMP_NUM_THREADS caps them)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument(
+        "--views",
+        type=int,
+        default=5,
+        help="worst windows in report.html, each a still and a viewer page (default 5; 0: none)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.set_defaults(run=run)
 
@@ -177,6 +185,9 @@ def run(args: argparse.Namespace) -> int:
     written += [args.out / "pairs.csv", args.out / "windows.csv"]
     if not args.no_plots:
         written += write_plots(results, methods, args.out)
+    written += write_html_report(
+        results, methods, args.out, title, notes, max(args.views, 0), args.checkpoint
+    )
     for subset, n in counts.items():
         log.info("%s: %d pairs", subset, n)
     log.info(

@@ -24,7 +24,15 @@ from PIL import Image, ImageDraw, ImageFont
 from ..errors import StarDependencyError, StarError
 from .scene import Panel
 
-__all__ = ["BASE_RGB", "CAMERAS", "PENETRATION_RGB", "Camera", "PanelRenderer", "is_red"]
+__all__ = [
+    "BASE_RGB",
+    "CAMERAS",
+    "PENETRATION_RGB",
+    "Camera",
+    "PanelRenderer",
+    "gl_unavailable",
+    "is_red",
+]
 
 CAMERAS = ("front", "side", "orbit")
 CameraMode = Literal["front", "side", "orbit"]
@@ -174,6 +182,15 @@ def _grid(panels: Sequence[Panel]) -> np.ndarray:
     for z in np.arange(lo[1], hi[1] + 1, _GRID_STEP_CM):
         lines += [(lo[0], 0.0, z), (hi[0], 0.0, z)]
     return np.asarray(lines, dtype=np.float32)
+
+
+def gl_unavailable() -> str | None:
+    """Why no headless OpenGL context can be made here, or None when one can."""
+    try:
+        _create_context().release()
+    except StarError as err:
+        return str(err)
+    return None
 
 
 def _create_context():  # -> moderngl.Context

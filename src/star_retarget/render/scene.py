@@ -65,6 +65,18 @@ class Panel:
     def num_frames(self) -> int:
         return int(self.vertices_cm.shape[0])
 
+    def at(self, frames: Sequence[int]) -> Panel:
+        """The same panel holding only some of its frames (indices into ``frame_idx``)."""
+        idx = np.asarray(frames, dtype=np.int64)
+        return dataclasses.replace(
+            self,
+            frame_idx=self.frame_idx[idx],
+            vertices_cm=self.vertices_cm[idx],
+            joints_cm=self.joints_cm[idx],
+            penetrating=self.penetrating[idx],
+            pen=self.pen[idx],
+        )
+
 
 def _chunks(num_frames: int) -> Iterator[slice]:
     for start in range(0, num_frames, _FRAMES_PER_CHUNK):
