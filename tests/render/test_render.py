@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -169,3 +170,15 @@ def test_macarena_copy_is_redder_than_optimize(gl, shared_data, tmp_path) -> Non
     # Pen at this frame (render.scene, the metric's test): Copy 57.3 %, optimize 16.3 %.
     assert copy > 1.3 * optimize > 0
     assert source > 0
+
+
+def test_without_moderngl_it_names_the_extra(files, tmp_path, capsys, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "moderngl", None)  # import moderngl raises ImportError
+    out = tmp_path / "out.png"
+    assert main(["render", str(files["glb"]), str(out)]) == ExitStatus.ERROR
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "star: error: this needs the optional package 'moderngl':"
+        " pip install 'star-retarget[render]'"
+    )
+    assert not out.exists()

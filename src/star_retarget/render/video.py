@@ -12,6 +12,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 from PIL import Image
@@ -95,7 +96,9 @@ def video_frames(frames: Sequence[int], clip_fps: float, fps: float) -> list[int
     return [frames[round(k * step)] for k in range(int((len(frames) - 1) / step) + 1)]
 
 
-def _write_mp4(images: Iterator[np.ndarray], size: tuple[int, int], stream, fps: float) -> None:
+def _write_mp4(
+    images: Iterator[np.ndarray], size: tuple[int, int], stream: BinaryIO, fps: float
+) -> None:
     """Stream (H, W, 3) images into ffmpeg (a temporary file), then copy it to ``stream``."""
     try:
         import imageio_ffmpeg
