@@ -98,6 +98,7 @@ def test_gif_and_mp4_from_a_retarget(gl, files, tmp_path) -> None:
         assert main(argv) == ExitStatus.OK
     gif = Image.open(tmp_path / "clip.gif")
     assert gif.n_frames == 6 and gif.size == (192, 64)  # Source | copy
+    assert gif.info["duration"] == 50  # 20 fps, the clip's own rate here
     assert (tmp_path / "clip.mp4").read_bytes()[4:8] == b"ftyp"
 
 

@@ -24,6 +24,7 @@ from ..render.scene import glb_panel, retarget_panels
 from ..render.video import (
     IMAGE_FORMATS,
     check_panel_size,
+    default_fps,
     image_format,
     parse_frames,
     render_file,
@@ -149,8 +150,9 @@ def run(args: argparse.Namespace) -> int:
         frames = parse_frames(args.frames, clip.num_frames)
     else:
         frames = [0] if fmt == "png" else list(range(clip.num_frames))
-    if fmt != "png" and args.fps is not None:
-        frames = video_frames(frames, clip.fps, args.fps)
+    fps = args.fps if args.fps is not None else default_fps(fmt, clip.fps)
+    if fmt != "png":
+        frames = video_frames(frames, clip.fps, fps)  # real time at the video's rate
     if glbs:
         panels = [glb_panel(path, frames, not args.quiet) for path in glbs]
         if len({p.motion.num_frames for p in panels}) != 1:
@@ -161,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
             not args.quiet,
         )  # fmt: skip
     render_file(
-        panels, output, fps=args.fps, panel_size=args.size, camera=args.camera,
+        panels, output, fps=fps, panel_size=args.size, camera=args.camera,
         progress=not args.quiet,
     )  # fmt: skip
     if not args.quiet:

@@ -85,6 +85,11 @@ def parse_frames(spec: str, num_frames: int) -> list[int]:
     return frames
 
 
+def default_fps(fmt: str, clip_fps: float) -> float:
+    """The playback rate of a video without ``--fps``: the clip's for MP4, 20 for GIF."""
+    return _GIF_DEFAULT_FPS if fmt == "gif" else clip_fps
+
+
 def video_frames(frames: Sequence[int], clip_fps: float, fps: float) -> list[int]:
     """Every (clip_fps / fps)-th of ``frames``, so a video at ``fps`` plays in real time.
 
@@ -150,9 +155,8 @@ def render_file(
     fmt = image_format(path)
     check_panel_size(fmt, panel_size)
     width, height = panel_size
-    clip_fps = panels[0].motion.fps
     if fps is None:
-        fps = _GIF_DEFAULT_FPS if fmt == "gif" else clip_fps
+        fps = default_fps(fmt, panels[0].motion.fps)
     renderer = PanelRenderer(panels, Camera.framing(panels, camera, width / height), panel_size)
     bar = tqdm(range(renderer.num_frames), desc="render", unit="frame",
                disable=None if progress else True)  # fmt: skip
