@@ -134,7 +134,7 @@ def test_star_evaluate_writes_the_report(shared_data: Path, tmp_path: Path) -> N
     assert (out / "penetration_per_frame.png").stat().st_size > 0
     assert (out / "trajectory.png").stat().st_size > 0
     assert len(read_pairs_csv(out / "pairs.csv")) == 2
-    page = (out / "report.html").read_text()  # its worst windows: tests/bench/test_html_report.py
+    page = (out / "report.html").read_text()  # its worst windows: tests/render/test_report.py
     assert "<td>" in page and 'src="penetration_per_frame.png"' in page
     assert report_json([], "copy")["average"]["MSE"] is None
 

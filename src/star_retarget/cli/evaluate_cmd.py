@@ -33,9 +33,9 @@ from ..bench import (
     write_report,
     write_windows_csv,
 )
-from ..bench.html_report import write_html_report
 from ..config import parse_overrides
 from ..errors import StarError, StarInputError
+from ..render.report import write_html_report
 from ..retarget.methods import METHODS
 
 __all__ = ["register", "run"]

@@ -18,6 +18,7 @@ import argparse
 from pathlib import Path
 
 from .. import io
+from ..config import parse_overrides
 from ..errors import StarError, StarInputError
 from ..render.raster import CAMERAS
 from ..render.scene import glb_panel, retarget_panels
@@ -31,7 +32,6 @@ from ..render.video import (
     video_frames,
 )
 from ..retarget import METHODS
-from .retarget_cmd import _options
 
 __all__ = ["register", "run"]
 
@@ -70,7 +70,7 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a method setting, e.g. --option w_lp=30 for --method optimize",
+        help="a method setting, e.g. --option lambda_lp=30 for --method optimize",
     )
 
 
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     if glbs:
         clip = io.load_motion(glbs[0])
     else:
-        options = _options(args.options)
+        options = parse_overrides(args.options, "--option")
         source, target = io.load_character(args.source), io.load_character(args.target)
         clip = io.load_motion(args.motion)
     if args.frames is not None:

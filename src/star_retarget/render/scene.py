@@ -2,11 +2,12 @@
 
 A panel is a character driven by a motion on its own bind skeleton: the source clip on the
 source character, or a retargeted clip on the target (Copy and each method), or the
-character and clip of a GLB already written. Vertices are posed by linear blend skinning
-with every weight (``geometry.skin_character``). Which vertices are red is the Pen metric's
-own test, ``metrics.penetration_mask`` (phi > 0 against the nearest reference, Decision 5),
-on those posed vertices; a frame's Pen is the share of limb vertices marked, so it is the
-rate ``star evaluate`` reports for the same pose (root translation changes no phi).
+character and clip of a GLB already written. Vertices are posed as the benchmark poses them
+for Pen (``data.PenetrationScorer.skin``: linear blend skinning with every weight, root at
+the origin), then moved by the root's position. Which vertices are red is the Pen metric's
+own test, ``metrics.penetration_mask`` (phi > 0 against the nearest reference, Decision 5);
+a frame's Pen is the share of limb vertices marked, the rate ``star evaluate`` reports for
+the same pose on the same skeleton.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from tqdm import tqdm
 
 from .. import io
 from ..core import Character, Motion
+from ..data import PenetrationScorer
 from ..errors import StarError, StarInputError
-from ..geometry.posing import motion_fk, skin_character
+from ..geometry.posing import motion_fk
 from ..metrics import penetration_mask
 from ..retarget import retarget
 
@@ -109,15 +111,15 @@ def pose_panel(
     if not character.skeleton.is_canonical:
         raise StarError(f"character {character.name!r} is not on the canonical 22-joint skeleton")
     motion = dataclasses.replace(motion, skeleton=character.skeleton)
-    limb_groups = [
-        (torch.from_numpy(q), torch.from_numpy(r)) for q, r in character.limb_vertex_idx.values()
-    ]
-    num_queries = sum(len(q) for q, _ in limb_groups)
+    scorer = PenetrationScorer(character)  # the benchmark's skinning for Pen
+    num_queries = sum(len(q) for q, _ in scorer.limb_groups)
     frame_idx = np.arange(motion.num_frames) if frames is None else np.asarray(frames, np.int64)
     if frame_idx.size and (frame_idx.min() < 0 or frame_idx.max() >= motion.num_frames):
         raise StarError(f"frames must be in 0..{motion.num_frames - 1} for clip {motion.name!r}")
-    rotations, positions = motion_fk(motion, torch.float32)
-    rotations, positions = rotations[frame_idx], positions[frame_idx]
+    _, joints = motion_fk(motion, torch.float32)
+    joints = joints[frame_idx]  # (T, J, 3) world
+    clip = motion.to_tensors()
+    rotations, offsets = clip.rotations[frame_idx], clip.offsets_cm  # (T, J, 4) local, (J, 3)
     num_frames = len(frame_idx)
     vertices = np.empty((num_frames, character.num_vertices, 3), dtype=np.float32)
     penetrating = np.empty((num_frames, character.num_vertices), dtype=bool)
@@ -125,12 +127,10 @@ def pose_panel(
                disable=None if progress else True)  # fmt: skip
     for frames in _chunks(num_frames):
         bar.update(frames.stop - frames.start)
-        posed, normals = skin_character(
-            character, rotations[frames], positions[frames], with_normals=True
-        )
-        assert normals is not None  # with_normals=True
-        penetrating[frames] = penetration_mask(posed, normals, limb_groups).numpy()
-        vertices[frames] = posed.numpy()
+        # Skinned about the root at the origin (as the metric is); then moved to the world.
+        posed, normals = scorer.skin(rotations[frames], offsets)
+        penetrating[frames] = penetration_mask(posed, normals, scorer.limb_groups).numpy()
+        vertices[frames] = (posed + joints[frames, :1]).numpy()
     bar.close()
     counts = penetrating.sum(axis=1)
     return Panel(
@@ -139,7 +139,7 @@ def pose_panel(
         motion=motion,
         frame_idx=frame_idx,
         vertices_cm=vertices,
-        joints_cm=positions.numpy(),
+        joints_cm=joints.numpy(),
         penetrating=penetrating,
         pen=counts / max(num_queries, 1),
     )

@@ -1,4 +1,4 @@
-"""report.html: Table 1, the plots, and the worst windows rendered and in the viewer.
+"""``star evaluate``'s report.html: Table 1, the plots, the worst windows rendered and viewed.
 
 The worst windows are those where ``methods[0]`` penetrates most (one per pair at most, so
 one bad clip does not fill the list). Each gets a still of its most penetrating frame
@@ -17,15 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bench.report import SOURCE_ROW, Summary, summarize
+from ..bench.runner import GT_METHOD, PairResult
 from ..io import load_character, load_motion
 from ..io._atomic import atomic_write
-from ..render.raster import gl_unavailable
-from ..render.scene import SOURCE_LABEL, Panel, pose_panel
-from ..render.video import render_file
-from ..render.viewer import write_viewer
 from ..retarget import retarget
-from .report import SOURCE_ROW, Summary, summarize
-from .runner import GT_METHOD, PairResult
+from .raster import gl_unavailable
+from .scene import SOURCE_LABEL, Panel, pose_panel
+from .video import render_file
+from .viewer import write_viewer
 
 __all__ = ["write_html_report"]
 
