@@ -17,7 +17,9 @@ from star_retarget.cli import ExitStatus, main
 from star_retarget.render.raster import is_red
 from star_retarget.render.scene import glb_panel
 from star_retarget.render.viewer import serve
+from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
+from ..retarget._files import write_clip, write_npz
 from ._files import CLAP, NUM_FRAMES, STANDING, write_clap_glb
 
 CHROMIUM = Path("/usr/bin/chromium")  # Debian's package; .ci/run installs it
@@ -146,3 +148,17 @@ def test_the_page_in_headless_chromium(viewer) -> None:
         server.shutdown()
         server.server_close()
     assert messages == []
+
+
+def test_view_of_a_retarget_has_the_source_then_copy_then_methods(tmp_path, capsys) -> None:
+    clip = write_clip(SLIM, tmp_path / "walk.bvh", fps=8.0)  # 14 frames
+    slim = write_npz(make_humanoid(SLIM), tmp_path / "slim.npz")
+    stout = write_npz(make_humanoid(STOUT), tmp_path / "stout.npz")
+    argv = ["view", "--motion", str(clip), "--source", str(slim), "--target", str(stout)]
+    argv += ["--method", "copy", "-o", str(tmp_path / "page"), "--no-serve"]
+    assert main(argv) == ExitStatus.OK
+    index = tmp_path / "page" / "index.html"
+    assert capsys.readouterr().out.strip() == f"wrote {index} (2 panels, 14 frames)"
+    scene = json.loads((tmp_path / "page" / "scene.json").read_text())
+    assert [p["label"] for p in scene["panels"]] == ["Source", "copy"]  # copy once
+    assert scene["fps"] == 8.0
