@@ -97,6 +97,14 @@ function layout() {
   controls.target.set(0, height / 2, (z[0] + z[1]) / 2);
   camera.position.set(0, height / 2 + 0.25 * distance, z[1] + distance);
   controls.update();
+  // A 0.5 m floor grid that stays in front of the camera: SwiftShader (Chromium's WebGL on
+  // a CPU) drops lines with an end behind the camera.
+  const reach = Math.min(10, 0.9 * (camera.position.z - controls.target.z));
+  const half = Math.max(0.5, Math.floor(reach / 0.5) * 0.5);
+  if (grid) scene.remove(grid);
+  grid = new THREE.GridHelper(2 * half, 4 * half, 0x999999, 0xbbbbbb);
+  grid.position.z = controls.target.z;
+  scene.add(grid);
 }
 
 function setXray(on) {
@@ -165,6 +173,7 @@ async function loadPanel(entry, loader) {
 }
 
 let data = null;
+let grid = null;
 let lastMs = performance.now();
 
 function tick() {
@@ -184,7 +193,6 @@ async function main() {
   data.numFrames = data.num_frames;
   const loader = new GLTFLoader();
   state.panels = await Promise.all(data.panels.map((entry) => loadPanel(entry, loader)));
-  scene.add(new THREE.GridHelper(20, 40, 0x999999, 0xbbbbbb));
   $('scrub').max = String(data.numFrames - 1);
   $('scrub').addEventListener('input', (e) => {
     state.playing = false; $('play').textContent = 'Play';
