@@ -14,6 +14,7 @@ from star_retarget.geometry import (
     euler_to_quat,
     matrix_to_quat,
     quat_angle,
+    quat_between,
     quat_conjugate,
     quat_identity,
     quat_inverse,
@@ -167,3 +168,20 @@ def test_finite_gradients_at_singular_points() -> None:
     m = torch.eye(3, dtype=torch.float64).requires_grad_(True)  # identity: three zero sqrt args
     matrix_to_quat(m).sum().backward()
     assert torch.isfinite(m.grad).all()
+
+
+def test_quat_between_takes_a_to_b_by_the_shortest_arc() -> None:
+    g = torch.Generator().manual_seed(3)
+    a = torch.randn(5, 3, generator=g, dtype=torch.float64)
+    b = 2.5 * torch.randn(5, 3, generator=g, dtype=torch.float64)
+    q = quat_between(a, b)
+    unit = lambda v: v / torch.linalg.vector_norm(v, dim=-1, keepdim=True)  # noqa: E731
+    torch.testing.assert_close(quat_rotate(q, unit(a)), unit(b), atol=ATOL, rtol=0)
+    # Shortest: the angle of q is the angle between a and b.
+    cos = (unit(a) * unit(b)).sum(-1)
+    torch.testing.assert_close(quat_angle(q), torch.acos(cos), atol=1e-7, rtol=0)
+    # Opposite directions: a half turn about an axis perpendicular to a.
+    z = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    half = quat_between(z, -z)
+    torch.testing.assert_close(quat_rotate(half, z), -z, atol=ATOL, rtol=0)
+    assert float(half[0]) == 0.0

@@ -27,6 +27,7 @@ __all__ = [
     "quat_to_matrix",
     "matrix_to_quat",
     "axis_angle_to_quat",
+    "quat_between",
     "euler_to_quat",
     "quat_to_euler",
     "quat_to_rot6d",
@@ -180,6 +181,32 @@ def axis_angle_to_quat(axis: Tensor, angle_rad: Tensor) -> Tensor:
     check_last_dims("axis", axis, (3,))
     half = 0.5 * angle_rad[..., None]
     return torch.cat((torch.cos(half), torch.sin(half) * axis), dim=-1)
+
+
+def quat_between(a: Tensor, b: Tensor, eps: float = 1e-9) -> Tensor:
+    """The least rotation taking direction a to direction b (the shortest arc).
+
+    q = normalise(1 + â·b̂, â × b̂); for opposite directions, π about an axis perpendicular
+    to a (the cross product of a with the coordinate axis it is least aligned with).
+
+    Args:
+        a, b: (..., 3) non-zero vectors, broadcastable against each other.
+        eps: where 1 + â·b̂ falls below it, the directions count as opposite.
+    Returns:
+        (..., 4) unit quaternions with q · â = b̂.
+    """
+    check_last_dims("a", a, (3,))
+    check_last_dims("b", b, (3,))
+    shape = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1])
+    a = a.expand(shape + (3,)) / torch.linalg.vector_norm(a, dim=-1, keepdim=True)
+    b = b.expand(shape + (3,)) / torch.linalg.vector_norm(b, dim=-1, keepdim=True)
+    q = torch.cat(((a * b).sum(-1, keepdim=True) + 1.0, torch.linalg.cross(a, b)), dim=-1)
+    opposite = q[..., 0] < eps
+    if bool(opposite.any()):
+        helper = torch.nn.functional.one_hot(a.abs().argmin(dim=-1), 3).to(a.dtype)
+        half_turn = torch.cat((torch.zeros_like(a[..., :1]), torch.linalg.cross(a, helper)), -1)
+        q = torch.where(opposite[..., None], half_turn, q)
+    return quat_normalize(q)
 
 
 def _check_order(order: str) -> str:

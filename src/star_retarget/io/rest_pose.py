@@ -42,10 +42,10 @@ from ..errors import StarInputError
 from ..geometry import (
     axis_angle_to_quat,
     forward_kinematics,
+    quat_between,
     quat_conjugate,
     quat_identity,
     quat_mul,
-    quat_normalize,
     quat_rotate,
 )
 from ..geometry.posing import motion_fk
@@ -115,22 +115,6 @@ def _canonical_frames(
     return torch.stack(rotations, dim=1), torch.stack(points, dim=1)
 
 
-def _shortest_arc(a: Tensor, b: Tensor) -> Tensor:
-    """The least rotation taking direction a to direction b. (3,), (3,) -> (4,).
-
-    q = normalise(|a||b| + a·b, a × b); for opposite directions, π about an axis
-    perpendicular to a.
-    """
-    a = a / torch.linalg.vector_norm(a)
-    b = b / torch.linalg.vector_norm(b)
-    q = torch.cat(((a * b).sum(-1, keepdim=True) + 1.0, torch.linalg.cross(a, b)))
-    if float(q[0]) < 1e-9:  # antiparallel: the formula gives 0
-        helper = torch.zeros_like(a)
-        helper[int(torch.argmin(a.abs()))] = 1.0
-        q = torch.cat((torch.zeros_like(a[:1]), torch.linalg.cross(a, helper)))
-    return quat_normalize(q)
-
-
 def _swings(positions: Tensor, t_pose_positions: Tensor) -> Tensor:
     """Per canonical joint, the rotation A_c that re-poses the reference pose as the T-pose.
 
@@ -159,7 +143,7 @@ def _swings(positions: Tensor, t_pose_positions: Tensor) -> Tensor:
             continue
         bone = quat_rotate(carried, positions[k] - positions[c])
         swings.append(
-            quat_mul(_shortest_arc(bone, t_pose_positions[k] - t_pose_positions[c]), carried)
+            quat_mul(quat_between(bone, t_pose_positions[k] - t_pose_positions[c]), carried)
         )
     return torch.stack(swings)
 
