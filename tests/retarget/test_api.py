@@ -12,6 +12,7 @@ from star_retarget.errors import StarError, StarInputError
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import bvh, gltf_write, load_motion
 from star_retarget.retarget import METHODS, retarget, save_result
+from star_retarget.retarget.feet import motion_contacts, motion_foot_report
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.procedural import walk_and_clap
 
@@ -36,7 +37,7 @@ def _positions(motion: Motion) -> torch.Tensor:
 
 
 def test_copy_keeps_rotations_and_scales_the_root_path(clip, slim, stout) -> None:
-    result = retarget(clip, slim, stout, method="copy")
+    result = retarget(clip, slim, stout, method="copy", root="height")
     assert result.skeleton is stout.skeleton
     assert (result.num_frames, result.fps, result.name) == (clip.num_frames, clip.fps, clip.name)
     # Copy: every local rotation, the root's world rotation included, is the source's
@@ -176,3 +177,32 @@ def test_a_failing_writer_leaves_no_file(clip, stout, tmp_path, monkeypatch, exc
     with pytest.raises(type(exception)):
         save_result(result, stout, tmp_path / f"walk.{suffix}")
     assert list(tmp_path.iterdir()) == []  # neither the file nor a temporary one
+
+
+def test_feet_lock_keeps_the_result_on_the_floor(clip, slim, stout) -> None:
+    contacts = motion_contacts(clip)
+    plain = motion_foot_report(retarget(clip, slim, stout), stout, contacts)
+    locked = retarget(clip, slim, stout, feet="lock")
+    report = motion_foot_report(locked, stout, contacts)
+    assert report.floor_pen_max_cm < 1e-2
+    assert report.skate_cm_s <= plain.skate_cm_s + 1e-9  # the procedural walk plants its feet
+    assert report.floor_float_cm < 0.1 < plain.floor_float_cm  # Stout's feet are put down
+    # Only the legs and the root height change.
+    legs = [
+        CANONICAL_JOINTS.index(f"{side}{part}")
+        for side in ("Left", "Right")
+        for part in ("UpLeg", "Leg", "Foot")
+    ]
+    others = [j for j in range(22) if j not in legs]
+    np.testing.assert_array_equal(
+        locked.rotations[:, others], retarget(clip, slim, stout).rotations[:, others]
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"root": "hips"}, "unknown root policy 'hips'"), ({"feet": "glue"}, "unknown feet mode")],
+)
+def test_unknown_root_or_feet_is_a_star_error(clip, slim, stout, kwargs, message) -> None:
+    with pytest.raises(StarError, match=message):
+        retarget(clip, slim, stout, **kwargs)

@@ -15,6 +15,8 @@ glTF/FBX formats when their readers are registered). Units: cm, seconds; quatern
 from ..io import load, load_character, load_motion, save_motion
 from .api import retarget, save_result, target_offsets
 from .batch import BatchItem, motion_files, retarget_folder
+from .feet import FootReport, motion_contacts, motion_foot_report
+from .footlock import FEET_MODES, foot_lock
 from .methods import (
     METHODS,
     RetargetMethod,
@@ -24,11 +26,15 @@ from .methods import (
     register_method,
 )
 from .optimize import OptimizeConfig, optimize_rotations
+from .root import ROOT_POLICIES
 from .star import build_star
 
 __all__ = [
+    "FEET_MODES",
     "METHODS",
+    "ROOT_POLICIES",
     "BatchItem",
+    "FootReport",
     "OptimizeConfig",
     "RetargetMethod",
     "RetargetRequest",
@@ -36,9 +42,12 @@ __all__ = [
     "build_star",
     "load",
     "load_character",
+    "foot_lock",
     "load_motion",
     "method_names",
+    "motion_contacts",
     "motion_files",
+    "motion_foot_report",
     "optimize_rotations",
     "register_method",
     "retarget",

@@ -2,11 +2,13 @@
 
 The pipeline (Decisions 2 and 12): the source clip is encoded as (Q_A, D_A) on its own
 skeleton gamma_A, a method (``methods.METHODS``) turns Q_A into the target's local rotations
-Q_B on gamma_B, the root's global motion is scaled by the characters' heights,
-D_B = (v_A h_B / h_A, r_A), and (Q_B, D_B) are decoded back to the world starting where and
-how the source clip starts (first root x/z, facing and floor), so the result overlays the
-source. Any number of frames goes through in one call: global motion is integrated over the
-whole clip, and the copy method is per frame.
+Q_B on gamma_B, the root's global motion D_A becomes D_B under a root policy (``root.py``:
+scaled by the characters' leg lengths by default, by their heights as in Decision 2 with
+``root="height"``), and (Q_B, D_B) are decoded back to the world starting where and how the
+source clip starts (first root x/z, facing and floor), so the result overlays the source.
+``feet="lock"`` then plants the feet the source plants (``footlock.py``). Any number of frames
+goes through in one call: global motion is integrated over the whole clip, and the copy
+method is per frame.
 
 Target skeleton gamma_B: the target's canonical bind skeleton (``Character.skeleton``, the
 npz ``skeleton`` of a Mixamo character) with its root at (0, y0_B, 0). y0_B follows [C]'s
@@ -26,13 +28,11 @@ from .. import io
 from ..core import CANONICAL_PARENTS, Character, Motion
 from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
-from ..geometry.representation import (
-    MotionTensors,
-    decode_motion,
-    encode_motion,
-    scale_displacement,
-)
+from ..geometry.representation import MotionTensors, decode_motion, encode_motion
+from .feet import FootGeometry, motion_contacts
+from .footlock import check_feet_mode, foot_lock
 from .methods import RetargetMethod, RetargetRequest, build_method
+from .root import DEFAULT_ROOT, check_root_policy, root_displacement
 
 __all__ = ["OUTPUT_FORMATS", "output_format", "retarget", "save_result", "target_offsets"]
 
@@ -76,6 +76,8 @@ def retarget(
     method: str | RetargetMethod = "copy",
     checkpoint: str | os.PathLike | None = None,
     options: Mapping[str, object] | None = None,
+    root: str = DEFAULT_ROOT,
+    feet: str | None = None,
 ) -> Motion:
     """Retarget a clip onto a target character.
 
@@ -92,6 +94,11 @@ def retarget(
         checkpoint: a trained model file for the methods that use one.
         options: method settings, e.g. ``{"lambda_lp": 30, "steps": 60}`` for "optimize"
             (``OptimizeConfig``'s fields); strings are converted to the field's type.
+        root: the root-motion policy (``root.ROOT_POLICIES``): "legs" (default: the root
+            path scaled by the leg-length ratio), "height" (Decision 2, the paper's rule),
+            "in_place" (no horizontal root motion) or "source" (unscaled).
+        feet: None, or "lock": pin the feet the source plants and keep them on or above the
+            floor, after the method (``footlock.foot_lock``).
     Returns:
         The retargeted clip on ``target.skeleton``: rotations (T, 22, 4) local, joint 0's
         in world; root positions (T, 3) world cm; the source's fps and name. Save it with
@@ -99,9 +106,11 @@ def retarget(
     Raises:
         StarInputError: if the motion's rig lacks a canonical joint (the message lists them)
             or an intermediate joint rotates.
-        StarError: for an unknown method, a non-canonical character, or a method that
-            cannot run (e.g. "star" without a checkpoint).
+        StarError: for an unknown method, root policy or feet mode, a non-canonical
+            character, or a method that cannot run (e.g. "star" without a checkpoint).
     """
+    check_root_policy(root)
+    check_feet_mode(feet)
     motion = io.to_canonical(motion, motion.name or "<motion>")
     _check_character(target, "target")
     if source is not None:
@@ -110,8 +119,8 @@ def retarget(
     clip = encode_motion(motion)
     offsets = target_offsets(clip, target)
     rotations = run(RetargetRequest(clip, source, target, offsets))
-    displacement = scale_displacement(clip.displacement, clip.height_cm, target.height_cm)
-    return decode_motion(
+    displacement = root_displacement(clip.displacement, root, clip.offsets, offsets)
+    result = decode_motion(
         clip,
         target.skeleton,
         motion.fps,
@@ -120,6 +129,17 @@ def retarget(
         displacement=displacement,
         root_height_cm=float(offsets[0, 1]),
     )
+    if feet is None:
+        return result
+    locked, root_positions = foot_lock(
+        torch.tensor(result.rotations),
+        torch.tensor(result.root_positions_cm),
+        torch.tensor(target.skeleton.offsets_cm),
+        FootGeometry.of(target),
+        motion_contacts(motion),
+        motion.fps,
+    )
+    return Motion(target.skeleton, locked.numpy(), root_positions.numpy(), motion.fps, motion.name)
 
 
 def output_format(path: str | os.PathLike) -> str:

@@ -21,7 +21,9 @@ from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
 from .api import OUTPUT_FORMATS, retarget, save_result
+from .footlock import check_feet_mode
 from .methods import build_method
+from .root import DEFAULT_ROOT, check_root_policy
 
 __all__ = ["BatchItem", "motion_files", "retarget_folder"]
 
@@ -82,6 +84,8 @@ def retarget_folder(
     method: str = "copy",
     checkpoint: str | os.PathLike | None = None,
     options: Mapping[str, object] | None = None,
+    root: str = DEFAULT_ROOT,
+    feet: str | None = None,
     formats: tuple[str, ...] = ("bvh",),
     progress: bool = True,
 ) -> list[BatchItem]:
@@ -95,6 +99,8 @@ def retarget_folder(
         method: a registered method name.
         checkpoint: a trained model file, for the methods that need one.
         options: method settings (see ``retarget``).
+        root: the root-motion policy (see ``retarget``).
+        feet: None or "lock" (see ``retarget``).
         formats: output formats per clip, from ``OUTPUT_FORMATS``.
         progress: show a tqdm bar on stderr (only when stderr is a terminal).
     Returns:
@@ -109,6 +115,8 @@ def retarget_folder(
     if not formats:
         raise StarError("no output format given")
     run = build_method(method, checkpoint, options)  # once; a bad method fails before any work
+    check_root_policy(root)
+    check_feet_mode(feet)
     files = motion_files(folder)
     out_dir = Path(out_dir)
     inputs = {path.resolve() for path in files}
@@ -122,7 +130,8 @@ def retarget_folder(
     with logging_redirect_tqdm():
         for path in tqdm(files, desc="retarget", unit="clip", disable=None if progress else True):
             try:
-                result = retarget(io.load_motion(path), source, target, run)
+                motion = io.load_motion(path)
+                result = retarget(motion, source, target, run, root=root, feet=feet)
                 outputs = tuple(
                     save_result(result, target, out_dir / f"{_clip_stem(path)}.{fmt}")
                     for fmt in formats
