@@ -16,6 +16,7 @@ from star_retarget.geometry import forward_kinematics, skin
 from star_retarget.metrics import penetration_counts
 
 CLIP = "Injured Walk Left Turn"  # 121 frames on every SAN rig
+FEET_KEYS = {"MSE_root", "skate", "floor_pen", "floor_pen_max", "floor_float", "contact_windows"}
 
 
 def _pair(data: Path, source_rig: str, source: str, target: str, gt_rig: str | None) -> Pair:
@@ -71,6 +72,28 @@ def test_cross_pair_copy_differs_from_gt_and_excluded_target_has_no_pen(shared_d
     assert copy.pen is None and copy.pen_per_frame is None  # excluded target
 
 
+def test_root_legs_and_the_foot_lock_rows(shared_data: Path) -> None:
+    pair = _pair(shared_data, "BigVegas", "Big_Vegas", "Kaya", "Kaya")
+    rows = {}
+    for root in ("height", "legs"):
+        runner = Runner(["copy", "copy+lock", "gt"], fps=60.0, root=root, pen=False)
+        rows[root] = {name: w[0] for name, w in runner.run(pair).methods.items()}
+    height, legs = rows["height"], rows["legs"]
+    assert height["copy"].pen is None  # pen=False
+    # Mixamo moves Kaya by her legs: the leg ratio (0.72) is much closer than the height
+    # ratio (0.94) to the ratio of their root paths on this walk.
+    assert legs["copy"].mse_root < 0.5 * height["copy"].mse_root
+    assert legs["copy"].mse < height["copy"].mse
+    # Local errors do not depend on the root policy; the GT row's feet are Mixamo's own.
+    assert legs["copy"].mse_lc == height["copy"].mse_lc
+    assert legs["gt"].feet == height["gt"].feet
+    for row in (height, legs):
+        locked, copy = row["copy+lock"].feet, row["copy"].feet
+        assert locked.skate_cm_s < 0.5 * copy.skate_cm_s
+        assert locked.floor_pen_max_cm < 0.01 <= copy.floor_pen_max_cm
+        assert locked.contact_frames == copy.contact_frames > 0
+
+
 def test_kdtree_and_brute_count_the_same_phi_on_a_real_mesh(shared_data: Path) -> None:
     runner = Runner(["copy"], fps=60.0)
     pair = _pair(shared_data, "Kaya", "Kaya", "AJ", None)
@@ -118,10 +141,13 @@ def test_star_evaluate_writes_the_report(shared_data: Path, tmp_path: Path) -> N
     )
     assert code == 0
     report = json.loads((out / "report.json").read_text())
-    assert set(report) == {"method", "subsets", "average"} and report["method"] == "copy"
+    assert set(report) == {"method", "subsets", "average", "with_contacts"}
+    assert report["method"] == "copy"
     assert set(report["subsets"]) == {"A", "B"}
-    for entry in [*report["subsets"].values(), report["average"]]:
-        assert set(entry) == {"MSE", "MSE_lc", "Pen", "Curv", "pairs"}
+    for entry in [*report["subsets"].values(), report["average"], report["with_contacts"]]:
+        assert list(entry)[:5] == ["MSE", "MSE_lc", "Pen", "Curv", "pairs"]  # Table 1 first
+        assert set(entry) == {"MSE", "MSE_lc", "Pen", "Curv", "pairs"} | FEET_KEYS
+    assert report["average"]["skate"] > 0 and report["average"]["contact_windows"] > 0
     assert report["subsets"]["B"]["MSE"] is None and report["subsets"]["B"]["Pen"] is None  # XBot
     assert 0 < report["subsets"]["A"]["Pen"] < 50  # percent
     assert report["average"]["pairs"] == 2

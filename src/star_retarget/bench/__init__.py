@@ -21,11 +21,12 @@ from .report import (
     write_report,
     write_windows_csv,
 )
-from .runner import GT_METHOD, PairResult, Runner, WindowResult
+from .runner import GT_METHOD, LOCK_SUFFIX, PairResult, Runner, WindowResult, split_lock
 
 __all__ = [
     "DEFAULT_BENCHMARK",
     "GT_METHOD",
+    "LOCK_SUFFIX",
     "PAPER_TABLE_1",
     "SOURCE_ROW",
     "Benchmark",
@@ -39,6 +40,7 @@ __all__ = [
     "read_pairs_csv",
     "report_json",
     "run_pairs",
+    "split_lock",
     "summarize",
     "window_starts",
     "write_pairs_csv",

@@ -3,7 +3,10 @@
 Every number is a mean over windows, pooled: a pair counts as many windows as its clip has.
 MSE and MSE_lc pool the windows with ground truth, Pen the windows whose target is not
 excluded, Curv all windows; "average" pools the windows of every subset together (the
-paper's number), and report.md also shows the mean of the subset means.
+paper's number), and report.md also shows the mean of the subset means. Beyond the paper:
+MSE_root (the root path alone, GT windows), foot skate and floor float (windows in which the
+source has a contact), floor penetration (every window; its max is the worst frame of all), and
+"with_contacts", every metric pooled over the windows in which the source has a contact.
 """
 
 from __future__ import annotations
@@ -52,6 +55,12 @@ class Summary:
         curv: mean over all windows of the 12-limb-joint curvature, m/s² (None if no window).
         curv_joints: (22,) per-joint means, m/s².
         pairs, windows, gt_windows, pen_windows: counts.
+        mse_root: mean root-path MSE over the windows with GT.
+        skate: mean foot skate over the windows with a contact, cm/s.
+        floor_pen, floor_pen_max: mean over windows of the mean depth of the lowest foot
+            vertex below the floor, and the deepest frame of all, cm.
+        floor_float: mean floor float over the windows with a contact, cm.
+        contact_windows: windows in which the source has a foot in contact.
     """
 
     mse: float | None
@@ -64,6 +73,16 @@ class Summary:
     windows: int
     gt_windows: int
     pen_windows: int
+    mse_root: float | None = None
+    skate: float | None = None
+    floor_pen: float | None = None
+    floor_pen_max: float | None = None
+    floor_float: float | None = None
+    contact_windows: int = 0
+
+
+def _finite_mean(values: Sequence[float]) -> float | None:
+    return _mean([v for v in values if math.isfinite(v)])
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -75,6 +94,7 @@ def _summary(windows: Sequence[WindowResult], pairs: int) -> Summary:
     has_pen = [w for w in windows if w.pen is not None]
     joints = np.mean([w.curv_joints for w in windows], axis=0) if windows else np.full(22, np.nan)
     pen = _mean([w.pen for w in has_pen])
+    feet = [w.feet for w in windows if w.feet is not None]
     return Summary(
         mse=_mean([w.mse for w in has_gt]),
         mse_lc=_mean([w.mse_lc for w in has_gt]),
@@ -86,19 +106,32 @@ def _summary(windows: Sequence[WindowResult], pairs: int) -> Summary:
         windows=len(windows),
         gt_windows=len(has_gt),
         pen_windows=len(has_pen),
+        mse_root=_mean([w.mse_root for w in has_gt if w.mse_root is not None]),
+        skate=_finite_mean([f.skate_cm_s for f in feet]),
+        floor_pen=_mean([f.floor_pen_cm for f in feet]),
+        floor_pen_max=max((f.floor_pen_max_cm for f in feet), default=None),
+        floor_float=_finite_mean([f.floor_float_cm for f in feet]),
+        contact_windows=sum(1 for f in feet if f.contact_frames > 0),
     )
 
 
-def _windows_of(result: PairResult, method: str) -> list[WindowResult]:
-    return result.source if method == SOURCE_ROW else result.methods.get(method, [])
+def _windows_of(result: PairResult, method: str, with_contacts: bool = False) -> list[WindowResult]:
+    windows = result.source if method == SOURCE_ROW else result.methods.get(method, [])
+    if with_contacts:
+        return [w for w in windows if w.feet is not None and w.feet.contact_frames > 0]
+    return windows
 
 
-def summarize(results: Sequence[PairResult], method: str) -> tuple[dict[str, Summary], Summary]:
+def summarize(
+    results: Sequence[PairResult], method: str, with_contacts: bool = False
+) -> tuple[dict[str, Summary], Summary]:
     """Per-subset and pooled summaries of one method (or ``SOURCE_ROW``).
 
     Args:
         results: the pairs' results, any subsets.
         method: a method the runner ran, or ``SOURCE_ROW``.
+        with_contacts: only the windows in which the source has a foot in contact (none for
+            ``SOURCE_ROW``, whose windows carry no foot metrics).
     Returns:
         ({subset: Summary} in first-seen order, Summary over every window of every subset).
         ``pairs`` counts the pairs that gave the method at least one window.
@@ -108,16 +141,19 @@ def summarize(results: Sequence[PairResult], method: str) -> tuple[dict[str, Sum
         by_subset.setdefault(result.pair.subset, []).append(result)
 
     def pooled(group: Sequence[PairResult]) -> Summary:
-        windows = [w for r in group for w in _windows_of(r, method)]
-        return _summary(windows, sum(1 for r in group if _windows_of(r, method)))
+        windows = [w for r in group for w in _windows_of(r, method, with_contacts)]
+        return _summary(windows, sum(1 for r in group if _windows_of(r, method, with_contacts)))
 
     return {s: pooled(g) for s, g in by_subset.items()}, pooled(results)
 
 
 def report_json(results: Sequence[PairResult], method: str) -> dict:
-    """report.json: {"method", "subsets": {name: {MSE, MSE_lc, Pen, Curv, pairs}}, "average"}.
+    """report.json: {"method", "subsets": {name: entry}, "average": entry, "with_contacts"}.
 
-    Pen is in percent; a metric without any window is null.
+    An entry holds MSE, MSE_lc, Pen (percent), Curv and pairs (Table 1), then MSE_root, skate
+    (cm/s), floor_pen, floor_pen_max, floor_float (cm) and contact_windows; "with_contacts"
+    is the pooled entry over the windows in which the source has a contact. A metric without
+    any window is null.
     """
 
     def entry(summary: Summary) -> dict:
@@ -127,6 +163,12 @@ def report_json(results: Sequence[PairResult], method: str) -> dict:
             "Pen": summary.pen_pct,
             "Curv": summary.curv,
             "pairs": summary.pairs,
+            "MSE_root": summary.mse_root,
+            "skate": summary.skate,
+            "floor_pen": summary.floor_pen,
+            "floor_pen_max": summary.floor_pen_max,
+            "floor_float": summary.floor_float,
+            "contact_windows": summary.contact_windows,
         }
 
     subsets, average = summarize(results, method)
@@ -134,6 +176,7 @@ def report_json(results: Sequence[PairResult], method: str) -> dict:
         "method": method,
         "subsets": {name: entry(s) for name, s in subsets.items()},
         "average": entry(average),
+        "with_contacts": entry(summarize(results, method, with_contacts=True)[1]),
     }
 
 
@@ -147,6 +190,19 @@ def _row(label: str, s: Summary, curv_only: bool = False) -> str:
     return (
         f"| {label} | {_fmt(s.mse, 4)} | {_fmt(s.mse_lc, 4)} | {_fmt(s.pen_pct, 2)} "
         f"| {_fmt(s.curv, 2)} | {s.windows} |"
+    )
+
+
+_FEET_HEADER = (
+    "| | MSE_root | skate cm/s | floor pen cm | floor pen max cm | float cm | contact windows |\n"
+    "|---|---|---|---|---|---|---|"
+)
+
+
+def _feet_row(label: str, s: Summary) -> str:
+    return (
+        f"| {label} | {_fmt(s.mse_root, 4)} | {_fmt(s.skate, 2)} | {_fmt(s.floor_pen, 2)} "
+        f"| {_fmt(s.floor_pen_max, 2)} | {_fmt(s.floor_float, 2)} | {s.contact_windows} |"
     )
 
 
@@ -173,6 +229,12 @@ def _markdown(
             (), sum(s.pairs for s in subsets), sum(s.windows for s in subsets), 0, 0,
         )  # fmt: skip
         lines.append(_row(m, mean, curv_only=m == SOURCE_ROW))
+    lines += ["", "## Root and feet (pooled)", "", _FEET_HEADER]
+    for m in methods:
+        lines.append(_feet_row(m, summaries[m][1]))
+    lines += ["", "Windows in which the source has a foot contact:", "", header]
+    for m in methods:
+        lines.append(_row(m, summarize(results, m, with_contacts=True)[1]))
     lines += ["", "Paper, Table 1 (STaR's own test set, for scale):", "", header]
     for m, (a, b, c, d) in PAPER_TABLE_1.items():
         lines.append(f"| {m} | {_fmt(a, 4)} | {_fmt(b, 4)} | {_fmt(c, 2)} | {_fmt(d, 2)} | |")
@@ -192,7 +254,10 @@ def _markdown(
         "",
         "MSE = mean_{t,j} ‖x̂ − x‖ / h on put_in_world positions, MSE_lc the same on local "
         "positions (GT windows only); Pen = % of limb vertices with phi > 0 (targets excluded "
-        "from Pen have none); Curv = mean ‖a‖ of the 12 limb joints, m/s² (Decision 5).",
+        "from Pen have none); Curv = mean ‖a‖ of the 12 limb joints, m/s² (Decision 5). "
+        "MSE_root = MSE of the root joint alone; skate = horizontal speed of the foot joints the "
+        "source has in contact; floor pen = depth of the lowest foot vertex below the source's "
+        "floor; float = height of a contact foot's lowest vertex above it.",
         "",
     ]
     return "\n".join(lines)
@@ -231,7 +296,8 @@ def write_windows_csv(
     """One row per (method, pair, window): the raw numbers every pooled mean is made of.
 
     Columns: method ("source" for the source row), subset, source_motion, target_character,
-    start, mse, mse_lc, mse_sq, pen (fraction), curv (12-joint mean, m/s²); empty = none.
+    start, mse, mse_lc, mse_sq, pen (fraction), curv (12-joint mean, m/s²), mse_root, skate
+    (cm/s), floor_pen, floor_pen_max, floor_float (cm), contact_frames; empty = none.
     """
 
     def text(value: float | None) -> str:
@@ -241,14 +307,20 @@ def write_windows_csv(
         writer = csv.writer(stream, lineterminator="\n")
         writer.writerow(
             ("method", "subset", "source_motion", "target_character", "start")
-            + ("mse", "mse_lc", "mse_sq", "pen", "curv")
+            + ("mse", "mse_lc", "mse_sq", "pen", "curv", "mse_root")
+            + ("skate", "floor_pen", "floor_pen_max", "floor_float", "contact_frames")
         )
         for method in [SOURCE_ROW, *methods]:
             for result in results:
                 for w in _windows_of(result, method):
                     curv = float(np.asarray(w.curv_joints)[list(CURVATURE_JOINTS)].mean())
+                    f = w.feet
+                    feet = ("",) * 5 if f is None else (
+                        text(f.skate_cm_s), text(f.floor_pen_cm), text(f.floor_pen_max_cm),
+                        text(f.floor_float_cm), str(f.contact_frames),
+                    )  # fmt: skip
                     writer.writerow(
                         (method, result.pair.subset, result.pair.source_motion,
                          result.pair.target_character, w.start, text(w.mse), text(w.mse_lc),
-                         text(w.mse_sq), text(w.pen), text(curv))
+                         text(w.mse_sq), text(w.pen), text(curv), text(w.mse_root), *feet)
                     )  # fmt: skip

@@ -7,11 +7,20 @@ motion), every 120-frame window is an independent sample:
 - floor_diff = min_j y of A's local positions − same for B's GT, at the clips' first frame;
   gamma_B = B's GT clip skeleton with root (0, y0_B + floor_diff, 0) when GT exists, else the
   npz skeleton with root (0, skeleton[0].y, 0) (Decision 5).
-- h_A, h_B: Decision 2 heights of the window's skeletons; D_B = (v_A h_B / h_A, r_A).
+- h_A, h_B: Decision 2 heights of the window's skeletons; D_B = (v_A h_B / h_A, r_A) under the
+  default root policy ``height``, or another policy of ``retarget.root`` (``root=``).
 - MSE on ``put_in_world`` of both, MSE_lc on local positions, against B's GT (GT windows only);
+  MSE_root the same on the root joint alone (the root path);
   Curv on FK(Q_B, gamma_B); Pen by skinning every target vertex with Q_B on the LBS skeleton
   (``lbs_skeleton="motion"``: gamma_B, [C]'s choice; "npz": the mesh's bind skeleton), root
   zeroed (penetration is invariant to a rigid move); characters in ``exclude_from_pen`` skip it.
+- Feet (``retarget.feet``): the source's contacts from its whole clip, sliced per window; foot
+  skate, floor penetration and float of the window decoded into the source's world (the root
+  height at the window's start integrated from the clip's start, floor at the source's y = 0).
+  The GT row's feet are Mixamo's own clip in its own world. A method named ``NAME+lock``
+  (``LOCK_SUFFIX``) is NAME followed by the foot-lock pass in that world; its root lowering is
+  added to the world positions of MSE, and its leg rotations go into everything. NAME runs once
+  per window for both rows, and the frames the lock leaves alone reuse NAME's Pen.
 
 Speed: each file is read and encoded once per runner (its caches live on the instance);
 vertices are skinned in float32; a frame's penetration is reused when the same target is
@@ -39,19 +48,32 @@ from ..errors import StarInputError
 from ..geometry import forward_kinematics
 from ..geometry.representation import (
     MotionTensors,
+    decode,
     encode_motion,
     height_cm,
     put_in_world,
-    scale_displacement,
 )
 from ..io import load_character, load_motion
-from ..metrics import joint_curvature, mse, mse_sq
+from ..metrics import FootContacts, joint_curvature, mse, mse_sq
+from ..retarget.api import target_offsets
+from ..retarget.feet import FootGeometry, FootReport, foot_report, positions_contacts
+from ..retarget.footlock import foot_lock
 from ..retarget.methods import RetargetRequest, build_method
+from ..retarget.root import BENCHMARK_ROOT, check_root_policy, root_displacement, root_scales
 from .definition import Pair
 
-__all__ = ["GT_METHOD", "TRAJECTORY_JOINT", "PairResult", "Runner", "WindowResult"]
+__all__ = [
+    "GT_METHOD",
+    "LOCK_SUFFIX",
+    "TRAJECTORY_JOINT",
+    "PairResult",
+    "Runner",
+    "WindowResult",
+    "split_lock",
+]
 
 GT_METHOD = "gt"  # Q_B = the target's own Mixamo clip; the runner provides it, not a registry
+LOCK_SUFFIX = "+lock"  # "copy+lock": the method, then the foot-lock pass (retarget.footlock)
 TRAJECTORY_JOINT = 17  # LeftHand: the trajectory kept per window for the plots
 _FPS_TOLERANCE = 1e-2  # relative; Mixamo's Frame Time 0.016667 is 59.9988 fps
 
@@ -67,6 +89,8 @@ class WindowResult:
         pen_per_frame: (T,) per-frame rate (None like ``pen``).
         curv_joints: (22,) per-joint curvature, m/s².
         trajectory_cm: (T, 3) local position of ``TRAJECTORY_JOINT``, cm.
+        mse_root: MSE of the root joint alone against GT (None without GT).
+        feet: the foot metrics against the source's contacts (None for the source row).
     """
 
     start: int
@@ -77,6 +101,8 @@ class WindowResult:
     pen_per_frame: np.ndarray | None
     curv_joints: np.ndarray
     trajectory_cm: np.ndarray
+    mse_root: float | None = None
+    feet: FootReport | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +124,15 @@ class PairResult:
 class _Clip:
     tensors: MotionTensors
     fps: float
+    rise: Tensor  # (T,) world root height minus frame 0's, cm
+    contacts: FootContacts  # of the whole clip
+
+
+def split_lock(name: str) -> tuple[str, bool]:
+    """A row name as (method, locked): "copy+lock" -> ("copy", True), "copy" -> ("copy", False)."""
+    if name.endswith(LOCK_SUFFIX):
+        return name[: -len(LOCK_SUFFIX)], True
+    return name, False
 
 
 def _digest(*tensors: Tensor) -> bytes:
@@ -111,8 +146,9 @@ class Runner:
     """Runs methods on pairs; holds the per-run caches of clips, characters and Pen.
 
     Args:
-        methods: names of registered methods (``retarget.methods``) or ``"gt"``; each is
-            built once, here.
+        methods: names of registered methods (``retarget.methods``), each optionally with
+            ``LOCK_SUFFIX`` (the foot-lock pass after it), or ``"gt"``; each method is built
+            once, here (NAME and NAME+lock share one build).
         checkpoint: passed to the methods that use a trained model.
         options: method name -> its settings (e.g. ``{"optimize": {"lambda_lp": "30"}}``).
         exclude_from_pen: target character names (file stems) without a Pen value.
@@ -120,6 +156,10 @@ class Runner:
         fps: required frame rate of every clip, or None to accept any (source and GT
             must still agree).
         lbs_skeleton: "motion" (gamma_B, default) or "npz" (Decision 5 switch).
+        root: the root policy of the method rows' global motion (``retarget.root``; default
+            "height", the paper's protocol). The GT row's MSE uses it too (the source's global
+            motion, as [C] measures every row).
+        pen: compute Pen (the slowest metric by far); False leaves it None everywhere.
     """
 
     def __init__(
@@ -131,13 +171,20 @@ class Runner:
         window_frames: int = 120,
         fps: float | None = None,
         lbs_skeleton: Literal["motion", "npz"] = "motion",
+        root: str = BENCHMARK_ROOT,
+        pen: bool = True,
     ) -> None:
         if lbs_skeleton not in ("motion", "npz"):
             raise ValueError(f"lbs_skeleton must be 'motion' or 'npz', got {lbs_skeleton!r}")
+        self.root = check_root_policy(root)
+        self.pen = pen
         options = options or {}
+        built = {
+            base: build_method(base, checkpoint, options.get(base))
+            for base in dict.fromkeys(split_lock(n)[0] for n in methods if n != GT_METHOD)
+        }
         self.methods = {
-            name: None if name == GT_METHOD else build_method(name, checkpoint, options.get(name))
-            for name in methods
+            name: None if name == GT_METHOD else built[split_lock(name)[0]] for name in methods
         }
         self.exclude_from_pen = exclude_from_pen
         self.window_frames = window_frames
@@ -146,6 +193,7 @@ class Runner:
         self._clips: dict[Path, _Clip] = {}
         self._characters: dict[Path, Character] = {}
         self._targets: dict[Path, PenetrationScorer] = {}
+        self._feet_geometry: dict[Path, FootGeometry] = {}
         self._pen: dict[tuple[Path, bytes, bytes], float] = {}  # per frame
 
     # -- cached inputs -------------------------------------------------------------------
@@ -156,7 +204,20 @@ class Runner:
                 raise StarInputError(
                     path, f"{motion.fps:.4f} fps; the benchmark needs {self.fps:g}"
                 )
-            self._clips[path] = _Clip(encode_motion(motion), motion.fps)
+            tensors = encode_motion(motion)
+            _, positions = forward_kinematics(
+                torch.tensor(motion.rotations),
+                torch.tensor(motion.skeleton.offsets_cm),
+                CANONICAL_PARENTS,
+                torch.tensor(motion.root_positions_cm),
+            )
+            root_y = torch.tensor(motion.root_positions_cm[:, 1])
+            self._clips[path] = _Clip(
+                tensors,
+                motion.fps,
+                root_y - root_y[0],
+                positions_contacts(positions, motion.fps, tensors.height_cm),
+            )
         return self._clips[path]
 
     def _character(self, path: Path) -> Character:
@@ -166,6 +227,11 @@ class Runner:
                 raise StarInputError(path, "the character is not on the canonical 22 joints")
             self._characters[path] = character
         return self._characters[path]
+
+    def _foot_geometry(self, path: Path) -> FootGeometry:
+        if path not in self._feet_geometry:
+            self._feet_geometry[path] = FootGeometry.of(self._character(path))
+        return self._feet_geometry[path]
 
     def _target(self, path: Path) -> PenetrationScorer:
         if path not in self._targets:
@@ -195,34 +261,72 @@ class Runner:
             self._pen.update(zip(todo, rates, strict=True))
         return np.array([self._pen[key] for key in keys])
 
+    def _feet(
+        self,
+        target_path: Path,
+        rotations: Tensor,
+        displacement: Tensor,
+        offsets: Tensor,
+        root_y_cm: float,
+        floor_cm: float,
+        contacts: FootContacts,
+        fps: float,
+        lock: bool,
+    ) -> tuple[Tensor, Tensor | None, FootReport]:
+        """A window decoded into its clip's world, optionally foot-locked, and its feet.
+
+        The window starts facing +Z with its root at (0, root_y_cm, 0) above the clip's floor
+        shift, which is added back (y = 0 is the clip's floor; skate and floor do not depend
+        on the start's x/z or facing).
+
+        Returns:
+            the window's rotations Q (the foot lock's leg rotations in), the (T,) root
+            lowering in cm (None without lock), and the foot metrics.
+        """
+        feet = self._foot_geometry(target_path)
+        initial_root = offsets.new_tensor([0.0, root_y_cm, 0.0])
+        world_rotations, root = decode(
+            rotations, displacement, offsets, initial_root=initial_root, floor_cm=floor_cm
+        )
+        lowering = None
+        if lock:
+            locked, locked_root = foot_lock(world_rotations, root, offsets, feet, contacts, fps)
+            rotations = torch.cat((rotations[:, :1], locked[:, 1:]), dim=1)
+            lowering = locked_root[:, 1] - root[:, 1]
+            world_rotations, root = locked, locked_root
+        global_rotations, positions = forward_kinematics(
+            world_rotations, offsets, CANONICAL_PARENTS, root
+        )
+        return rotations, lowering, foot_report(global_rotations, positions, feet, contacts, fps)
+
     def _evaluate(
         self,
         pair: Pair,
         rotations: Tensor,
-        source: MotionTensors,
         offsets: Tensor,
+        displacement: Tensor,
         fps: float,
         gt: MotionTensors | None,
         start: int,
+        lowering: Tensor | None,
+        feet: FootReport,
     ) -> WindowResult:
         _, local = forward_kinematics(rotations.to(torch.float64), offsets, CANONICAL_PARENTS)
-        errors: tuple[float | None, ...] = (None, None, None)
+        errors: tuple[float | None, ...] = (None, None, None, None)
         if gt is not None:
             h_gt = float(height_cm(gt.offsets))  # get_height of the GT's frame 0: its bones
-            world = put_in_world(
-                local,
-                scale_displacement(
-                    source.displacement, source.height_cm, float(height_cm(offsets))
-                ),
-            )
+            world = put_in_world(local, displacement)
+            if lowering is not None:  # the foot lock's root lowering is global motion
+                world = world + lowering[:, None, None] * world.new_tensor([0.0, 1.0, 0.0])
             world_gt = put_in_world(gt.local_positions, gt.displacement)
             errors = (
                 float(mse(world, world_gt, h_gt)),
                 float(mse(local, gt.local_positions, h_gt)),
                 float(mse_sq(world, world_gt, h_gt)),
+                float(mse(world[:, :1], world_gt[:, :1], h_gt)),
             )
         pen_frames = None
-        if pair.target_character.stem not in self.exclude_from_pen:
+        if self.pen and pair.target_character.stem not in self.exclude_from_pen:
             pen_frames = self._penetration(pair.target_character, rotations, offsets)
         return WindowResult(
             start=start,
@@ -233,6 +337,8 @@ class Runner:
             pen_per_frame=pen_frames,
             curv_joints=joint_curvature(local, fps).numpy(),
             trajectory_cm=local[:, TRAJECTORY_JOINT].numpy(),
+            mse_root=errors[3],
+            feet=feet,
         )
 
     def run(self, pair: Pair, starts: Sequence[int] | None = None) -> PairResult:
@@ -261,6 +367,11 @@ class Runner:
         )
         npz_offsets = torch.tensor(target.skeleton.offsets_cm, dtype=torch.float64)
         npz_offsets[0] = torch.tensor([0.0, float(npz_offsets[0, 1]), 0.0], dtype=torch.float64)
+        # Without GT the feet need the target's height above the floor, which the npz root
+        # (Pen and Curv's gamma_B) does not give: retarget()'s rule, floor_diff on Q_A.
+        feet_root_y = None
+        if gt is None:
+            feet_root_y = float(target_offsets(source.tensors, target)[0, 1])
 
         floor_diff = torch.zeros((), dtype=torch.float64)
         if gt is not None:
@@ -291,16 +402,41 @@ class Runner:
                     window_a.local_positions[:, TRAJECTORY_JOINT].numpy(),
                 )
             )  # fmt: skip
+            stop = start + self.window_frames
+            contacts = source.contacts.slice(start, stop)
+            displacement = root_displacement(
+                window_a.displacement, self.root, window_a.offsets, offsets
+            )
+            vertical = root_scales(self.root, window_a.offsets, offsets)[1]
+            root_y = float(offsets[0, 1]) if feet_root_y is None else feet_root_y
+            root_y += vertical * float(source.rise[start])
+            computed: dict[str, Tensor] = {}  # method -> Q_B, shared by NAME and NAME+lock
             for name, method in self.methods.items():
                 if method is None:
                     if window_b is None:
                         continue  # no GT: the GT row pools only the windows that have one
+                    assert gt is not None  # window_b is a window of it
                     rotations = window_b.rotations
+                    # Mixamo's own clip in its own world: its root path, its floor.
+                    gt_y = float(window_b.offsets[0, 1]) + float(gt.rise[start])
+                    _, lowering, feet = self._feet(
+                        pair.target_character, rotations, window_b.displacement,
+                        window_b.offsets, gt_y, gt.tensors.floor_cm, contacts, source.fps,
+                        lock=False,
+                    )  # fmt: skip
                 else:
-                    rotations = method(
-                        RetargetRequest(window_a, source_character, target, offsets)
-                    ).detach()
-                method_windows[name].append(
-                    self._evaluate(pair, rotations, window_a, offsets, source.fps, window_b, start)
-                )
+                    base, lock = split_lock(name)
+                    if base not in computed:
+                        computed[base] = method(
+                            RetargetRequest(window_a, source_character, target, offsets)
+                        ).detach()
+                    rotations, lowering, feet = self._feet(
+                        pair.target_character, computed[base].to(torch.float64), displacement,
+                        offsets, root_y, source.tensors.floor_cm, contacts, source.fps, lock,
+                    )  # fmt: skip
+                result = self._evaluate(
+                    pair, rotations, offsets, displacement, source.fps, window_b, start,
+                    lowering, feet,
+                )  # fmt: skip
+                method_windows[name].append(result)
         return PairResult(pair, source_windows, method_windows)

@@ -22,11 +22,13 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from ..bench import (
     DEFAULT_BENCHMARK,
     GT_METHOD,
+    LOCK_SUFFIX,
     Runner,
     benchmark_pairs,
     load_benchmark,
     read_pairs_csv,
     run_pairs,
+    split_lock,
     write_pairs_csv,
     write_plots,
     write_report,
@@ -34,7 +36,9 @@ from ..bench import (
 )
 from ..config import parse_overrides
 from ..errors import StarError, StarInputError
+from ..retarget.footlock import FEET_MODES
 from ..retarget.methods import METHODS
+from ..retarget.root import BENCHMARK_ROOT, ROOT_POLICIES
 
 __all__ = ["register", "run"]
 
@@ -85,6 +89,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="skeleton that skins the target for Pen (Decision 5; default motion = gamma_B)",
     )
     parser.add_argument(
+        "--root",
+        choices=ROOT_POLICIES,
+        default=BENCHMARK_ROOT,
+        help="root-motion policy of the method rows (default height: the paper's protocol,"
+        " Decision 2; legs: scaled by leg length)",
+    )
+    parser.add_argument(
+        "--feet",
+        choices=FEET_MODES,
+        help="lock: beside every method row NAME, a row NAME+lock with the foot-lock pass"
+        " after it (a method named NAME+lock is that row alone)",
+    )
+    parser.add_argument(
+        "--no-pen",
+        action="store_true",
+        help="skip Pen, the slowest metric (every other number is unchanged)",
+    )
+    parser.add_argument(
         "--threads",
         type=int,
         default=2,
@@ -125,8 +147,12 @@ def _cpu_seconds() -> float:
 
 def run(args: argparse.Namespace) -> int:
     methods = list(dict.fromkeys([args.method, *args.baseline]))
+    if args.feet == "lock":
+        rows = [[name] if name == GT_METHOD else [name, split_lock(name)[0] + LOCK_SUFFIX]
+                for name in methods]  # fmt: skip
+        methods = list(dict.fromkeys(row for pair in rows for row in pair))
     for name in methods:
-        if name != GT_METHOD and name not in METHODS:
+        if name != GT_METHOD and split_lock(name)[0] not in METHODS:
             known = ", ".join(sorted([GT_METHOD, *METHODS]))
             raise StarError(f"unknown method {name!r}; known: {known}")
     if args.threads < 1:
@@ -150,11 +176,13 @@ def run(args: argparse.Namespace) -> int:
         Runner,
         methods,
         checkpoint=args.checkpoint,
-        options={args.method: parse_overrides(args.options, "--option")},
+        options={split_lock(args.method)[0]: parse_overrides(args.options, "--option")},
         exclude_from_pen=benchmark.exclude_from_pen,
         window_frames=benchmark.window_frames,
         fps=fps,
         lbs_skeleton=args.lbs_skeleton,
+        root=args.root,
+        pen=not args.no_pen,
     )
     started, cpu_started = time.perf_counter(), _cpu_seconds()
     with logging_redirect_tqdm():
@@ -167,7 +195,9 @@ def run(args: argparse.Namespace) -> int:
     notes = [
         f"Methods: {', '.join(methods)}. Pairs: "
         + ", ".join(f"{s} {n}" for s, n in counts.items())
-        + f". LBS skeleton: {args.lbs_skeleton}. {elapsed:.0f} s wall, {cpu:.0f} s CPU,"
+        + f". LBS skeleton: {args.lbs_skeleton}. Root: {args.root}."
+        + (" Pen not computed." if args.no_pen else "")
+        + f" {elapsed:.0f} s wall, {cpu:.0f} s CPU,"
         f" {args.threads} cores.",
     ]
     args.out.mkdir(parents=True, exist_ok=True)
