@@ -13,6 +13,7 @@ import pytest
 from star_retarget import io
 from star_retarget.cli import main
 from star_retarget.errors import StarInputError
+from star_retarget.retarget.humanoid import SLIM, make_humanoid
 
 from ..io._bvh_samples import (
     MIXAMO_LIKE_RIG,
@@ -21,6 +22,7 @@ from ..io._bvh_samples import (
     canonical_bvh_text,
     without_joints,
 )
+from ..retarget._files import write_clip, write_npz
 
 JSON_KEYS = {
     "kind", "source_joints", "canonical_joints_mapped", "missing_canonical", "frames", "fps",
@@ -221,3 +223,33 @@ def test_inspect_animation_only_fbx_exits_cleanly(shared_data: Path) -> None:
     )
     assert done.returncode == 0, done.stderr
     assert '"canonical_joints_mapped": 22' in done.stdout
+
+
+def test_contacts_of_a_walk(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = write_clip(SLIM, tmp_path / "walk.bvh")
+    assert main(["inspect", "--json", "--contacts", str(path)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) == JSON_KEYS | {"contacts"}
+    for foot in ("left", "right"):
+        contact = report["contacts"][foot]
+        labels = contact["labels"]
+        assert len(labels) == report["frames"] and set(labels) <= {"0", "1"}
+        # Segments are the runs of 1s, and the fraction their share of the frames.
+        runs = [[a, b] for a, b in contact["segments"]]
+        assert (
+            "".join("1" if any(a <= t < b for a, b in runs) else "0" for t in range(len(labels)))
+            == labels
+        )
+        assert contact["fraction"] == labels.count("1") / len(labels)
+    # A walk: each foot is down for a while and up for a while.
+    for foot in ("left", "right"):
+        assert 0.0 < report["contacts"][foot]["fraction"] < 1.0
+    assert main(["inspect", "--contacts", str(path)]) == 0
+    assert "left foot contact" in capsys.readouterr().out
+
+
+def test_contacts_of_a_character_is_one_error_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_npz(make_humanoid(SLIM), tmp_path / "slim.npz")
+    assert_one_line_error(path, "a character file has no foot contacts", capsys, "--contacts")

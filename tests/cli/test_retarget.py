@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -51,10 +52,12 @@ def test_one_clip_to_bvh_and_glb(files, tmp_path, capsys) -> None:
     argv += ["--target", str(files["stout"]), "-o", str(out_bvh), "-o", str(out_glb)]
     assert main(argv) == ExitStatus.OK
     lines = capsys.readouterr().out.splitlines()
-    assert lines == [
-        f"wrote {out_bvh} (35 frames, Stout, copy)",
-        f"wrote {out_glb} (35 frames, Stout, copy)",
+    assert [line.split(";")[0] for line in lines] == [
+        f"wrote {out_bvh} (35 frames, Stout, copy, root legs",
+        f"wrote {out_glb} (35 frames, Stout, copy, root legs",
     ]
+    # The summary gives the feet against the source's contacts.
+    assert re.search(r"; foot skate \d+\.\d cm/s, floor penetration \d+\.\d cm mean", lines[0])
     assert_glb_matches_bvh(out_glb, out_bvh)
     # Copy does not use the source mesh: without --source the result is the same.
     out2 = tmp_path / "meshless.bvh"
@@ -189,3 +192,15 @@ def test_every_mousey_to_ortiz_pair(shared_data, tmp_path) -> None:
     for name in names:
         bvh, glb = _retarget_pair(shared_data, name, tmp_path)
         assert_glb_matches_bvh(glb, bvh)
+
+
+def test_root_and_feet_flags(files, tmp_path, capsys) -> None:
+    out = tmp_path / "locked.bvh"
+    argv = ["retarget", str(files["clip"]), "--target", str(files["stout"]), "-o", str(out)]
+    assert main([*argv, "--root", "height", "--feet", "lock"]) == ExitStatus.OK
+    line = capsys.readouterr().out
+    assert ", root height, feet locked; foot skate " in line
+    assert "floor penetration 0.0 cm mean / 0.0 cm max" in line
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--root", "hips"])
+    assert exit_info.value.code == ExitStatus.USAGE

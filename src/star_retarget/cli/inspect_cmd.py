@@ -1,4 +1,4 @@
-"""``star inspect PATH [--json] [--strict]``: what a motion or character file holds.
+"""``star inspect PATH [--json] [--strict] [--contacts]``: what a motion or character file holds.
 
 A diagnostic: missing canonical joints are reported (``missing_canonical``), with exit
 status 0, in both output modes, unless ``--strict`` is given; every loader that needs the
@@ -6,7 +6,9 @@ full mapping (``io.load_motion``, retargeting) fails instead. A file that cannot
 at all is an error (exit 1). The rig is matched against every known joint map
 (``io.joint_maps``: Mixamo, CMU, Bandai); the missing joints are those of the closest map.
 A format holding both (FBX, glTF) is reported as a character when it has a skinned mesh,
-else as a motion.
+else as a motion. ``--contacts`` adds a motion's foot contacts (``retarget.feet``): per foot,
+the share of frames in contact, the contacts as [start, stop) frame ranges and, in JSON, one
+label a frame ("1" in contact).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from .. import io
 from ..errors import StarInputError
 from ..io.joint_maps import JOINT_MAPS, unmapped_joints
 from ..io.rest_pose import canonicalize_motion
+from ..retarget.feet import motion_contacts
 
 __all__ = ["inspect_file", "register", "run"]
 
@@ -33,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
         "--strict", action="store_true", help="fail (exit 1) if a canonical joint is missing"
+    )
+    parser.add_argument(
+        "--contacts", action="store_true", help="a motion's foot contacts, frame by frame"
     )
     parser.set_defaults(run=run)
 
@@ -76,6 +82,37 @@ def _motion_report(path: Path) -> dict[str, Any]:
     }
 
 
+def _segments(labels: Sequence[bool]) -> list[list[int]]:
+    """[start, stop) frame ranges of the runs of True."""
+    segments: list[list[int]] = []
+    for t, label in enumerate(labels):
+        if label and (t == 0 or not labels[t - 1]):
+            segments.append([t, t + 1])
+        elif label:
+            segments[-1][1] = t + 1
+    return segments
+
+
+def contacts_report(path: Path) -> dict[str, Any]:
+    """``star inspect --contacts``'s ``contacts`` key: per foot (left, right), ``fraction``,
+    ``segments`` ([start, stop) frames) and ``labels`` (one "0"/"1" a frame).
+
+    Raises:
+        StarInputError: if the file is not a motion on a rig that folds onto the canonical joints.
+    """
+    motion = io.load_motion(path)
+    feet = motion_contacts(motion).foot
+    report = {}
+    for side, name in enumerate(("left", "right")):
+        labels = [bool(x) for x in feet[:, side]]
+        report[name] = {
+            "fraction": sum(labels) / len(labels),
+            "segments": _segments(labels),
+            "labels": "".join("1" if x else "0" for x in labels),
+        }
+    return report
+
+
 def inspect_file(path: Path) -> dict[str, Any]:
     """The report of one file: the keys of ``star inspect --json``.
 
@@ -99,6 +136,10 @@ def run(args: argparse.Namespace) -> int:
         raise StarInputError(
             args.path, f"canonical joints missing: {', '.join(report['missing_canonical'])}"
         )
+    if args.contacts:
+        if report["kind"] != "motion":
+            raise StarInputError(args.path, "a character file has no foot contacts (--contacts)")
+        report["contacts"] = contacts_report(args.path)
     if args.json:
         print(json.dumps(report))
         return 0
@@ -113,6 +154,15 @@ def run(args: argparse.Namespace) -> int:
         ("height (cm)", "-" if report["height_cm"] is None else f"{report['height_cm']:.2f}"),
         ("vertices", "-" if report["vertices"] is None else str(report["vertices"])),
     ]
+    for name, foot in report.get("contacts", {}).items():
+        ranges = ", ".join(f"{a}-{b}" for a, b in foot["segments"]) or "none"
+        rows.append(
+            (
+                f"{name} foot contact",
+                f"{100 * foot['fraction']:.1f} % of frames, {len(foot['segments'])} contacts"
+                f" [start-stop): {ranges}",
+            )
+        )
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
         print(f"{label:<{width}}  {value}")

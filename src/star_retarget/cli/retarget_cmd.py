@@ -10,6 +10,11 @@ target's skinned mesh, animated). Given a folder, every motion file directly in 
 retarget to OUTDIR/<clip>.<format> (default format bvh) with a progress bar; a file that
 cannot be used is reported and skipped (exit status 1 at the end). Outputs are written
 atomically: an error or Ctrl-C never leaves a partial file.
+
+--root picks the root-motion policy (default legs: the root path scaled by the leg-length
+ratio; height: Decision 2's height ratio, the paper's rule; in_place; source), --feet lock
+plants the feet the source plants. The summary line of one clip gives the result's foot skate
+and floor penetration against the source's foot contacts.
 """
 
 from __future__ import annotations
@@ -23,6 +28,9 @@ from ..config import parse_overrides
 from ..errors import StarError
 from ..retarget import METHODS, retarget, retarget_folder, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
+from ..retarget.feet import motion_contacts, motion_foot_report
+from ..retarget.footlock import FEET_MODES
+from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
 
 __all__ = ["register", "run"]
 
@@ -58,6 +66,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="a method setting, e.g. --option lambda_lp=30 for optimize (repeatable)",
     )
     parser.add_argument(
+        "--root",
+        choices=ROOT_POLICIES,
+        default=DEFAULT_ROOT,
+        help=f"root-motion policy (default {DEFAULT_ROOT}; height is the paper's rule)",
+    )
+    parser.add_argument("--feet", choices=FEET_MODES, help="lock: plant the feet the source plants")
+    parser.add_argument(
         "--format",
         dest="formats",
         action="append",
@@ -87,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             checkpoint=args.checkpoint,
             options=options,
+            root=args.root,
+            feet=args.feet,
             formats=tuple(args.formats or ("bvh",)),
             progress=not args.quiet,
         )
@@ -104,8 +121,15 @@ def run(args: argparse.Namespace) -> int:
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
     motion = io.load_motion(args.motion)
-    result = retarget(motion, source, target, args.method, args.checkpoint, options)
+    result = retarget(
+        motion, source, target, args.method, args.checkpoint, options, args.root, args.feet
+    )
+    feet = motion_foot_report(result, target, motion_contacts(motion))
     for path in args.output:
         save_result(result, target, path)
-        _say(args, f"wrote {path} ({result.num_frames} frames, {target.name}, {args.method})")
+        _say(
+            args,
+            f"wrote {path} ({result.num_frames} frames, {target.name}, {args.method}, root"
+            f" {args.root}{', feet locked' if args.feet else ''}; {feet.summary()})",
+        )
     return 0
