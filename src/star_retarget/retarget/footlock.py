@@ -45,8 +45,9 @@ __all__ = ["BLEND_S", "FEET_MODES", "REACH", "check_feet_mode", "foot_lock", "tw
 FEET_MODES: tuple[str, ...] = ("lock",)
 BLEND_S = 0.2  # blend in/out around each contact, seconds (12 frames at 60 fps)
 SMOOTH_S = 0.05  # smoothing of the floor lift and of the root lowering, seconds
-# Two running means of the ankle offsets over ±1 frame at 60 fps: on Mixamo walks they took the
-# lock's Curv increase from +11 % to +1-8 % for a foot skate 0.19-0.24x Copy's instead of 0.1x.
+# Two running means of the ankle offsets over ±1 frame at 60 fps. Measured on Catwalk Walk and
+# Body Jab Cross onto Big_Vegas (Copy, root height): Curv +19 % / +2 % over Copy's without
+# them, +8 % / 0 % with them, for a foot skate of 0.13x / 0.11x and 0.24x / 0.19x Copy's.
 PIN_SMOOTH_S = 0.017
 REACH = 0.995  # the farthest IK extends a leg, as a fraction of thigh + shin
 _FLOOR_TOLERANCE_CM = 1e-3
