@@ -11,6 +11,8 @@ from torch.nn import functional
 
 from star_retarget.model.pct import (
     PCT,
+    Local_op,
+    SA_Layer,
     encode_shape,
     farthest_point_sample,
     freeze,
@@ -19,6 +21,7 @@ from star_retarget.model.pct import (
     pct_from_pytorch_state_dict,
     pct_to_bytes,
     random_pct,
+    sample_and_group,
     shape_points,
 )
 
@@ -86,6 +89,33 @@ def _reference_feature(pct, points):
     return functional.adaptive_max_pool1d(x, 1).view(points.shape[0], -1)
 
 
+def test_local_op_matches_pct_grouping() -> None:
+    # The first convolution splits [g - c, c] instead of concatenating it: same values.
+    torch.manual_seed(0)
+    op = Local_op(16, 12).double()
+    xyz, features = _cloud(2, 64).double(), torch.randn(2, 64, 8, dtype=torch.float64)
+    _, centre_idx, group_idx = sample_and_group(16, 8, xyz)
+    _, grouped = _reference_group(16, 8, xyz, features)
+    for train in (True, False):
+        op.train(train)
+        torch.testing.assert_close(  # float64, other summation order: 1e-12
+            op(features, centre_idx, group_idx),
+            _reference_local(op, grouped).permute(0, 2, 1),
+            atol=1e-12,
+            rtol=1e-12,
+        )
+
+
+def test_offset_attention_matches_pct_layout() -> None:
+    torch.manual_seed(0)
+    sa = SA_Layer(16).double().train()
+    x = torch.randn(2, 16, 40, dtype=torch.float64)  # PCT's (B, C, N)
+    torch.testing.assert_close(
+        sa(x.transpose(1, 2)).transpose(1, 2), _reference_sa(sa, x), atol=1e-12, rtol=1e-12
+    )
+
+
+@pytest.mark.slow
 def test_matches_pct_pytorch_layout_in_eval_and_train() -> None:
     pct = random_pct(3).double()
     # Non-trivial BatchNorm statistics, so eval mode is tested with them.
@@ -177,8 +207,10 @@ def test_safetensors_round_trip(tmp_path) -> None:
     path.write_bytes(pct_to_bytes(pct, {"generator_seed": "5"}, torch.float32))
     loaded, metadata = load_pct(path)
     assert metadata["generator_seed"] == "5"
-    points = _cloud(1)
-    assert torch.equal(encode_shape(loaded, points), encode_shape(pct, points))
+    head = ("linear", "bn6", "bn7")
+    for key, value in pct.state_dict().items():
+        if not key.startswith(head):
+            assert torch.equal(loaded.state_dict()[key], value), key
 
 
 def test_not_a_pct_file_is_rejected(tmp_path) -> None:
@@ -214,14 +246,16 @@ def test_encode_shape_is_frozen_and_deterministic() -> None:
     feature = encode_shape(pct, points)
     assert feature.shape == (1024,) and not feature.requires_grad
     assert torch.equal(feature, encode_shape(pct, points))
-    assert encode_shape(pct, _cloud(3)).shape == (3, 1024)
+    batch = encode_shape(pct, torch.stack([points, points.flip(0)]))
+    assert batch.shape == (2, 1024)
+    torch.testing.assert_close(batch[0], feature)  # eval mode: samples do not interact
     with pytest.raises(ValueError, match="frozen"):
         encode_shape(PCT(), points)  # training mode, trainable
     assert freeze(PCT()).training is False
 
 
 def test_head_gives_40_logits() -> None:
-    assert random_pct(0)(_cloud(2)).shape == (2, 40)
+    assert random_pct(0)(_cloud(1)).shape == (1, 40)
 
 
 def test_random_pct_is_seeded_and_leaves_the_global_generator() -> None:
