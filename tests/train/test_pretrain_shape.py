@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
 from star_retarget.cli import main
-from star_retarget.train.pretrain_shape import PretrainConfig, lr_at, smoothed_cross_entropy
+from star_retarget.train.pretrain_shape import (
+    PretrainConfig,
+    lr_at,
+    recalibrate_batchnorm,
+    smoothed_cross_entropy,
+)
 
 
 def test_cosine_schedule_ends() -> None:
@@ -40,3 +46,17 @@ def test_cli_rejects_bad_epochs(capsys, tmp_path) -> None:
         main(["pretrain-shape", "--out", str(tmp_path / "x.safetensors"), "--epochs", "0"])
     assert exit_info.value.code == 2
     assert "must be >= 1" in capsys.readouterr().err
+
+
+def test_batchnorm_recalibration_gives_the_data_statistics() -> None:
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.BatchNorm1d(6)).eval()
+    net[1].running_mean.fill_(5.0)  # stale statistics of "older weights"
+    points = (np.random.default_rng(0).normal(size=(70, 2, 3)) * 3 + 1).astype(np.float32)
+    recalibrate_batchnorm(net, points, batch_size=32)
+    flat = torch.from_numpy(points).flatten(1)
+    # The cumulative mean of three batch means (32, 32, 6 samples), weighted per batch as
+    # update_bn does: close to, not exactly, the mean over all 70 samples.
+    batch_means = torch.stack([flat[i : i + 32].mean(0) for i in (0, 32, 64)])
+    torch.testing.assert_close(net[1].running_mean, batch_means.mean(0))
+    assert not net.training  # the mode is restored

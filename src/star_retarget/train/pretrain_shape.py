@@ -29,7 +29,14 @@ from ..data.shapes import CLASS_NAMES, augment, make_shape_set
 from ..io._atomic import atomic_write
 from ..model.pct import PCT, freeze, pct_to_bytes
 
-__all__ = ["PretrainConfig", "lr_at", "pretrain_shape", "smoothed_cross_entropy"]
+__all__ = [
+    "PretrainConfig",
+    "lr_at",
+    "pretrain_shape",
+    "recalibrate_batchnorm",
+    "smoothed_cross_entropy",
+    "write_weights",
+]
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +86,36 @@ def _accuracy(pct: PCT, points: np.ndarray, labels: np.ndarray, batch_size: int)
     return correct / len(points)
 
 
+def recalibrate_batchnorm(pct: PCT, points: np.ndarray, batch_size: int) -> None:
+    """Recompute every BatchNorm's running statistics for the final weights.
+
+    A short run moves the weights faster than the running averages (momentum 0.1) follow,
+    and eval mode then uses statistics of older weights: after the 40 steps of the packaged
+    run the network gave one class for every validation shape. As
+    ``torch.optim.swa_utils.update_bn``: the cumulative mean over the un-augmented training
+    shapes, in batches, weights untouched.
+    """
+    batches = [
+        torch.from_numpy(points[i : i + batch_size]) for i in range(0, len(points), batch_size)
+    ]
+    with torch.no_grad():
+        torch.optim.swa_utils.update_bn(batches, pct)
+
+
+def write_weights(
+    pct: PCT,
+    metadata: dict[str, str],
+    out: str | Path,
+    float32_out: str | Path | None = None,
+) -> None:
+    """Freeze ``pct`` and write it to ``out`` in float16 (and to ``float32_out`` in float32)."""
+    freeze(pct)
+    for path, dtype in ((out, torch.float16), (float32_out, torch.float32)):
+        if path is not None:
+            with atomic_write(path) as stream:
+                stream.write(pct_to_bytes(pct, {**metadata, "dtype": str(dtype)}, dtype))
+
+
 def pretrain_shape(
     config: PretrainConfig, out: str | Path, float32_out: str | Path | None = None
 ) -> dict[str, float]:
@@ -111,7 +148,7 @@ def pretrain_shape(
     )
     steps_per_epoch = len(train_points) // config.batch_size  # PCT drops the last batch
     total_steps = config.epochs * steps_per_epoch
-    step, train_acc, val_acc = 0, 0.0, 0.0
+    step, train_acc = 0, 0.0
     with (
         logging_redirect_tqdm(),
         tqdm(total=total_steps, desc="pretrain-shape", unit="step", disable=None) as bar,
@@ -139,8 +176,10 @@ def pretrain_shape(
                 if bar.disable and step % 5 == 0:  # no bar off a terminal: a line now and then
                     log.info("step %d/%d: loss %.3f", step, total_steps, loss.item())
             train_acc = correct / seen
-            val_acc = _accuracy(pct, val_points, val_labels, config.batch_size)
-            log.info("epoch %d: train acc %.3f, val acc %.3f", epoch, train_acc, val_acc)
+            log.info("epoch %d: train acc %.3f (running, augmented)", epoch, train_acc)
+    recalibrate_batchnorm(pct, train_points, config.batch_size)
+    val_acc = _accuracy(pct, val_points, val_labels, config.batch_size)
+    log.info("BatchNorm statistics recomputed; val acc %.3f", val_acc)
 
     wall_s = time.perf_counter() - started
     metadata = {
@@ -157,9 +196,5 @@ def pretrain_shape(
         "torch": torch.__version__,
         "star_version": version("star-retarget"),
     }
-    freeze(pct)
-    for path, dtype in ((out, torch.float16), (float32_out, torch.float32)):
-        if path is not None:
-            with atomic_write(path) as stream:
-                stream.write(pct_to_bytes(pct, {**metadata, "dtype": str(dtype)}, dtype))
+    write_weights(pct, metadata, out, float32_out)
     return {"train_acc": train_acc, "val_acc": val_acc, "wall_s": wall_s}
