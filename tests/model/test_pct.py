@@ -264,3 +264,14 @@ def test_random_pct_is_seeded_and_leaves_the_global_generator() -> None:
     assert torch.equal(torch.random.get_rng_state(), state)
     for p, q in itertools.zip_longest(a.parameters(), b.parameters()):
         assert torch.equal(p, q)
+
+
+def test_packaged_weights_are_frozen_pct_with_their_seed() -> None:
+    from importlib import resources
+
+    path = resources.files("star_retarget.model") / "weights" / "pct_shape_v1.safetensors"
+    assert path.is_file() and path.stat().st_size <= 6 * 2**20  # the packaging budget
+    pct, metadata = load_pct()
+    assert metadata["generator_seed"] == "0" and metadata["dtype"] == "torch.float16"
+    assert not pct.training and not any(p.requires_grad for p in pct.parameters())
+    assert all(t.dtype == torch.float32 for t in pct.state_dict().values() if t.is_floating_point())
