@@ -41,7 +41,7 @@ def _median_s(fn: Callable[[], object], repeats: int) -> float:
 def _vertices(name: str) -> tuple[str, torch.Tensor]:
     path = CHARACTERS / f"{name}.npz"
     if path.is_file():
-        return path.name, torch.from_numpy(load_character(path).rest_vertices_cm).float()
+        return path.name, torch.tensor(load_character(path).rest_vertices_cm, dtype=torch.float32)
     return "synthetic 6,000 vertices", torch.rand(6000, 3) * 180.0
 
 
@@ -101,7 +101,7 @@ def main() -> None:
         worst = (0.0, 0.0, "")
         for path in sorted(CHARACTERS.glob("*.npz")):
             points = shape_points(
-                torch.from_numpy(load_character(path).rest_vertices_cm).float(),
+                torch.tensor(load_character(path).rest_vertices_cm, dtype=torch.float32),
                 torch.Generator().manual_seed(0),
             )
             f16, f32 = encode_shape(pct, points), encode_shape(pct32, points)
