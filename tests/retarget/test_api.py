@@ -153,7 +153,7 @@ def test_save_result_bvh_round_trip(clip, slim, stout, tmp_path) -> None:
     back = load_motion(path)
     # BVH stores 6 decimals of cm and degrees: 1e-6 deg x ~100 cm lever ~ 2e-6 cm.
     torch.testing.assert_close(_positions(back), _positions(result), atol=1e-4, rtol=0)
-    with pytest.raises(StarInputError, match=r"unsupported output type; expected one of \.bvh"):
+    with pytest.raises(StarInputError, match=r"unsupported file type; expected one of \.bvh"):
         save_result(result, stout, tmp_path / "walk.txt")
 
 
