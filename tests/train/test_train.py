@@ -4,14 +4,17 @@ save -> load, resume on the same curve, DDP against one process, bad checkpoints
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import sys
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import pytest
 import torch
+from safetensors import safe_open
+from safetensors.torch import load_file, save_file
 
 from star_retarget.cli import main
 from star_retarget.data.clips import training_set
@@ -111,14 +114,14 @@ def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path:
     for name in ("cut", "junk"):
         with pytest.raises(StarInputError, match="not a readable checkpoint"):
             load_model(tmp_path / f"{name}.safetensors")
+    # Weights of a narrower network under the default network's config.
     other = StarNet(ModelConfig(hidden_channels=32))
     save_model(tmp_path / "other.safetensors", other, pct, {}, {})
-    raw = (
-        (tmp_path / "other.safetensors")
-        .read_bytes()
-        .replace(b'"hidden_channels": 32', b'"hidden_channels": 64')
-    )
-    (tmp_path / "mismatch.safetensors").write_bytes(raw)
+    with safe_open(str(tmp_path / "other.safetensors"), framework="pt") as f:
+        metadata = f.metadata()
+    metadata["model_config"] = json.dumps(asdict(ModelConfig()))
+    tensors = load_file(tmp_path / "other.safetensors")
+    save_file(tensors, tmp_path / "mismatch.safetensors", metadata)
     with pytest.raises(StarInputError, match="do not fit the network"):
         load_model(tmp_path / "mismatch.safetensors")
 
