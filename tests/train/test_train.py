@@ -174,5 +174,9 @@ def test_two_ddp_processes_match_one_process(tmp_path: Path, shared_data: Path) 
     one = load_model(tmp_path / "one" / "model.safetensors").net.state_dict()
     two = load_model(tmp_path / "two" / "model.safetensors").net.state_dict()
     for key in one:
-        # float32 sums of two half-batch gradients vs one: rounding only.
-        torch.testing.assert_close(two[key], one[key], rtol=1e-4, atol=1e-5, msg=key)
+        # float32 sums of two half-batch gradients vs one differ by rounding only, but Adam
+        # turns a rounding-level gradient into a full lr step: the key part of each qkv bias
+        # has an exactly zero gradient (softmax ignores a constant on the logits), so after
+        # two steps of lr 1e-3 it may differ by up to 4e-3. Measured: 1.3e-4 there, 4e-6 on
+        # every weight matrix.
+        torch.testing.assert_close(two[key], one[key], rtol=1e-3, atol=2.5e-4, msg=key)
