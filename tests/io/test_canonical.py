@@ -60,11 +60,24 @@ def test_fold_skeleton_keeps_rest_positions() -> None:
     )
 
 
-def test_rotating_intermediate_is_an_error() -> None:
+def test_rotating_intermediate_is_composed_and_its_drift_stated(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # Issue 15: a rotating intermediate folds (rotations composed) instead of failing.
     channels, values = mixamo_like_values(4, seed=2, rotating=("Spine1_split",))
     raw = read_text(bvh_text(MIXAMO_LIKE_RIG, channels, values))
-    with pytest.raises(StarInputError, match=r"intermediate joint 'Spine1_split' rotates by"):
-        io.to_canonical(raw, "clip.bvh")
+    folded = io.to_canonical(raw, "clip.bvh")
+    idx = [raw.skeleton.index(name) for name in CANONICAL_JOINTS]
+    raw_rotations, _ = forward_kinematics(
+        torch.tensor(raw.rotations), torch.tensor(raw.skeleton.offsets_cm), raw.skeleton.parents
+    )
+    rotations, _ = forward_kinematics(
+        torch.tensor(folded.rotations), torch.tensor(folded.skeleton.offsets_cm), CANONICAL_PARENTS
+    )
+    torch.testing.assert_close(rotations, raw_rotations[:, idx], atol=1e-12, rtol=0)
+    with caplog.at_level("INFO"):
+        io.rest_pose.canonicalize_motion(raw, "clip.bvh")
+    assert "joint positions within" in caplog.text and "of the source's" in caplog.text
 
 
 def test_tiny_intermediate_rotation_is_folded_into_the_child() -> None:

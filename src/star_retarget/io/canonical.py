@@ -7,8 +7,10 @@ with other names, e.g. CMU or Bandai). Joints that are not canonical are dropped
 - a dropped joint *between* two canonical joints (SAN's ``*_split``, Aj's ``Pelvis``) is an
   intermediate. Decision 1: the kept child's offset becomes rest position(child) - rest
   position(nearest kept ancestor), and its local rotation the product of the intermediates'
-  local rotations ⊗ its own. Folding is exact only when the intermediates do not rotate, so
-  an intermediate rotating by ``MAX_INTERMEDIATE_ANGLE_RAD`` or more in any frame is an error.
+  local rotations ⊗ its own. Every kept joint keeps its world rotation; positions are exact
+  when the intermediates do not rotate. A rotating intermediate (a fourth spine joint, a
+  second neck joint) moves the kept joints below it from the source's positions, by
+  about its angle times the bones below it (``rest_pose.alignment_position_error_cm``).
 - a dropped joint below the canonical tree (fingers, ``HeadTop_End``, eyes) is simply dropped.
 
 The inverse, ``from_canonical``, puts a canonical motion onto a full rig: non-canonical
@@ -18,6 +20,7 @@ keeps every canonical world rotation exact because the intermediates are identit
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -40,8 +43,11 @@ __all__ = [
     "to_canonical",
 ]
 
-# Decision 1: folded intermediates must be identity to this angle in every frame. The shared
-# rigs' Pelvis and *_split joints are identity to |q_xyz| <= 4.4e-8 (spec §1).
+log = logging.getLogger(__name__)
+
+# Decision 1: folded intermediates are exact when identity. The shared rigs' Pelvis and *_split
+# joints are identity to |q_xyz| <= 4.4e-8 (spec §1); rotating ones (other rigs' extra spine
+# joints) are composed into their kept child and the positions below drift (issue 15).
 MAX_INTERMEDIATE_ANGLE_RAD = 1e-3
 
 
@@ -191,8 +197,9 @@ def to_canonical(
 ) -> Motion:
     """Fold a motion of any Mixamo-like rig onto the canonical 22 joints (Decision 1).
 
-    Every canonical joint keeps its world pose in every frame (exactly, up to the identity
-    tolerance of the folded intermediates). A motion already canonical comes back as is.
+    Every canonical joint keeps its world rotation in every frame; its world position is
+    exact where the folded intermediates do not rotate. A motion already canonical comes
+    back as is.
 
     Args:
         motion: a clip of the source rig; rotations (T, J, 4) local.
@@ -202,8 +209,8 @@ def to_canonical(
         The (T, 22, 4) motion of ``fold_skeleton(motion.skeleton)``, same root trajectory,
         fps and name.
     Raises:
-        StarInputError: if a canonical joint is missing ("canonical joints missing: ..."),
-            the tree contradicts the canonical one, or an intermediate joint rotates.
+        StarInputError: if a canonical joint is missing ("canonical joints missing: ...")
+            or the tree contradicts the canonical one.
     """
     if motion.skeleton.is_canonical and joint_map is None:
         return motion
@@ -217,15 +224,11 @@ def to_canonical(
         dropped = mapping.intermediates.get(name, ())
         if dropped:
             chain = rotations[:, list(dropped)]  # (T, D, 4)
-            angles = quat_angle(chain)  # (T, D)
-            worst = int(torch.argmax(angles.max(dim=1).values))
-            if float(angles[worst].max()) >= MAX_INTERMEDIATE_ANGLE_RAD:
-                d = int(torch.argmax(angles[worst]))
-                raise StarInputError(
-                    source,
-                    f"intermediate joint {skeleton.joint_names[dropped[d]]!r} rotates by "
-                    f"{float(angles[worst, d]):.4g} rad at frame {worst}; only identity "
-                    f"rotations (< {MAX_INTERMEDIATE_ANGLE_RAD} rad) fold into {name}",
+            worst = float(quat_angle(chain).max())
+            if worst >= MAX_INTERMEDIATE_ANGLE_RAD:
+                names = ", ".join(skeleton.joint_names[d] for d in dropped)
+                log.debug(
+                    "%s: %s rotate (up to %.3g rad); composed into %s", source, names, worst, name
                 )
             product = chain[:, 0]
             for k in range(1, len(dropped)):

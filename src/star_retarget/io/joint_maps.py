@@ -1,5 +1,11 @@
 """Joint-name maps of other rigs onto the 22 canonical joints.
 
+The naming conventions ship as data, one JSON file each in ``io/rig_maps/`` (Mixamo, CMU
+in both namings, Bandai, HumanIK, Biovision, Unreal mannequin, Rokoko, VRM, SMPL), read as
+``NameMap``s; ``read_name_map`` reads a user's file of the same form (``--joint-map``).
+A ``NameMap`` may leave the spine, neck, clavicles and toes out: ``rig_mapping.map_rig``
+finds them from the tree and returns a complete ``JointMap`` for the rig.
+
 A ``JointMap`` says, for one family of rigs, which source joint drives each canonical joint
 (its world rotation and its position), which canonical joints have no source joint and are
 inserted on a source bone, the rig's length unit and the pose that ``rest_pose`` aligns onto
@@ -28,9 +34,11 @@ Lengths: CMU files are in the CMU ASF unit, 2.54 / 0.45 cm (CMU's FAQ: metres = 
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 
@@ -38,14 +46,18 @@ from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS
 from ..errors import StarInputError
 
 __all__ = [
+    "ANCHOR_JOINTS",
     "BANDAI",
     "CMU_3DSMAX",
     "CMU_CM_PER_UNIT",
     "CMU_MOTIONBUILDER",
     "JOINT_MAPS",
     "MIXAMO",
+    "NAME_MAPS",
     "JointMap",
+    "NameMap",
     "match_joint_map",
+    "read_name_map",
     "unmapped_joints",
 ]
 
@@ -110,95 +122,124 @@ class JointMap:
             raise ValueError(f"{self.name}: cm_per_unit must be positive")
 
 
-def _sided(left: Mapping[str, str]) -> dict[str, str]:
-    """Both sides of a map given for the left side: Left* -> Right*, *_L -> *_R."""
+@dataclass(frozen=True)
+class NameMap:
+    """A naming convention of humanoid rigs, from a JSON map file (``io/rig_maps/*.json``).
 
-    def mirror(name: str) -> str:
-        for a, b in (("Left", "Right"), ("_L", "_R")):
-            if a in name:
-                return name.replace(a, b)
-        raise ValueError(f"no side in {name!r}")
+    Unlike a ``JointMap`` it may leave canonical joints out: ``rig_mapping.map_rig`` finds
+    the spine, neck, clavicles and toes from the tree when the map does not name them or the
+    rig lacks them, so one map serves rigs with chains of other lengths.
 
-    both = dict(left)
-    both.update({mirror(c): mirror(s) for c, s in left.items() if c.startswith("Left")})
-    return both
+    Attributes:
+        name: the convention, e.g. "unreal".
+        about: one line on the rigs it is for.
+        joints: canonical name -> candidate source names, first present wins; names are
+            compared after namespace stripping and after a prefix common to the rig
+            (``mixamorigHips`` matches ``Hips``).
+        strict: every named joint must be present and is used as named (no chain finding).
+        rest: "fold": identity rest is the canonical T-pose, rotations fold by Decision 1
+            (Mixamo); "align": the rest pose is aligned onto the T-pose (``rest_pose``).
+        cm_per_unit: the length unit in cm, or None to find it from the leg length (a leg
+            shorter than 3 units is in metres).
+        inserted, reference_frame, has_rest_frame: as ``JointMap``.
+    """
+
+    name: str
+    joints: Mapping[str, tuple[str, ...]]
+    about: str = ""
+    strict: bool = False
+    rest: str = "align"
+    cm_per_unit: float | None = None
+    inserted: Mapping[str, float] = field(default_factory=dict)
+    reference_frame: int | None = None
+    has_rest_frame: bool = False
+
+    def __post_init__(self) -> None:
+        joints = {c: (s,) if isinstance(s, str) else tuple(s) for c, s in self.joints.items()}
+        object.__setattr__(self, "joints", MappingProxyType(joints))
+        object.__setattr__(self, "inserted", MappingProxyType(dict(self.inserted)))
+        if unknown := sorted(set(joints) - set(CANONICAL_JOINTS)):
+            raise ValueError(f"{self.name}: not canonical joints: {', '.join(unknown)}")
+        if absent := [c for c in ANCHOR_JOINTS if c not in joints]:
+            raise ValueError(f"{self.name}: must name {', '.join(absent)}")
+        if self.rest not in ("fold", "align"):
+            raise ValueError(f"{self.name}: rest must be 'fold' or 'align', got {self.rest!r}")
+        if self.cm_per_unit is not None and self.cm_per_unit <= 0:
+            raise ValueError(f"{self.name}: cm_per_unit must be positive")
+
+    def complete(self) -> JointMap:
+        """This map as a ``JointMap``, when it names every canonical joint once.
+
+        Raises:
+            ValueError: if it leaves a joint out or gives alternatives.
+        """
+        if any(len(s) != 1 for s in self.joints.values()):
+            raise ValueError(f"{self.name}: a complete map names one source joint each")
+        return JointMap(
+            self.name,
+            {c: s[0] for c, s in self.joints.items()},
+            self.inserted,
+            1.0 if self.cm_per_unit is None else self.cm_per_unit,
+            self.reference_frame,
+            self.rest == "align",
+            self.has_rest_frame,
+        )
 
 
-MIXAMO = JointMap("mixamo", {name: name for name in CANONICAL_JOINTS}, aligns_rest_pose=False)
-
-CMU_MOTIONBUILDER = JointMap(
-    "cmu_motionbuilder",
-    _sided(
-        {
-            "Hips": "Hips",
-            "Spine": "LowerBack",
-            "Spine1": "Spine",
-            "Spine2": "Spine1",
-            "Neck": "Neck1",
-            "Head": "Head",
-            "LeftUpLeg": "LeftUpLeg",
-            "LeftLeg": "LeftLeg",
-            "LeftFoot": "LeftFoot",
-            "LeftToeBase": "LeftToeBase",
-            "LeftShoulder": "LeftShoulder",
-            "LeftArm": "LeftArm",
-            "LeftForeArm": "LeftForeArm",
-            "LeftHand": "LeftHand",
-        }
-    ),
-    cm_per_unit=CMU_CM_PER_UNIT,
-    # The zero pose, not the converter's T-pose frame 0: it holds for any slice, and the
-    # dropped Neck drifts less from it (Head within 5.5 cm vs 8.0 cm on 01_01, 01_14).
-    reference_frame=None,
-    has_rest_frame=True,
+# The joints every map names: the root, the head and the limbs. The spine, neck, clavicles
+# and toes may be found from the tree (``rig_mapping``).
+ANCHOR_JOINTS: tuple[str, ...] = tuple(
+    name
+    for name in CANONICAL_JOINTS
+    if not name.startswith(("Spine", "Neck")) and not name.endswith(("Shoulder", "ToeBase"))
 )
+_MAP_KEYS = frozenset(NameMap.__dataclass_fields__) | {"order"}
 
-CMU_3DSMAX = JointMap(
-    "cmu_3dsmax",
-    _sided(
-        {
-            "Hips": "Hips",
-            "Spine": "lowerback",
-            "Spine1": "Chest",
-            "Spine2": "Chest2",
-            "Neck": "Neck",
-            "Head": "Head",
-            "LeftUpLeg": "LeftHip",
-            "LeftLeg": "LeftKnee",
-            "LeftFoot": "LeftAnkle",
-            "LeftToeBase": "LeftToe",
-            "LeftShoulder": "LeftCollar",
-            "LeftArm": "LeftShoulder",
-            "LeftForeArm": "LeftElbow",
-            "LeftHand": "LeftWrist",
-        }
-    ),
-    cm_per_unit=CMU_CM_PER_UNIT,
-    reference_frame=None,  # no T-pose frame; the zero pose stands, arms down
-)
 
-BANDAI = JointMap(
-    "bandai",
-    _sided(
-        {
-            "Hips": "Hips",
-            "Spine1": "Spine",
-            "Spine2": "Chest",
-            "Neck": "Neck",
-            "Head": "Head",
-            "LeftUpLeg": "UpperLeg_L",
-            "LeftLeg": "LowerLeg_L",
-            "LeftFoot": "Foot_L",
-            "LeftToeBase": "Toes_L",
-            "LeftShoulder": "Shoulder_L",
-            "LeftArm": "UpperArm_L",
-            "LeftForeArm": "LowerArm_L",
-            "LeftHand": "Hand_L",
-        }
-    ),
-    inserted={"Spine": 0.5},
-    reference_frame=0,  # no T-pose frame; the zero pose lays every bone along its local X
-)
+def read_name_map(path: str | os.PathLike) -> NameMap:
+    """A map from a JSON file: ``{"name": ..., "joints": {"Hips": "pelvis", ...}, ...}``.
+
+    Keys: those of ``NameMap`` (``joints`` values are a name or a list of alternatives);
+    ``name`` defaults to the file stem. ``star retarget --joint-map FILE.json`` reads one.
+
+    Raises:
+        StarInputError: for unreadable JSON, an unknown key or a bad value.
+    """
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise StarInputError(path, f"cannot read the joint map: {err}") from err
+    if not isinstance(document, dict) or not isinstance(document.get("joints"), dict):
+        raise StarInputError(path, 'a joint map is a JSON object with a "joints" object')
+    if unknown := sorted(set(document) - _MAP_KEYS):
+        raise StarInputError(
+            path, f"unknown key {unknown[0]!r}; known: {', '.join(sorted(_MAP_KEYS))}"
+        )
+    document.pop("order", None)
+    document.setdefault("name", path.stem)
+    try:
+        return NameMap(**document)
+    except (TypeError, ValueError) as err:
+        raise StarInputError(path, f"bad joint map: {err}") from err
+
+
+def _builtin_name_maps() -> tuple[NameMap, ...]:
+    folder = resources.files(__package__) / "rig_maps"
+    files = [f for f in folder.iterdir() if f.name.endswith(".json")]
+    documents = sorted((json.loads(f.read_text(encoding="utf-8")) for f in files),
+                       key=lambda d: d.pop("order"))  # fmt: skip
+    return tuple(NameMap(**d) for d in documents)
+
+
+NAME_MAPS: tuple[NameMap, ...] = _builtin_name_maps()
+"""The packaged naming conventions, in the order ``rig_mapping.map_rig`` tries them."""
+
+_BY_NAME = {m.name: m for m in NAME_MAPS}
+MIXAMO = _BY_NAME["mixamo"].complete()
+CMU_MOTIONBUILDER = _BY_NAME["cmu_motionbuilder"].complete()
+CMU_3DSMAX = _BY_NAME["cmu_3dsmax"].complete()
+BANDAI = _BY_NAME["bandai"].complete()
 
 # Tried in this order; the first whose source joints are all present wins.
 JOINT_MAPS: tuple[JointMap, ...] = (MIXAMO, CMU_MOTIONBUILDER, CMU_3DSMAX, BANDAI)

@@ -30,6 +30,7 @@ where the source's bends, and the canonical positions below it drift from the so
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -42,6 +43,7 @@ from ..errors import StarInputError
 from ..geometry import (
     axis_angle_to_quat,
     forward_kinematics,
+    quat_angle,
     quat_conjugate,
     quat_identity,
     quat_mul,
@@ -49,8 +51,9 @@ from ..geometry import (
     quat_rotate,
 )
 from ..geometry.posing import motion_fk
-from .canonical import to_canonical
-from .joint_maps import JOINT_MAPS, JointMap, match_joint_map, unmapped_joints
+from .canonical import MAX_INTERMEDIATE_ANGLE_RAD, to_canonical
+from .joint_maps import JointMap, NameMap, unmapped_joints
+from .rig_mapping import RigMapping, map_rig
 
 __all__ = [
     "REFERENCE_T_POSE",
@@ -74,6 +77,11 @@ REFERENCE_T_POSE = Skeleton.canonical(
         (-6.0, 12.0, 0.0), (-12.0, 0.0, 0.0), (-27.0, 0.0, 0.0), (-25.0, 0.0, 0.0),
     ])
 )  # fmt: skip
+
+log = logging.getLogger(__name__)
+
+# Folding errors below this are float round-off or identity tolerance, not worth a log line.
+_STATED_ERROR_CM = 0.01
 
 # A bone shorter than this is zero-length (CMU writes "OFFSET 0 0 0"): its direction is
 # taken further down the chain.
@@ -299,28 +307,70 @@ def alignment_position_error_cm(motion: Motion, aligned: Motion, joint_map: Join
     return torch.linalg.vector_norm(actual - expected, dim=-1).numpy()
 
 
+def _rotating_folds(motion: Motion, mapping: RigMapping) -> bool:
+    """Whether a source joint above a canonical one, and driving none, ever rotates."""
+    skeleton = motion.skeleton
+    used = {skeleton.index(n) for n in mapping.joint_map.joints.values()}
+    above = {a for j in used for a in _ancestors_of(skeleton.parents, j)} - used
+    if not above:
+        return False
+    angles = quat_angle(torch.tensor(motion.rotations[:, sorted(above)]))
+    return float(angles.max()) >= MAX_INTERMEDIATE_ANGLE_RAD
+
+
+def _ancestors_of(parents: tuple[int, ...], joint: int) -> list[int]:
+    out = []
+    while parents[joint] >= 0:
+        joint = parents[joint]
+        out.append(joint)
+    return out
+
+
 def canonicalize_motion(
     motion: Motion,
     source: str | os.PathLike = "<motion>",
     *,
-    joint_maps: tuple[JointMap, ...] = JOINT_MAPS,
+    joint_map: NameMap | None = None,
     t_pose: Skeleton | None = None,
 ) -> Motion:
-    """Any known rig's motion on the canonical 22 joints.
+    """Any humanoid rig's motion on the canonical 22 joints.
 
-    Mixamo-like rigs fold by Decision 1 (``to_canonical``); CMU and Bandai rigs are
-    aligned by ``align_to_canonical``.
+    The rig is mapped by ``rig_mapping.map_rig`` (a packaged naming convention, the given
+    ``joint_map``, or the automatic mapper). Mixamo rigs fold by Decision 1
+    (``to_canonical``, rotating intermediates composed); other rigs are aligned onto the
+    T-pose by ``align_to_canonical``. Where the folded joints rotate, the largest distance
+    between a canonical joint and its source joint is logged (INFO).
 
     Args:
         motion: a clip of the file's full rig.
         source: the file it came from, for error messages.
-        joint_maps: the candidate maps, tried in order (``joint_maps.match_joint_map``).
+        joint_map: use this naming convention only (``joint_maps.read_name_map``).
         t_pose: see ``align_to_canonical``; unused for Mixamo rigs.
     Raises:
-        StarInputError: for an unknown rig (the message lists the canonical joints the
-            closest map could not map), or as ``to_canonical``.
+        StarInputError: for a rig that cannot be mapped (the message says what is missing),
+            or as ``to_canonical``.
     """
-    joint_map = match_joint_map(motion.skeleton.joint_names, source, joint_maps)
-    if not joint_map.aligns_rest_pose:
-        return to_canonical(motion, source)
-    return align_to_canonical(motion, joint_map, source, t_pose=t_pose)
+    if motion.skeleton.is_canonical and joint_map is None:
+        return motion
+    mapping = map_rig(motion.skeleton, source, name_map=joint_map)
+    full = mapping.apply(motion)
+    if mapping.joint_map.aligns_rest_pose:
+        canonical = align_to_canonical(full, mapping.joint_map, source, t_pose=t_pose)
+    else:
+        inverse = {s: c for c, s in mapping.joint_map.joints.items()}
+        canonical = to_canonical(full, source, joint_map=inverse)
+        if not _rotating_folds(full, mapping):
+            return canonical
+    error = alignment_position_error_cm(full, canonical, mapping.joint_map)  # (T, 22)
+    frame, joint = np.unravel_index(int(np.argmax(error)), error.shape)
+    if error[frame, joint] > _STATED_ERROR_CM:
+        log.info(
+            "%s: rig %s folded onto the canonical joints; joint positions within %.2f cm of"
+            " the source's (worst: %s, frame %d)",
+            source,
+            mapping.how,
+            float(error[frame, joint]),
+            CANONICAL_JOINTS[joint],
+            frame,
+        )
+    return canonical
