@@ -327,7 +327,7 @@ def test_joint_map_file_is_used_and_checked(tmp_path: Path, stout: Character) ->
     assert mapping.joint_map.joints["LeftShoulder"] == "clav.L"
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"joints": names, "unit": 1}))
-    with pytest.raises(StarInputError, match="bad.json: unknown key 'unit'"):
+    with pytest.raises(StarInputError, match=r"bad\.json: unknown key 'unit'"):
         read_name_map(bad)
     other = build_rig(CONVENTIONS["unreal"], stout.skeleton)
     with pytest.raises(StarInputError, match="joint map 'mine' does not fit: not found: Hips"):
@@ -335,11 +335,12 @@ def test_joint_map_file_is_used_and_checked(tmp_path: Path, stout: Character) ->
 
 
 def test_every_packaged_map_names_its_anchors() -> None:
-    assert [m.name for m in NAME_MAPS][:4] == ["cmu_motionbuilder", "cmu_3dsmax", "bandai", "mixamo"]
-    assert {m.name for m in NAME_MAPS} >= {"humanik", "biovision", "unreal", "rokoko", "vrm", "smpl"}
+    names = [m.name for m in NAME_MAPS]
+    assert names[:4] == ["cmu_motionbuilder", "cmu_3dsmax", "bandai", "mixamo"]  # strict first
+    assert set(names) >= {"humanik", "biovision", "unreal", "rokoko", "vrm", "smpl"}
 
 
 def test_unmappable_rig_says_what_it_could_not_find() -> None:
     skeleton = Skeleton(("a", "b", "c"), (-1, 0, 1), np.zeros((3, 3)))
-    with pytest.raises(StarInputError, match="x.bvh: unknown rig: no joint map fits and no joint"):
+    with pytest.raises(StarInputError, match=r"x\.bvh: unknown rig: no joint map fits and no joint"):
         map_rig(skeleton, "x.bvh")
