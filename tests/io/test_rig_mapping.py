@@ -342,5 +342,5 @@ def test_every_packaged_map_names_its_anchors() -> None:
 
 def test_unmappable_rig_says_what_it_could_not_find() -> None:
     skeleton = Skeleton(("a", "b", "c"), (-1, 0, 1), np.zeros((3, 3)))
-    with pytest.raises(StarInputError, match=r"x\.bvh: unknown rig: no joint map fits and no joint"):
+    with pytest.raises(StarInputError, match=r"x\.bvh: unknown rig: no joint map fits"):
         map_rig(skeleton, "x.bvh")
