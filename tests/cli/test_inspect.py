@@ -24,7 +24,9 @@ from ..io._bvh_samples import (
 
 JSON_KEYS = {
     "kind", "source_joints", "canonical_joints_mapped", "missing_canonical", "frames", "fps",
-    "height_cm", "vertices",
+    "file", "source_joints", "joint_names", "joint_map", "mapping", "added", "unmapped",
+    "mapping_error", "bone_sum_height_cm", "mesh_height_cm", "clips", "clip", "dropped_frames",
+    "vertices",
 }  # fmt: skip
 # The 22 canonical joints alone: 6 + 21 x 3 = 69 values a frame.
 CANONICAL_RIG = without_joints(MIXAMO_LIKE_RIG, {"Pelvis", "Spine1_split", "HeadTop_End"})
@@ -134,7 +136,7 @@ def test_missing_joint_is_reported_not_fatal(
     assert report["missing_canonical"] == ["LeftForeArm"]
     assert report["canonical_joints_mapped"] == 21
     assert report["source_joints"] == 21
-    assert report["height_cm"] is None
+    assert report["bone_sum_height_cm"] is None
     assert main(["inspect", str(path)]) == 0
     assert "LeftForeArm" in capsys.readouterr().out
 
@@ -186,7 +188,7 @@ def test_real_files(shared_data: Path, capsys: pytest.CaptureFixture[str]) -> No
     report = inspect_json(mixamo / "motions/r2et_demo/Mousey/Angry.bvh.gz", capsys)
     assert report["frames"] == 1151
     # Decision 1 point 4: h = 0.768004 m.
-    assert report["height_cm"] == pytest.approx(76.8004, abs=1e-4)
+    assert report["bone_sum_height_cm"] == pytest.approx(76.8004, abs=1e-4)
     report = inspect_json(mixamo / "motions/san/Goblin_m/Baseball Pitching.bvh.gz", capsys)
     assert report["canonical_joints_mapped"] == 22 and report["missing_canonical"] == []
     report = inspect_json(mixamo / "characters/AJ.npz", capsys)

@@ -1,100 +1,215 @@
-"""``star inspect PATH [--json] [--strict]``: what a motion or character file holds.
+"""star inspect PATH: what a motion or character file holds, and how it will be read.
 
-A diagnostic: missing canonical joints are reported (``missing_canonical``), with exit
-status 0, in both output modes, unless ``--strict`` is given; every loader that needs the
-full mapping (``io.load_motion``, retargeting) fails instead. A file that cannot be read
-at all is an error (exit 1). The rig is matched against every known joint map
-(``io.joint_maps``: Mixamo, CMU, Bandai); the missing joints are those of the closest map.
-A format holding both (FBX, glTF) is reported as a character when it has a skinned mesh,
-else as a motion.
+Lists the rig's joints, the naming convention used to map it and the source joint behind
+each of the 22 canonical joints (with the joints added where its chains are short, and the
+source joints that drive none), every clip with its frames and fps, a dropped synthetic
+T-pose frame, and two heights: the standing mesh height (floor to top of the bind-pose mesh)
+and h, the bone-length sum of Decision 2 that retargeting scales root motion by.
+A folder gets one line per file.
+
+A missing canonical joint is reported (exit status 0) unless --strict is given; loading the
+file for retargeting fails instead. A file that cannot be read at all is an error (exit 1).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Sequence
+import textwrap
 from pathlib import Path
 from typing import Any
 
 from .. import io
+from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Skeleton
 from ..errors import StarInputError
-from ..io.joint_maps import JOINT_MAPS, unmapped_joints
 from ..io.rest_pose import canonicalize_motion
+from ..io.rig_mapping import closest_name_map
+from .motion_options import add_motion_options, clip_choice
 
 __all__ = ["inspect_file", "register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "inspect", help="describe a motion or character file", description=__doc__
+        "inspect",
+        help="describe a motion or character file (or each file of a folder)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("path", type=Path, help="a motion or character file (.bvh, .npz, ...)")
+    parser.add_argument(
+        "path", type=Path, help="a file (.bvh, .bvh.gz, .npz, .glb, .fbx) or folder"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
-        "--strict", action="store_true", help="fail (exit 1) if a canonical joint is missing"
+        "--strict", action="store_true", help="exit 1 if a canonical joint cannot be mapped"
     )
+    add_motion_options(parser, frames=False)
     parser.set_defaults(run=run)
 
 
-def _missing_canonical(joint_names: Sequence[str]) -> tuple[str, ...]:
-    """The canonical joints the closest known joint map cannot find (empty: it fits)."""
-    names = [io.strip_namespace(name) for name in joint_names]
-    return min((unmapped_joints(names, joint_map) for joint_map in JOINT_MAPS), key=len)
+def _bone_sum_height_cm(mapping: io.RigMapping) -> float | None:
+    """Decision 2's h of the mapped rig's rest skeleton, cm (None with inserted joints)."""
+    joint_map = mapping.joint_map
+    if joint_map.inserted:
+        return None
+    idx = [mapping.skeleton.index(joint_map.joints[n]) for n in CANONICAL_JOINTS]
+    rest = mapping.skeleton.rest_positions_cm[idx] * joint_map.cm_per_unit
+    offsets = rest.copy()
+    offsets[1:] -= rest[list(CANONICAL_PARENTS[1:])]
+    return Skeleton.canonical(offsets).height_cm
 
 
-def _character_report(path: Path) -> dict[str, Any]:
-    character = io.load_character(path)
-    missing = _missing_canonical(character.skeleton.joint_names)
-    return {
-        "kind": "character",
-        "source_joints": character.skeleton.num_joints,
-        "canonical_joints_mapped": 22 - len(missing),
-        "missing_canonical": list(missing),
-        "frames": None,
-        "fps": None,
-        "height_cm": character.height_cm if character.skeleton.is_canonical else None,
-        "vertices": character.num_vertices,
+def _rig_report(skeleton: Skeleton, path: Path, joint_map: io.NameMap | None) -> dict[str, Any]:
+    report: dict[str, Any] = {
+        "source_joints": skeleton.num_joints,
+        "joint_names": [io.strip_namespace(n) for n in skeleton.joint_names],
     }
+    try:
+        mapping = io.map_rig(skeleton, path, name_map=joint_map)
+    except StarInputError as err:
+        _, missing = closest_name_map(skeleton)
+        report.update(
+            joint_map=None,
+            mapping={},
+            added={},
+            unmapped=[],
+            missing_canonical=[m for m in missing if m in CANONICAL_JOINTS] or ["?"],
+            mapping_error=err.cause,
+        )
+    else:
+        report.update(
+            joint_map=mapping.how,
+            mapping=mapping.source_joints,
+            added=mapping.added,
+            unmapped=list(mapping.unmapped),
+            missing_canonical=[],
+            mapping_error=None,
+            bone_sum_height_cm=_bone_sum_height_cm(mapping),
+        )
+    report["canonical_joints_mapped"] = len(CANONICAL_JOINTS) - len(report["missing_canonical"])
+    report.setdefault("bone_sum_height_cm", None)
+    return report
 
 
-def _motion_report(path: Path) -> dict[str, Any]:
-    motion = io.load_motion(path, canonical=False)
-    missing = _missing_canonical(motion.skeleton.joint_names)
-    # Decision 2 height is defined on the canonical skeleton; building it also checks the
-    # folding (an intermediate joint that rotates is an error, as for any loader).
-    canonical = None if missing else canonicalize_motion(motion, path)
-    return {
-        "kind": "motion",
-        "source_joints": motion.skeleton.num_joints,
-        "canonical_joints_mapped": 22 - len(missing),
-        "missing_canonical": list(missing),
-        "frames": motion.num_frames,
-        "fps": motion.fps,
-        "height_cm": None if canonical is None else canonical.skeleton.height_cm,
-        "vertices": None,
-    }
+def _clips(path: Path) -> list[dict[str, Any]]:
+    clips = []
+    for k, name in enumerate(io.clip_names(path)):
+        try:
+            raw = io.load_motion(path, canonical=False, clip=k)
+        except StarInputError as err:
+            clips.append({"index": k, "name": name, "error": err.cause})
+            continue
+        clips.append(
+            {"index": k, "name": name, "frames": raw.num_frames, "fps": raw.fps,
+             "duration_s": raw.duration_s}
+        )  # fmt: skip
+    return clips
 
 
-def inspect_file(path: Path) -> dict[str, Any]:
+def _motion_part(path: Path, args: argparse.Namespace, report: dict[str, Any]) -> None:
+    """Clips, the chosen clip's frames as loaded, a dropped frame; h from the canonical clip."""
+    report["clips"] = _clips(path)
+    clip = clip_choice(path, args.clip)
+    raw = io.load_motion(path, canonical=False, clip=clip)
+    report.update(clip=raw.name, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
+    if report["mapping_error"] is not None:
+        return
+    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    canonical = canonicalize_motion(raw, path, joint_map=joint_map)
+    if canonical.num_frames < raw.num_frames:
+        report["dropped_frames"] = [
+            {"frame": 0, "why": "a synthetic T-pose (exactly identity root rotation)"}
+        ]
+    report["frames"] = canonical.num_frames
+    report["bone_sum_height_cm"] = canonical.skeleton.height_cm
+
+
+def _report(path: Path, kind: str, args: argparse.Namespace) -> dict[str, Any]:
+    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    report: dict[str, Any] = {"file": str(path), "kind": kind}
+    if kind == "character":
+        character = io.load_character(path, canonical=False)
+        report.update(_rig_report(character.skeleton, path, joint_map))
+        heights = character.rest_vertices_cm[:, 1]
+        report.update(
+            vertices=character.num_vertices,
+            mesh_height_cm=float(heights.max() - heights.min()),
+            clips=[], clip=None, frames=None, fps=None, dropped_frames=[],
+        )  # fmt: skip
+        if "motion" in io.file_kinds(path) and io.clip_names(path):
+            _motion_part(path, args, report)
+        return report
+    motion = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
+    report.update(_rig_report(motion.skeleton, path, joint_map))
+    report.update(vertices=None, mesh_height_cm=None)
+    _motion_part(path, args, report)
+    return report
+
+
+def inspect_file(path: Path, args: argparse.Namespace | None = None) -> dict[str, Any]:
     """The report of one file: the keys of ``star inspect --json``.
 
     Raises:
         StarInputError: if the file cannot be read as any kind its suffix allows (the
             first kind's error).
     """
+    args = args or argparse.Namespace(clip=None, joint_map=None)
     errors: list[StarInputError] = []
     for kind in io.file_kinds(path):
         try:
-            return _character_report(path) if kind == "character" else _motion_report(path)
+            return _report(path, kind, args)
         except StarInputError as err:
             # An FBX or glTF file may hold a clip and no mesh: try its next kind.
             errors.append(err)
     raise errors[0]
 
 
+def _folder(args: argparse.Namespace) -> int:
+    suffixes = tuple({s for kinds in io.supported_suffixes().values() for s in kinds})
+    files = sorted(
+        p for p in args.path.iterdir() if p.is_file() and p.name.lower().endswith(suffixes)
+    )
+    if not files:
+        raise StarInputError(args.path, "no motion or character files in this folder")
+    reports = []
+    for path in files:
+        try:
+            reports.append(inspect_file(path, args))
+        except StarInputError as err:
+            reports.append({"file": str(path), "error": err.cause})
+    if args.json:
+        print(json.dumps({"folder": str(args.path), "files": reports}))
+        return 0
+    for r in reports:
+        if "error" in r:
+            print(f"{Path(r['file']).name}: error: {r['error']}")
+            continue
+        frames = "" if r["frames"] is None else f", {r['frames']} frames at {r['fps']:g} fps"
+        clips = f", {len(r['clips'])} clips" if len(r["clips"]) > 1 else ""
+        mapped = r["joint_map"] or f"missing {', '.join(r['missing_canonical'])}"
+        print(f"{Path(r['file']).name}: {r['kind']}, {r['source_joints']} joints ({mapped})"
+              f"{frames}{clips}, {_heights(r)}")  # fmt: skip
+    return 0
+
+
+def _heights(report: dict[str, Any]) -> str:
+    parts = []
+    if report["mesh_height_cm"] is not None:
+        parts.append(f"mesh {report['mesh_height_cm']:.1f} cm tall")
+    if report["bone_sum_height_cm"] is not None:
+        parts.append(f"h {report['bone_sum_height_cm']:.2f} cm")
+    return ", ".join(parts) or "no height"
+
+
+def _wrap(label: str, text: str, width: int) -> str:
+    lines = textwrap.wrap(text, 100 - width - 2) or ["-"]
+    return "\n".join(f"{label if k == 0 else '':<{width}}  {line}" for k, line in enumerate(lines))
+
+
 def run(args: argparse.Namespace) -> int:
-    report = inspect_file(args.path)
+    if args.path.is_dir():
+        return _folder(args)
+    report = inspect_file(args.path, args)
     if args.strict and report["missing_canonical"]:
         raise StarInputError(
             args.path, f"canonical joints missing: {', '.join(report['missing_canonical'])}"
@@ -102,18 +217,41 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
         return 0
+    mapping = ", ".join(f"{c}={s}" for c, s in report["mapping"].items())
+    clips = "; ".join(
+        f"{c['index']} {c['name']!r}: " + (
+            f"error {c['error']}" if "error" in c
+            else f"{c['frames']} frames at {c['fps']:g} fps ({c['duration_s']:.2f} s)"
+        )
+        for c in report["clips"]
+    )  # fmt: skip
+    frames = "-" if report["frames"] is None else str(report["frames"])
+    if report["dropped_frames"]:
+        frames += f" (frame 0 of the file, {report['dropped_frames'][0]['why']}, is dropped)"
+    mesh = report["mesh_height_cm"]
+    h = report["bone_sum_height_cm"]
     rows = [
         ("file", str(args.path)),
         ("kind", report["kind"]),
-        ("source joints", str(report["source_joints"])),
+        ("source joints", f"{report['source_joints']}: {', '.join(report['joint_names'])}"),
+        ("joint map", report["joint_map"] or f"none fits ({report['mapping_error']})"),
         ("canonical mapped", f"{report['canonical_joints_mapped']} / 22"),
+        ("mapping", mapping or "-"),
+        ("added joints", ", ".join(f"{n} ({w})" for n, w in report["added"].items()) or "-"),
+        ("not mapped", ", ".join(report["unmapped"]) or "-"),
         ("missing", ", ".join(report["missing_canonical"]) or "-"),
-        ("frames", "-" if report["frames"] is None else str(report["frames"])),
+        ("clips", clips or "-"),
+        ("clip used", report["clip"] or "-"),
+        ("frames", frames),
         ("fps", "-" if report["fps"] is None else f"{report['fps']:.4f}"),
-        ("height (cm)", "-" if report["height_cm"] is None else f"{report['height_cm']:.2f}"),
+        (
+            "mesh height",
+            "-" if mesh is None else f"{mesh:.1f} cm (floor to top of the bind-pose mesh)",
+        ),
+        ("h", "-" if h is None else f"{h:.2f} cm (Decision 2 bone-length sum, scales root motion)"),
         ("vertices", "-" if report["vertices"] is None else str(report["vertices"])),
     ]
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
-        print(f"{label:<{width}}  {value}")
+        print(_wrap(label, value, width))
     return 0

@@ -2,9 +2,10 @@
 
 Readers take a binary stream (gunzipped when the file starts with the gzip magic, whatever
 its name) and the source path, and return plain objects; writers take the object and a binary
-stream. ``load_motion`` returns a motion on the canonical 22 joints by default: Mixamo rigs
-folded by ``canonical.to_canonical`` (Decision 1), CMU and Bandai rigs mapped and re-posed on
-the canonical T-pose by ``rest_pose.align_to_canonical`` (``joint_maps`` picks the rig).
+stream. ``load_motion`` returns a motion on the canonical 22 joints by default: any humanoid rig is
+mapped by ``rig_mapping.map_rig`` (the naming conventions of ``joint_maps``, chains found
+from the tree, or the automatic mapper); Mixamo rigs fold by ``canonical.to_canonical``
+(Decision 1), others are re-posed on the canonical T-pose by ``rest_pose.align_to_canonical``.
 
 A new format plugs in by adding its suffixes to the tables below, e.g. a glTF module with
 ``_CHARACTER_READERS[".glb"] = gltf.read_character`` and ``_MOTION_READERS[".glb"] =
@@ -34,12 +35,17 @@ from .canonical import (
     strip_namespace,
     to_canonical,
 )
+from .joint_maps import NameMap, read_name_map
 from .rest_pose import canonicalize_motion
+from .rig_mapping import RigMapping, map_rig
 
 __all__ = [
     "CanonicalMapping",
     "atomic_write",
+    "NameMap",
+    "RigMapping",
     "canonical_mapping",
+    "clip_names",
     "file_kind",
     "file_kinds",
     "fold_skeleton",
@@ -48,6 +54,8 @@ __all__ = [
     "load_character",
     "load_motion",
     "save",
+    "map_rig",
+    "read_name_map",
     "save_motion",
     "strip_namespace",
     "supported_suffixes",
@@ -71,6 +79,12 @@ _CHARACTER_READERS: dict[str, CharacterReader] = {
     ".fbx": fbx.read_character,
     ".glb": gltf.read_character,
     ".gltf": gltf.read_character,
+}
+# Formats with several named clips, and how to list them.
+_CLIP_LISTERS: dict[str, Callable[[BinaryIO, Path], list[str]]] = {
+    ".fbx": fbx.clip_names,
+    ".glb": gltf.clip_names,
+    ".gltf": gltf.clip_names,
 }
 # A writer suffix ending in ".gz" is gzip-compressed around the plain writer's output.
 _MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
@@ -158,37 +172,79 @@ def load(path: str | os.PathLike) -> Motion | Character:
     return load_character(path) if file_kind(path) == "character" else load_motion(path)
 
 
-def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
+def load_motion(
+    path: str | os.PathLike,
+    *,
+    canonical: bool = True,
+    clip: int | str | None = None,
+    joint_map: NameMap | None = None,
+    t_pose: Skeleton | None = None,
+) -> Motion:
     """Read a motion file.
 
     Args:
-        path: a file with a registered motion suffix (.bvh, .bvh.gz).
+        path: a file with a registered motion suffix (.bvh, .bvh.gz, .glb, .gltf, .fbx).
         canonical: True: onto the canonical 22 joints (``rest_pose.canonicalize_motion``:
-            Decision 1 for Mixamo rigs, rest-pose alignment for CMU and Bandai); False: the
-            file's full rig, names namespace-stripped.
+            any humanoid rig, mapped by ``rig_mapping.map_rig``); False: the file's full
+            rig, names namespace-stripped.
+        clip: for glTF and FBX files, the clip's index or name (``clip_names``); default
+            the file's first (FBX: "mixamo.com" where present).
+        joint_map: map the rig with this naming convention only (``read_name_map``).
+        t_pose: the T-pose that other rigs are aligned onto, e.g. the target character's
+            skeleton (``rest_pose.align_to_canonical``).
     Returns:
-        The motion; its name is the file stem.
+        The motion; its name is the file stem (glTF: the clip's name).
     Raises:
-        StarInputError: if the file is unreadable or malformed, or (canonical) a canonical
-            joint is missing or an intermediate joint rotates.
+        StarInputError: if the file is unreadable or malformed, the clip is not in it (a
+            BVH file's one clip is 0, or its stem), or (canonical) the rig cannot be mapped.
     """
     path = Path(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
-    motion = _MOTION_READERS[suffix](open_binary(path), path)
-    return canonicalize_motion(motion, path) if canonical else motion
+    reader = _MOTION_READERS[suffix]
+    if clip is None:
+        motion = reader(open_binary(path), path)
+    elif suffix not in _CLIP_LISTERS:
+        if clip not in (0, path.name[: -len(suffix)]):
+            raise StarInputError(path, f"a {suffix} file holds one clip (0); no clip {clip!r}")
+        motion = reader(open_binary(path), path)
+    else:
+        motion = reader(open_binary(path), path, clip=clip)
+    if not canonical:
+        return motion
+    return canonicalize_motion(motion, path, joint_map=joint_map, t_pose=t_pose)
 
 
-def load_character(path: str | os.PathLike) -> Character:
-    """Read a character file (.npz).
+def clip_names(path: str | os.PathLike) -> list[str]:
+    """The names of a motion file's clips, in file order (a BVH file's one clip: its stem).
 
+    Raises:
+        StarInputError: for an unsupported suffix or an unreadable file.
+    """
+    path = Path(path)
+    if (suffix := _suffix(path, _MOTION_READERS)) is None:
+        raise _unsupported(path, _MOTION_READERS)
+    if suffix not in _CLIP_LISTERS:
+        return [path.name[: -len(suffix)]]
+    return _CLIP_LISTERS[suffix](open_binary(path), path)
+
+
+def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Character:
+    """Read a character file (.npz, .glb, .gltf, .fbx).
+
+    Args:
+        path: the file.
+        canonical: fold onto the canonical 22 joints; False keeps a glTF or FBX file's
+            full rig (an npz character is canonical already).
     Raises:
         StarInputError: if the file is unreadable, malformed or lacks a field.
     """
     path = Path(path)
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
-    return _CHARACTER_READERS[suffix](open_binary(path), path)
+    if canonical or suffix == ".npz":
+        return _CHARACTER_READERS[suffix](open_binary(path), path)
+    return _CHARACTER_READERS[suffix](open_binary(path), path, canonical=False)
 
 
 def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None = None) -> None:
