@@ -6,16 +6,20 @@ A folder:     star retarget DIR --target TGT [--source SRC] -o OUTDIR [--format 
 MOTION is any motion file (.bvh, .bvh.gz, ...), folded onto the canonical 22 joints; TGT and
 SRC are character files (.npz, ...). Without --source the source is a mesh-less rig. Each
 output's format follows its suffix: .bvh / .bvh.gz (skeleton and motion) or .glb (the
-target's skinned mesh, animated). Given a folder, every motion file directly in it is
-retarget to OUTDIR/<clip>.<format> (default format bvh) with a progress bar; a file that
-cannot be used is reported and skipped (exit status 1 at the end). Outputs are written
-atomically: an error or Ctrl-C never leaves a partial file.
+target's skinned mesh, animated). --clip picks a clip of a glTF/FBX file, --frames a part
+of it, --joint-map names the rig's joints when no packaged convention fits. One line per
+clip says what was done (--metrics adds Pen and Curv, --json prints it for machines).
+Given a folder, every motion file directly in it is retargeted to OUTDIR/<clip>.<format>
+(default format bvh) with a progress bar; a file that cannot be used is reported and
+skipped (exit status 1 at the end). Outputs are written atomically: an error or Ctrl-C
+never leaves a partial file.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from .. import io
@@ -23,6 +27,8 @@ from ..config import parse_overrides
 from ..errors import StarError
 from ..retarget import METHODS, retarget, retarget_folder, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
+from .clip_summary import add_summary_options, print_summary, summarise
+from .motion_options import add_motion_options, load_chosen_motion
 
 __all__ = ["register", "run"]
 
@@ -64,6 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=OUTPUT_FORMATS,
         help="batch output format (repeat for several; default bvh)",
     )
+    add_motion_options(parser)
+    add_summary_options(parser)
     parser.set_defaults(run=run)
 
 
@@ -79,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     if args.motion.is_dir():
         if len(args.output) != 1:
             raise StarError("a folder of motions needs exactly one -o OUTDIR")
+        _check_folder_options(args)
         items = retarget_folder(
             args.motion,
             target,
@@ -103,9 +112,27 @@ def run(args: argparse.Namespace) -> int:
         raise StarError("--format is for a folder of motions; name each output file with -o")
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
-    motion = io.load_motion(args.motion)
+    started = time.perf_counter()
+    motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
     result = retarget(motion, source, target, args.method, args.checkpoint, options)
+    seconds = time.perf_counter() - started
     for path in args.output:
         save_result(result, target, path)
-        _say(args, f"wrote {path} ({result.num_frames} frames, {target.name}, {args.method})")
+    summary = summarise(motion, result, target, args.method, seconds, args.output, args.metrics)
+    print_summary(args, summary)
     return 0
+
+
+def _check_folder_options(args: argparse.Namespace) -> None:
+    """Refuse what a folder batch cannot do, before any work."""
+    out = args.output[0]
+    try:
+        output_format(out)
+    except StarError:
+        pass
+    else:
+        raise StarError(f"{out}: looks like a file; a folder of motions needs -o OUTDIR (a folder)")
+    given = [f"--{k.replace('_', '-')}" for k in ("clip", "frames", "joint_map", "metrics", "json")
+             if getattr(args, k)]  # fmt: skip
+    if given:
+        raise StarError(f"{', '.join(given)}: for one motion file, not a folder")

@@ -1,0 +1,106 @@
+"""The line ``star retarget`` prints per clip, and its --metrics, --json and --quiet options.
+
+One line per clip: frames, fps, duration, target, method and time. ``--metrics`` adds the
+penetration rate Pen (% of limb vertices inside another body part, lower is better) and the
+curvature Curv (mean acceleration of the 12 limb joints in m/s², lower is smoother) of Copy
+and of the result on the target; they cost a skinning pass per frame, so they are asked for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..core import Character, Motion
+from ..retarget import retarget
+from ..retarget.demo import score_motion
+
+__all__ = ["ClipSummary", "add_summary_options", "print_summary", "summarise"]
+
+
+def add_summary_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--metrics",
+        action="store_true",
+        help="also print Pen (%% of limb vertices inside the body, lower is better) and Curv"
+        " (m/s², lower is smoother) of Copy and of the result (costs a skinning pass)",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print the summary as one JSON object on stdout"
+    )
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        default=argparse.SUPPRESS,  # keeps star -q retarget's value
+        help="print nothing but errors",
+    )
+
+
+@dataclass(frozen=True)
+class ClipSummary:
+    """What one retargeted clip was. Pen in %, Curv in m/s² (None without --metrics)."""
+
+    clip: str
+    frames: int
+    fps: float
+    duration_s: float
+    target: str
+    method: str
+    seconds: float
+    outputs: tuple[str, ...]
+    copy_pen_pct: float | None = None
+    copy_curv: float | None = None
+    pen_pct: float | None = None
+    curv: float | None = None
+
+
+def summarise(
+    motion: Motion,
+    result: Motion,
+    target: Character,
+    method: str,
+    seconds: float,
+    outputs: list[Path],
+    metrics: bool,
+) -> ClipSummary:
+    """The summary of one clip; with ``metrics``, Copy is run too to compare against."""
+    scores = {}
+    if metrics:
+        copy = result if method == "copy" else retarget(motion, None, target, "copy")
+        scores = {"copy": score_motion(copy, target), "result": score_motion(result, target)}
+    return ClipSummary(
+        motion.name,
+        result.num_frames,
+        result.fps,
+        result.duration_s,
+        target.name,
+        method,
+        seconds,
+        tuple(str(p) for p in outputs),
+        *(
+            (scores["copy"].pen_pct, scores["copy"].curv, scores["result"].pen_pct,
+             scores["result"].curv) if scores else ()
+        ),
+    )  # fmt: skip
+
+
+def print_summary(args: argparse.Namespace, summary: ClipSummary) -> None:
+    """The line (or JSON object) on stdout, unless --quiet."""
+    if getattr(args, "quiet", False):
+        return
+    if args.json:
+        print(json.dumps(asdict(summary)))
+        return
+    line = (
+        f"{summary.clip}: {summary.frames} frames at {summary.fps:g} fps"
+        f" ({summary.duration_s:.2f} s) -> {summary.target} by {summary.method}"
+        f" in {summary.seconds:.1f} s"
+    )
+    if summary.pen_pct is not None:
+        line += (
+            f"; Pen {summary.copy_pen_pct:.2f} % (copy) -> {summary.pen_pct:.2f} %"
+            f", Curv {summary.copy_curv:.2f} -> {summary.curv:.2f} m/s² (lower is better)"
+        )
+    print(line + f"; wrote {', '.join(summary.outputs)}")
