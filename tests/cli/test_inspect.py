@@ -24,7 +24,7 @@ from ..io._bvh_samples import (
 
 JSON_KEYS = {
     "kind", "source_joints", "canonical_joints_mapped", "missing_canonical", "frames", "fps",
-    "file", "source_joints", "joint_names", "joint_map", "mapping", "added", "unmapped",
+    "file", "joint_names", "joint_map", "mapping", "added", "unmapped",
     "mapping_error", "bone_sum_height_cm", "mesh_height_cm", "clips", "clip", "dropped_frames",
     "vertices",
 }  # fmt: skip

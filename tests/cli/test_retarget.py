@@ -51,10 +51,8 @@ def test_one_clip_to_bvh_and_glb(files, tmp_path, capsys) -> None:
     argv += ["--target", str(files["stout"]), "-o", str(out_bvh), "-o", str(out_glb)]
     assert main(argv) == ExitStatus.OK
     lines = capsys.readouterr().out.splitlines()
-    assert lines == [
-        f"wrote {out_bvh} (35 frames, Stout, copy)",
-        f"wrote {out_glb} (35 frames, Stout, copy)",
-    ]
+    assert len(lines) == 1 and lines[0].startswith("walk: 35 frames at 20 fps (1.70 s) -> Stout")
+    assert lines[0].endswith(f"; wrote {out_bvh}, {out_glb}")
     assert_glb_matches_bvh(out_glb, out_bvh)
     # Copy does not use the source mesh: without --source the result is the same.
     out2 = tmp_path / "meshless.bvh"
@@ -77,7 +75,8 @@ def test_unknown_rig_lists_the_joints_it_could_not_map(files, tmp_path, capsys) 
     assert code == ExitStatus.ERROR
     err = capsys.readouterr().err
     assert err.startswith(f"star: error: {bad}: ") and err.count("\n") == 1
-    assert "canonical joints missing: Spine2, LeftHand, RightHand" in err
+    # Spine2 is found from the tree (the chest above both arms); the hands are not.
+    assert "canonical joints missing: LeftHand, RightHand (closest joint map: mixamo" in err
     assert not out.exists()
 
 
