@@ -31,6 +31,7 @@ def add_summary_options(parser: argparse.ArgumentParser) -> None:
         "--json", action="store_true", help="print the summary as one JSON object on stdout"
     )
     parser.add_argument(
+        "-q",
         "--quiet",
         action="store_true",
         default=argparse.SUPPRESS,  # keeps star -q retarget's value

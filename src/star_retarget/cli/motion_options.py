@@ -14,6 +14,7 @@ from pathlib import Path
 from .. import io
 from ..core import Motion, Skeleton
 from ..errors import StarError
+from ..io.rest_pose import canonicalize_motion
 
 __all__ = ["add_motion_options", "clip_choice", "frame_range", "load_chosen_motion"]
 
@@ -79,12 +80,16 @@ def frame_range(text: str, num_frames: int, fps: float) -> tuple[int, int]:
 
 def load_chosen_motion(
     args: argparse.Namespace, path: Path, *, t_pose: Skeleton | None = None
-) -> Motion:
-    """The canonical motion that ``--clip``, ``--frames`` and ``--joint-map`` choose."""
+) -> tuple[Motion, Motion | None]:
+    """The canonical motion that ``--clip``, ``--frames`` and ``--joint-map`` choose, and
+    the same frames on the source's full rig where its identity rest is its bind T-pose
+    (Mixamo rigs: their fingers can drive a target's), else None."""
     joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
-    motion = io.load_motion(
-        path, clip=clip_choice(path, args.clip), joint_map=joint_map, t_pose=t_pose
-    )
+    raw = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
+    motion = canonicalize_motion(raw, path, joint_map=joint_map, t_pose=t_pose)
+    folds = not io.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
+    full = raw if folds and raw.num_frames == motion.num_frames else None
     if getattr(args, "frames", None) is None:
-        return motion
-    return motion.slice(*frame_range(args.frames, motion.num_frames, motion.fps))
+        return motion, full
+    start, stop = frame_range(args.frames, motion.num_frames, motion.fps)
+    return motion.slice(start, stop), None if full is None else full.slice(start, stop)

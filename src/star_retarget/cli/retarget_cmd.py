@@ -113,11 +113,11 @@ def run(args: argparse.Namespace) -> int:
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
     started = time.perf_counter()
-    motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
+    motion, source_rig_motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
     result = retarget(motion, source, target, args.method, args.checkpoint, options)
     seconds = time.perf_counter() - started
     for path in args.output:
-        save_result(result, target, path)
+        save_result(result, target, path, source_rig_motion=source_rig_motion)
     summary = summarise(motion, result, target, args.method, seconds, args.output, args.metrics)
     print_summary(args, summary)
     return 0

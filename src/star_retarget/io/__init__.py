@@ -16,6 +16,8 @@ folding); a character reader returns the character on its own skeleton.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import gzip
 import os
 from collections.abc import Callable
@@ -24,7 +26,7 @@ from typing import BinaryIO, Literal
 
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
-from . import bvh, fbx, gltf, gltf_write, npz
+from . import bvh, fbx, gltf, gltf_full_rig, gltf_write, npz
 from ._atomic import atomic_write
 from ._stream import open_binary
 from .canonical import (
@@ -94,6 +96,12 @@ def _write_glb(motion: Motion, character: Character | None, stream: BinaryIO) ->
     if character is None:
         raise ValueError("a GLB output needs the character whose mesh the motion animates")
     gltf_write.write(character, motion, stream)
+
+
+def _write_onto_glb_file(
+    target: str, motion: Motion, character: Character | None, stream: BinaryIO
+) -> None:
+    gltf_full_rig.write_onto_glb(target, motion, stream)
 
 
 # Every output a retargeted clip can be saved as (``save``): a motion writer writes the
@@ -236,6 +244,8 @@ def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Charac
         path: the file.
         canonical: fold onto the canonical 22 joints; False keeps a glTF or FBX file's
             full rig (an npz character is canonical already).
+    Returns:
+        The character; ``metadata["file"]`` is ``path``.
     Raises:
         StarInputError: if the file is unreadable, malformed or lacks a field.
     """
@@ -243,8 +253,11 @@ def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Charac
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
     if canonical or suffix == ".npz":
-        return _CHARACTER_READERS[suffix](open_binary(path), path)
-    return _CHARACTER_READERS[suffix](open_binary(path), path, canonical=False)
+        character = _CHARACTER_READERS[suffix](open_binary(path), path)
+    else:
+        character = _CHARACTER_READERS[suffix](open_binary(path), path, canonical=False)
+    # The file, so that a result can be written onto its full rig (retarget.save_result).
+    return dataclasses.replace(character, metadata={**character.metadata, "file": str(path)})
 
 
 def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None = None) -> None:
@@ -269,17 +282,32 @@ def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None
             writer(motion, stream, rig=rig)
 
 
-def save(motion: Motion, path: str | os.PathLike, character: Character | None = None) -> Path:
+def save(
+    motion: Motion,
+    path: str | os.PathLike,
+    character: Character | None = None,
+    *,
+    source_rig_motion: Motion | None = None,
+) -> Path:
     """Write a clip atomically, in the format its suffix names (``supported_suffixes()["output"]``).
 
     ``.bvh`` / ``.bvh.gz``: the motion's skeleton and motion; ``.glb``: ``character``'s skinned
     mesh animated by the motion. The one writer path of the project: the CLI, the API, the
     renderer and the viewer all save through it.
 
+    A canonical motion of a character read from a GLB file (``character.metadata["file"]``,
+    set by ``load_character``) is written onto that file's own full rig
+    (``canonical.from_canonical``): every joint in the BVH, and as the GLB the file itself,
+    materials, textures and node names kept, with this clip as its one animation
+    (``gltf_full_rig``). The rig's other joints stay at rest, or take the local rotations of
+    the joints of the same names in ``source_rig_motion`` (e.g. a Mixamo source's fingers).
+
     Args:
         motion: the clip (on ``character.skeleton`` for a GLB).
         path: destination; its folder is created. A ".gz" suffix is gzipped.
         character: the character the motion animates, needed for a GLB.
+        source_rig_motion: a clip of the same frames on a full source rig whose identity
+            rest is its bind T-pose, for the target rig's non-canonical joints.
     Returns:
         ``path`` as a ``Path``.
     Raises:
@@ -291,6 +319,12 @@ def save(motion: Motion, path: str | os.PathLike, character: Character | None = 
     if suffix == ".glb" and character is None:
         raise StarInputError(path, "a GLB output needs the character the motion animates")
     writer = _RESULT_WRITERS[suffix]
+    rig_file = "" if character is None else character.metadata.get("file", "")
+    if rig_file.lower().endswith(".glb") and motion.skeleton.is_canonical:
+        rig = gltf_full_rig.glb_rig(rig_file)
+        motion = from_canonical(motion, rig, rig_file, others=source_rig_motion)
+        if suffix == ".glb":
+            writer = functools.partial(_write_onto_glb_file, rig_file)
     with atomic_write(path, "wb") as stream:
         if suffix.endswith(".gz"):
             with gzip.GzipFile(fileobj=stream, mode="wb", mtime=0) as zipped:

@@ -11,7 +11,7 @@ carries one trajectory): a non-root joint's position channels must be constant o
 (offset and every channel zero in every frame, one child; Bandai's ``joint_Root``) is dropped
 and its child becomes the root, which changes no world pose. Joint names lose their
 exporter namespace (``mixamorig:Hips`` -> ``Hips``). End Sites carry no joint and are not
-kept; the writer gives each leaf a zero End Site.
+kept; the writer gives each leaf an End Site continuing its bone by half its length.
 
 The reader returns the file's full rig; ``canonical.to_canonical`` folds it (Decision 1).
 """
@@ -343,6 +343,22 @@ def _frame_time_text(fps: float) -> str:
     return repr(frame_time_s)
 
 
+# A leaf's End Site continues its bone by this fraction of its length (a hand's the length
+# of the fingers' bones, a toe's to the tip): Blender drops zero-length end bones with a
+# warning. A leaf at its parent's position gets an End Site of this length along +Y, cm.
+_END_SITE_FRACTION = 0.5
+_END_SITE_MIN_CM = 1.0
+
+
+def _end_site_cm(skeleton: Skeleton, j: int) -> np.ndarray:
+    """The End Site offset of leaf joint j, in its frame (identity rest, so the world's)."""
+    bone = skeleton.offsets_cm[j]
+    length = float(np.linalg.norm(bone))
+    if j == 0 or length < _END_SITE_MIN_CM:
+        return np.array([0.0, _END_SITE_MIN_CM, 0.0])
+    return _END_SITE_FRACTION * bone
+
+
 def _hierarchy_lines(
     skeleton: Skeleton,
     j: int,
@@ -369,7 +385,9 @@ def _hierarchy_lines(
     for child in children:
         _hierarchy_lines(skeleton, child, depth + 1, rotation_channels, out, written)
     if not children:
-        out.extend((f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"))
+        ex, ey, ez = _end_site_cm(skeleton, j)
+        out.extend((f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {ex:.6f} {ey:.6f} {ez:.6f}",
+                    f"{pad}\t}}"))  # fmt: skip
     out.append(f"{pad}}}")
 
 

@@ -250,23 +250,28 @@ def from_canonical(
     source: str | os.PathLike = "<rig>",
     *,
     joint_map: Mapping[str, str] | None = None,
+    others: Motion | None = None,
 ) -> Motion:
-    """Put a canonical motion onto a full rig, the rig's other joints at rest.
+    """Put a canonical motion onto a full rig, the rig's other joints at rest or from ``others``.
 
     Each canonical joint of the rig gets the motion's local rotation; every other joint
-    gets identity. Since the intermediates are identity, each canonical joint's world
-    rotation equals the motion's exactly; world positions equal the motion's when the
-    motion's skeleton is ``fold_skeleton(rig)`` (the rig's own offsets are used).
+    gets identity, or the local rotation of the joint of the same (namespace-stripped) name
+    in ``others`` (fingers from a source rig that has them). Where the intermediates are
+    identity, each canonical joint's world rotation equals the motion's exactly; world
+    positions equal the motion's when the motion's skeleton is ``fold_skeleton(rig)`` (the
+    rig's own offsets are used).
 
     Args:
         motion: a canonical 22-joint motion.
         rig: the target rig, which must contain all 22 canonical joints.
         source: where the rig came from, for error messages.
         joint_map: see ``canonical_mapping``.
+        others: a clip of the same frames on another full rig whose identity rest is its
+            bind T-pose (a Mixamo-like source), e.g. the source clip before folding.
     Returns:
         A (T, rig.num_joints, 4) motion of ``rig`` with the same root trajectory.
     Raises:
-        ValueError: if ``motion`` is not canonical.
+        ValueError: if ``motion`` is not canonical, or ``others`` has another frame count.
         StarInputError: if the rig lacks a canonical joint or contradicts the canonical tree.
     """
     if not motion.skeleton.is_canonical:
@@ -274,5 +279,12 @@ def from_canonical(
     mapping = _complete_mapping(rig, Path(source), joint_map)
     rotations = np.zeros((motion.num_frames, rig.num_joints, 4))
     rotations[..., 0] = 1.0
+    if others is not None:
+        if others.num_frames != motion.num_frames:
+            raise ValueError(f"others has {others.num_frames} frames, motion {motion.num_frames}")
+        index = {strip_namespace(n): j for j, n in enumerate(others.skeleton.joint_names)}
+        for j, name in enumerate(rig.joint_names):
+            if (k := index.get(strip_namespace(name))) is not None:
+                rotations[:, j] = others.rotations[:, k]
     rotations[:, list(mapping.source_idx.values())] = motion.rotations
     return Motion(rig, rotations, motion.root_positions_cm, motion.fps, motion.name)

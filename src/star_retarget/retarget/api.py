@@ -136,19 +136,30 @@ def output_format(path: str | os.PathLike) -> str:
     raise StarInputError(path, f"unsupported output type; expected one of {expected}")
 
 
-def save_result(motion: Motion, target: Character, path: str | os.PathLike) -> Path:
+def save_result(
+    motion: Motion,
+    target: Character,
+    path: str | os.PathLike,
+    *,
+    source_rig_motion: Motion | None = None,
+) -> Path:
     """Write a retargeted clip atomically; the format follows the suffix.
 
     ``.bvh`` / ``.bvh.gz``: the skeleton and motion; ``.glb``: the target's skinned mesh
-    animated by the motion (``io.save``'s writer registry).
+    animated by the motion (``io.save``'s writer registry). A target read from a GLB file is
+    written onto its own full rig, its non-canonical joints at rest or from
+    ``source_rig_motion`` (``io.save``).
 
     Args:
         motion: a clip on ``target.skeleton`` (what ``retarget`` returns).
         target: the character the clip was retargeted to.
         path: the output file; its folder is created.
+        source_rig_motion: the source clip on its full rig (same frames), for the rig's
+            fingers and other non-canonical joints; only meaningful for a source whose
+            identity rest is its bind T-pose (a Mixamo rig).
     Returns:
         ``path`` as a ``Path``.
     Raises:
         StarInputError: for a suffix not in ``OUTPUT_FORMATS``.
     """
-    return io.save(motion, path, target)
+    return io.save(motion, path, target, source_rig_motion=source_rig_motion)

@@ -1,0 +1,83 @@
+"""Results written onto a GLB character's own full rig: every joint, materials, fingers."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from star_retarget import io
+from star_retarget.cli import main
+from star_retarget.geometry import quat_angle
+from star_retarget.geometry.posing import motion_fk
+from star_retarget.io import gltf
+from star_retarget.io._stream import open_binary
+
+
+def _document(path: Path) -> dict:
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return json.loads(data[20 : 20 + length])
+
+
+def _finger_angles(motion, name: str = "LeftHandIndex2") -> np.ndarray:
+    return quat_angle(torch.tensor(motion.rotations[:, motion.skeleton.index(name)])).numpy()
+
+
+@pytest.mark.parametrize("character", ["Xbot", "Soldier"])
+def test_output_glb_is_the_target_file_with_the_new_clip(
+    shared_data: Path, tmp_path: Path, character: str
+) -> None:
+    target = shared_data / "gltf" / f"{character}.glb"
+    mixamo = shared_data / "mixamo" / "motions" / "r2et_demo" / "Mousey" / "Angry.bvh.gz"
+    cmu = shared_data / "mocap" / "cmu" / "02_01.bvh"
+    outputs = {}
+    for label, clip in (("mixamo", mixamo), ("cmu", cmu)):
+        glb, bvh = tmp_path / f"{label}.glb", tmp_path / f"{label}.bvh"
+        argv = ["retarget", str(clip), "--frames", ":40", "--target", str(target)]
+        assert main([*argv, "-o", str(glb), "-o", str(bvh), "--quiet"]) == 0
+        outputs[label] = (glb, bvh)
+    source_doc = _document(target)
+    rig = gltf.read_character(open_binary(target), target, canonical=False).skeleton
+    for glb, bvh in outputs.values():
+        doc = _document(glb)
+        for key in ("materials", "textures", "images", "samplers", "meshes", "skins"):
+            assert len(doc.get(key, [])) == len(source_doc.get(key, [])), key
+        assert [n.get("name") for n in doc["nodes"]] == [n.get("name") for n in source_doc["nodes"]]
+        assert [a["name"] for a in doc["animations"]] in (["Angry"], ["02_01"])
+        written = gltf.read_motion(open_binary(glb), glb)
+        assert written.skeleton.joint_names == rig.joint_names  # every joint of the rig
+        assert written.num_frames == 40
+        from_bvh = io.load_motion(bvh, canonical=False)
+        assert from_bvh.skeleton.joint_names == rig.joint_names
+        # The same pose in both files: canonical world positions agree (float32 metres in
+        # the GLB, 6 decimals in the BVH).
+        a = motion_fk(io.to_canonical(written))[1]
+        b = motion_fk(io.to_canonical(from_bvh))[1]
+        torch.testing.assert_close(a, b, atol=2e-3, rtol=0)
+    # Fingers move with a Mixamo source (it has them) and stay at rest with CMU's.
+    mixamo_fingers = _finger_angles(gltf.read_motion(open_binary(outputs["mixamo"][0]), target))
+    cmu_fingers = _finger_angles(gltf.read_motion(open_binary(outputs["cmu"][0]), target))
+    assert np.ptp(mixamo_fingers) > 0.05
+    assert cmu_fingers.max() < 1e-5  # float32 round trip of the bind pose
+
+
+def test_bvh_end_sites_are_not_zero(shared_data: Path, tmp_path: Path) -> None:
+    target = shared_data / "gltf" / "Xbot.glb"
+    clip = shared_data / "mocap" / "cmu" / "02_01.bvh"
+    out = tmp_path / "x.bvh"
+    assert (
+        main(
+            ["retarget", str(clip), "--frames", ":5", "--target", str(target), "-o", str(out), "-q"]
+        )
+        == 0
+    )
+    lines = out.read_text().splitlines()
+    ends = [lines[k + 2].split()[1:] for k, line in enumerate(lines) if line.strip() == "End Site"]
+    assert len(ends) == 15  # Xbot's leaves: head top, two eyes, ten finger tips, two toe ends
+    for offset in ends:
+        assert np.linalg.norm(np.array(offset, dtype=float)) > 0.5
