@@ -1,11 +1,14 @@
-"""The ``star`` command: argv in, one line per error, exit codes out (httpie style).
+"""star: retarget character animation between skinned characters of different builds.
 
 Each subcommand is a module with ``register(subparsers)`` that sets ``run`` on its parser.
+Only the module of the command given is imported (torch loads in a second or more), so
+``star --help`` and a usage error answer at once; errors are one line, exit codes below.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import sys
 from enum import IntEnum
@@ -23,21 +26,46 @@ class ExitStatus(IntEnum):
     INTERRUPTED = 130
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from . import demo_cmd, evaluate_cmd, inspect_cmd, pretrain_cmd, retarget_cmd
+# command -> (module, one-line help); the module is imported only when the command runs.
+_COMMANDS: dict[str, tuple[str, str]] = {
+    "inspect": ("inspect_cmd", "describe a motion or character file (or each file of a folder)"),
+    "retarget": ("retarget_cmd", "retarget a motion file or a folder of them onto a character"),
+    "demo": ("demo_cmd", "retarget a generated clip between two generated characters"),
+    "evaluate": ("evaluate_cmd", "benchmark a retargeting method (Pen, Curv, MSE per subset)"),
+    "pretrain-shape": ("pretrain_cmd", "pretrain the PCT shape encoder (Decision 9)"),
+}
 
-    parser = argparse.ArgumentParser(prog="star", description=__doc__.splitlines()[0])
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; ``command``'s subparser in full (all of them when None), the others by
+    name and help line only."""
+    parser = argparse.ArgumentParser(
+        prog="star",
+        description=__doc__.splitlines()[0],
+        epilog="Run 'star COMMAND --help' for a command's options.",
+    )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("-q", "--quiet", action="store_true", help="only errors")
-    parser.add_argument("--traceback", action="store_true", help="re-raise internal errors")
+    parser.add_argument(
+        "--traceback", action="store_true", help="show the Python traceback of an internal error"
+    )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (inspect_cmd, retarget_cmd, demo_cmd, evaluate_cmd, pretrain_cmd):
-        module.register(subparsers)
+    for name, (module, summary) in _COMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(f"{__name__}.{module}").register(subparsers)
+        else:
+            subparsers.add_parser(name, help=summary)
     return parser
 
 
+def _command(argv: list[str]) -> str | None:
+    """The subcommand named in argv ("" when none is, so no module is imported)."""
+    return next((a for a in argv if a in _COMMANDS), "")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
     logging.basicConfig(
