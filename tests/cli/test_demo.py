@@ -54,7 +54,10 @@ def _check_output(out: list[str], folder, methods: tuple[str, ...]) -> None:
     files = ["star-demo/Slim_walk_and_clap.bvh", "star-demo/Slim_walk_and_clap.glb"]
     for method in methods:
         files += [f"star-demo/Stout_walk_and_clap_{method}.{s}" for s in ("bvh", "glb")]
-    assert out[3 + len(methods) :] == [f"wrote {p}" for p in files]
+    legend = out[3 + len(methods) : 6 + len(methods)]
+    assert [line.split()[0] for line in legend] == ["Pen", "Curv", "MSE_lc"]
+    assert all("lower is" in line or "0 = Copy" in line for line in legend)  # which way
+    assert out[6 + len(methods) :] == [f"wrote {p}" for p in files]
     written = sorted(p.name for p in (folder / "star-demo").iterdir())
     assert written == sorted(p.rsplit("/", 1)[1] for p in files)
 
@@ -77,3 +80,12 @@ def test_demo_refuses_an_unknown_method(tmp_path) -> None:
         main(["demo", "-o", str(tmp_path / "out"), "--method", "magic"])
     assert exit_info.value.code == ExitStatus.USAGE
     assert not (tmp_path / "out").exists()
+
+
+def test_demo_star_without_a_network_writes_nothing(tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    argv = ["demo", "-o", str(out), "--fps", "15", "--method", "star"]
+    assert main([*argv, "--checkpoint", str(tmp_path / "model.pt")]) == ExitStatus.ERROR
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot run method 'star'" in err
+    assert not out.exists()

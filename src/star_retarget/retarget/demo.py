@@ -103,39 +103,44 @@ def run_demo(
     out_dir: str | os.PathLike = "star-demo",
     methods: tuple[str, ...] = DEMO_METHODS,
     fps: float = 60.0,
+    checkpoint: str | os.PathLike | None = None,
 ) -> DemoResult:
     """Generate two characters and a clip, retarget it, write BVH + GLB, and score it.
+
+    Every method runs before any file is written, so a method that cannot run (``star``
+    without a usable checkpoint) leaves no files behind.
 
     Args:
         out_dir: the output folder, created if needed.
         methods: registered method names; "copy" is always run first (the reference of
             MSE_lc) and added if missing.
         fps: frame rate of the generated clip.
+        checkpoint: a trained model file, for methods that need one.
     Returns:
         the files written and the scores.
     Raises:
         StarError: for an unknown method or a method that cannot run.
     """
     methods = ("copy", *(m for m in methods if m != "copy"))
-    built = {name: build_method(name) for name in methods}  # a bad method fails before any work
+    # A bad method, or one that cannot run, fails before any work.
+    built = {name: build_method(name, checkpoint=checkpoint) for name in methods}
     out_dir = Path(out_dir)
     source, target = make_humanoid(SLIM), make_humanoid(STOUT)
     reach_cm, half_thickness_cm = hand_contact_cm(SLIM)
     motion = walk_and_clap(
         source.skeleton, fps, hand_reach_cm=reach_cm, hand_half_thickness_cm=half_thickness_cm
     )
+    results = {name: retarget(motion, source, target, method=built[name]) for name in methods}
     files = [
         save_result(motion, source, out_dir / f"{source.name}_{motion.name}.{suffix}")
         for suffix in ("bvh", "glb")
     ]
     scores = {"source": score_motion(motion, source)}
-    copy = None
-    for name in methods:
-        result = retarget(motion, source, target, method=built[name])
+    for name, result in results.items():
         files += [
             save_result(result, target, out_dir / f"{target.name}_{motion.name}_{name}.{suffix}")
             for suffix in ("bvh", "glb")
         ]
-        copy = result if copy is None else copy
-        scores[name] = score_motion(result, target, None if name == "copy" else copy)
+        reference = None if name == "copy" else results["copy"]
+        scores[name] = score_motion(result, target, reference)
     return DemoResult(tuple(files), scores, motion.num_frames, fps, source, target)
