@@ -12,6 +12,7 @@ import torch
 from star_retarget.bench import Pair, Runner, read_pairs_csv, report_json
 from star_retarget.cli import main
 from star_retarget.core import CANONICAL_PARENTS, Skeleton
+from star_retarget.errors import StarError
 from star_retarget.geometry import forward_kinematics, skin
 from star_retarget.metrics import penetration_counts
 
@@ -144,3 +145,13 @@ def test_star_evaluate_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["evaluate", "--method", "copy", "--pairs", str(bad), "--out", out]) == 1
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "bad.csv" in err and "missing column" in err
+
+
+def test_runner_options_reach_their_method_only(shared_data: Path) -> None:
+    pair = _pair(shared_data, "Kaya", "Kaya", "Kaya", "Kaya")
+    # "copy" refuses any option, so a setting that reaches it is an error ...
+    with pytest.raises(StarError, match="method 'copy' takes no options, got w_lp"):
+        Runner(["copy"], fps=60.0, options={"copy": {"w_lp": "30"}})
+    # ... and one given to another method does not reach it (star evaluate's baselines).
+    runner = Runner(["gt", "copy"], fps=60.0, options={"optimize": {"w_lp": "30"}})
+    assert len(runner.run(pair, starts=[0]).methods["copy"]) == 1
