@@ -1,4 +1,4 @@
-"""``star demo``: the whole job on generated data, no files needed.
+"""star demo: the whole job on generated characters and motion, no files needed.
 
 A tall slim humanoid walks, turns and claps; the clip is retargeted onto a short, round
 humanoid with long arms, by copy and by the penetration-aware test-time optimisation. Both

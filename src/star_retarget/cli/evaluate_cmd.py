@@ -1,9 +1,9 @@
-"""``star evaluate --method NAME --out DIR``: the benchmark report of a retargeting method.
+"""star evaluate --method NAME --out DIR: the benchmark report of a retargeting method.
 
 Runs the packaged Mixamo benchmark (mixamo_v1.yaml, Decision 12) on the shared data, or any
-list of pairs (``--pairs FILE.csv``), and writes report.md (Table 1 layout: MSE, MSE_lc, Pen %,
-Curv per subset and pooled, with a Source Curv row), report.json (``--method``), a
-report_NAME.json per ``--baseline``, pairs.csv (re-runnable with ``--pairs``), windows.csv
+list of pairs (--pairs FILE.csv), and writes report.md (Table 1 layout: MSE, MSE_lc, Pen %,
+Curv per subset and pooled, with a Source Curv row), report.json (--method), a
+report_NAME.json per --baseline, pairs.csv (re-runnable with --pairs), windows.csv
 (every window's numbers) and PNG plots.
 """
 

@@ -1,12 +1,14 @@
-"""``star retarget``: put a clip, or every clip of a folder, onto a target character.
+"""star retarget: put a clip, or every clip of a folder, onto a target character.
 
 One clip:     star retarget MOTION --target TGT [--source SRC] -o OUT.bvh [-o OUT.glb]
 A folder:     star retarget DIR --target TGT [--source SRC] -o OUTDIR [--format bvh --format glb]
 
-MOTION is any motion file (.bvh, .bvh.gz, ...), folded onto the canonical 22 joints; TGT and
-SRC are character files (.npz, ...). Without --source the source is a mesh-less rig. Each
-output's format follows its suffix: .bvh / .bvh.gz (skeleton and motion) or .glb (the
-target's skinned mesh, animated). --clip picks a clip of a glTF/FBX file, --frames a part
+MOTION is a motion file (.bvh, .bvh.gz, .glb, .fbx) of any humanoid rig (see star inspect
+for how its joints are mapped); TGT and SRC are character files (.npz, .glb, .fbx). Without
+--source the source is a mesh-less rig. Each output's format follows its suffix: .bvh /
+.bvh.gz (skeleton and motion) or .glb (the target's skinned mesh, animated). A .glb target
+is written onto its own full rig: every joint (fingers from a Mixamo source, else at rest)
+and, in a .glb output, its materials, textures and node names. --clip picks a clip of a glTF/FBX file, --frames a part
 of it, --joint-map names the rig's joints when no packaged convention fits. One line per
 clip says what was done (--metrics adds Pen and Curv, --json prints it for machines).
 Given a folder, every motion file directly in it is retargeted to OUTDIR/<clip>.<format>
@@ -42,7 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("motion", type=Path, help="a motion file, or a folder of them")
     parser.add_argument("--target", type=Path, required=True, help="the target character file")
-    parser.add_argument("--source", type=Path, help="the source character file (optional)")
+    parser.add_argument(
+        "--source",
+        type=Path,
+        help="the source character file, for methods that use its mesh (default: none)",
+    )
     parser.add_argument(
         "-o",
         "--output",
@@ -52,9 +58,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="output file (.bvh, .bvh.gz, .glb; repeat for several), or folder for a batch",
     )
     parser.add_argument(
-        "--method", choices=sorted(METHODS), default="copy", help="retargeting method"
+        "--method",
+        choices=sorted(METHODS),
+        default="copy",
+        help="retargeting method (default copy: the source's joint rotations as they are)",
     )
-    parser.add_argument("--checkpoint", type=Path, help="trained model, for --method star")
+    parser.add_argument(
+        "--checkpoint", type=Path, help="trained model, for --method star (default: none)"
+    )
     parser.add_argument(
         "--option",
         dest="options",
