@@ -8,9 +8,10 @@ for how its joints are mapped); TGT and SRC are character files (.npz, .glb, .fb
 --source the source is a mesh-less rig. Each output's format follows its suffix: .bvh /
 .bvh.gz (skeleton and motion) or .glb (the target's skinned mesh, animated). A .glb target
 is written onto its own full rig: every joint (fingers from a Mixamo source, else at rest)
-and, in a .glb output, its materials, textures and node names. --clip picks a clip of a glTF/FBX file, --frames a part
-of it, --joint-map names the rig's joints when no packaged convention fits. One line per
-clip says what was done (--metrics adds Pen and Curv, --json prints it for machines).
+and, in a .glb output, its materials, textures and node names. --clip picks a clip of a
+glTF/FBX file, --frames a part of it, --joint-map names the rig's joints when no packaged
+convention fits. One line per clip says what was done (--metrics adds Pen and Curv, --json
+prints it for machines).
 Given a folder, every motion file directly in it is retargeted to OUTDIR/<clip>.<format>
 (default format bvh) with a progress bar; a file that cannot be used is reported and
 skipped (exit status 1 at the end). Outputs are written atomically: an error or Ctrl-C
