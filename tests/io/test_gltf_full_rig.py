@@ -81,3 +81,24 @@ def test_bvh_end_sites_are_not_zero(shared_data: Path, tmp_path: Path) -> None:
     assert len(ends) == 15  # Xbot's leaves: head top, two eyes, ten finger tips, two toe ends
     for offset in ends:
         assert np.linalg.norm(np.array(offset, dtype=float)) > 0.5
+
+
+def test_end_sites_reach_the_end_of_the_mesh(tmp_path: Path) -> None:
+    from star_retarget.retarget.humanoid import STOUT, make_humanoid
+    from star_retarget.retarget.procedural import walk_and_clap
+
+    stout = make_humanoid(STOUT)
+    path = io.save(
+        walk_and_clap(stout.skeleton, 10.0, walk_s=0.3, clap_s=0.1), tmp_path / "a.bvh", stout
+    )
+    lines = path.read_text().splitlines()
+    joints = [line.split()[1] for line in lines if line.strip().startswith(("ROOT", "JOINT"))]
+    ends = [np.array(lines[k + 2].split()[1:], dtype=float)
+            for k, line in enumerate(lines) if line.strip() == "End Site"]  # fmt: skip
+    leaves = [
+        j for j in joints if j in ("Head", "LeftToeBase", "LeftHand", "RightHand", "RightToeBase")
+    ]
+    assert len(ends) == len(leaves) == 5
+    head = ends[[n for n in joints if n in leaves].index("Head")]
+    top = stout.rest_vertices_cm[:, 1].max() - stout.skeleton.rest_positions_cm[5, 1]
+    np.testing.assert_allclose(np.linalg.norm(head), top, rtol=0.05)  # the top of the head

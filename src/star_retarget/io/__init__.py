@@ -109,7 +109,9 @@ def _write_onto_glb_file(
 _RESULT_WRITERS: dict[str, ResultWriter] = {
     # Looked up when called, so that the motion writers stay the one table of BVH writers.
     **{
-        suffix: lambda m, c, s, suffix=suffix: _MOTION_WRITERS[suffix](m, s, rig=None)
+        suffix: lambda m, c, s, suffix=suffix: _MOTION_WRITERS[suffix](
+            m, s, rig=None, end_sites=None if c is None else bvh.end_sites_from_mesh(m.skeleton, c)
+        )
         for suffix in _MOTION_WRITERS
     },
     ".glb": _write_glb,

@@ -19,6 +19,7 @@ The reader returns the file's full rig; ``canonical.to_canonical`` folds it (Dec
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -26,12 +27,12 @@ from typing import BinaryIO
 import numpy as np
 import torch
 
-from ..core import Motion, Skeleton
+from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from ..geometry import euler_to_quat, quat_to_euler
 from .canonical import from_canonical, strip_namespace
 
-__all__ = ["CONSTANT_POSITION_TOL_CM", "read", "write"]
+__all__ = ["CONSTANT_POSITION_TOL_CM", "end_sites_from_mesh", "read", "write"]
 
 # Task spec: a non-root joint's position channels count as a constant offset to this tolerance.
 CONSTANT_POSITION_TOL_CM = 1e-4
@@ -350,6 +351,32 @@ _END_SITE_FRACTION = 0.5
 _END_SITE_MIN_CM = 1.0
 
 
+def end_sites_from_mesh(skeleton: Skeleton, character: Character) -> dict[str, np.ndarray]:
+    """End Sites at the far end of each leaf's own part of a character's mesh.
+
+    For a leaf joint of ``skeleton`` that is a joint of ``character`` (a head, hands and
+    toes of a 22-joint rig), the End Site lies along the leaf's bone direction as far as
+    the vertices that it dominates (Decision 4's parts) reach beyond the joint.
+
+    Returns:
+        leaf name -> (3,) End Site offset, cm; leaves without such vertices are left out.
+    """
+    index = {name: k for k, name in enumerate(character.skeleton.joint_names)}
+    rest = character.skeleton.rest_positions_cm
+    out = {}
+    for j, name in enumerate(skeleton.joint_names):
+        k = index.get(name)
+        bone = skeleton.offsets_cm[j]
+        length = float(np.linalg.norm(bone))
+        if k is None or j == 0 or j in skeleton.parents or length < _END_SITE_MIN_CM:
+            continue
+        part = character.rest_vertices_cm[character.vertex_part == k] - rest[k]
+        reach = float((part @ (bone / length)).max()) if len(part) else 0.0
+        if reach >= _END_SITE_MIN_CM:
+            out[name] = bone / length * reach
+    return out
+
+
 def _end_site_cm(skeleton: Skeleton, j: int) -> np.ndarray:
     """The End Site offset of leaf joint j, in its frame (identity rest, so the world's)."""
     bone = skeleton.offsets_cm[j]
@@ -366,6 +393,7 @@ def _hierarchy_lines(
     rotation_channels: str,
     out: list[str],
     written: list[int],
+    end_sites: Mapping[str, np.ndarray],
 ) -> None:
     """Append joint j's HIERARCHY block (and its subtree's) to ``out``, depth-first.
 
@@ -383,9 +411,9 @@ def _hierarchy_lines(
     out.append(f"{pad}\tCHANNELS {6 if j == 0 else 3} {positions}{rotation_channels}")
     children = [c for c, p in enumerate(skeleton.parents) if p == j]
     for child in children:
-        _hierarchy_lines(skeleton, child, depth + 1, rotation_channels, out, written)
+        _hierarchy_lines(skeleton, child, depth + 1, rotation_channels, out, written, end_sites)
     if not children:
-        ex, ey, ez = _end_site_cm(skeleton, j)
+        ex, ey, ez = end_sites.get(skeleton.joint_names[j], _end_site_cm(skeleton, j))
         out.extend((f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {ex:.6f} {ey:.6f} {ez:.6f}",
                     f"{pad}\t}}"))  # fmt: skip
     out.append(f"{pad}}}")
@@ -397,6 +425,7 @@ def write(
     *,
     rig: Skeleton | None = None,
     order: str = "XYZ",
+    end_sites: Mapping[str, np.ndarray] | None = None,
 ) -> None:
     """Write a motion as BVH text (cm, degrees, %.6f).
 
@@ -408,6 +437,8 @@ def write(
             world rotation is exact (``canonical.from_canonical``). The rig's offsets are
             written.
         order: Euler order of every joint's rotation channels, e.g. "XYZ" or "ZXY".
+        end_sites: leaf name -> End Site offset, cm (``end_sites_from_mesh``); other leaves
+            continue their bone by half its length.
     Raises:
         ValueError: if ``order`` is not an Euler order or ``rig`` is given for a motion that
             is not canonical.
@@ -419,7 +450,7 @@ def write(
     angles_rad = quat_to_euler(torch.tensor(motion.rotations), order)
     out, written = ["HIERARCHY"], []
     rotation_channels = " ".join(f"{axis}rotation" for axis in order)
-    _hierarchy_lines(motion.skeleton, 0, 0, rotation_channels, out, written)
+    _hierarchy_lines(motion.skeleton, 0, 0, rotation_channels, out, written, end_sites or {})
     angles_deg = np.rad2deg(angles_rad.numpy())[:, written]  # (T, J, 3) in file order
     values = np.concatenate(
         (motion.root_positions_cm, angles_deg.reshape(motion.num_frames, -1)), axis=1
