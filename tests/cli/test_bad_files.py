@@ -234,4 +234,4 @@ def test_inspect_json_is_strict_on_a_real_file(
         raise ValueError(name)
 
     report = json.loads(capsys.readouterr().out, parse_constant=reject)
-    assert np.isfinite(report["height_cm"])
+    assert np.isfinite(report["mesh_height_cm"]) and np.isfinite(report["bone_sum_height_cm"])

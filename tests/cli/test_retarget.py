@@ -52,10 +52,9 @@ def test_one_clip_to_bvh_and_glb(files, tmp_path, capsys) -> None:
     argv += ["--target", str(files["stout"]), "-o", str(out_bvh), "-o", str(out_glb)]
     assert main(argv) == ExitStatus.OK
     lines = capsys.readouterr().out.splitlines()
-    assert [line.split(";")[0] for line in lines] == [
-        f"wrote {out_bvh} (35 frames, Stout, copy, root legs",
-        f"wrote {out_glb} (35 frames, Stout, copy, root legs",
-    ]
+    assert len(lines) == 1 and lines[0].startswith("walk: 35 frames at 20 fps (1.70 s) -> Stout")
+    assert lines[0].endswith(f"; wrote {out_bvh}, {out_glb}")
+    assert " by copy in " in lines[0] and ", root legs; " in lines[0]
     # The summary gives the feet against the source's contacts.
     assert re.search(r"; foot skate \d+\.\d cm/s, floor penetration \d+\.\d cm mean", lines[0])
     assert_glb_matches_bvh(out_glb, out_bvh)
@@ -80,7 +79,8 @@ def test_unknown_rig_lists_the_joints_it_could_not_map(files, tmp_path, capsys) 
     assert code == ExitStatus.ERROR
     err = capsys.readouterr().err
     assert err.startswith(f"star: error: {bad}: ") and err.count("\n") == 1
-    assert "canonical joints missing: Spine2, LeftHand, RightHand" in err
+    # Spine2 is found from the tree (the chest above both arms); the hands are not.
+    assert "canonical joints missing: LeftHand, RightHand (closest joint map: mixamo" in err
     assert not out.exists()
 
 

@@ -2,9 +2,10 @@
 
 Readers take a binary stream (gunzipped when the file starts with the gzip magic, whatever
 its name) and the source path, and return plain objects; writers take the object and a binary
-stream. ``load_motion`` returns a motion on the canonical 22 joints by default: Mixamo rigs
-folded by ``canonical.to_canonical`` (Decision 1), CMU and Bandai rigs mapped and re-posed on
-the canonical T-pose by ``rest_pose.align_to_canonical`` (``joint_maps`` picks the rig).
+stream. ``load_motion`` returns a motion on the canonical 22 joints by default: any humanoid rig is
+mapped by ``rig_mapping.map_rig`` (the naming conventions of ``joint_maps``, chains found
+from the tree, or the automatic mapper); Mixamo rigs fold by ``canonical.to_canonical``
+(Decision 1), others are re-posed on the canonical T-pose by ``rest_pose.align_to_canonical``.
 
 A new format plugs in by adding its suffixes to the tables below, e.g. a glTF module with
 ``_CHARACTER_READERS[".glb"] = gltf.read_character`` and ``_MOTION_READERS[".glb"] =
@@ -15,6 +16,8 @@ folding); a character reader returns the character on its own skeleton.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import gzip
 import os
 from collections.abc import Callable
@@ -23,7 +26,7 @@ from typing import BinaryIO, Literal
 
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
-from . import bvh, fbx, gltf, gltf_write, npz
+from . import bvh, fbx, gltf, gltf_full_rig, gltf_write, npz
 from ._atomic import atomic_write, check_outputs
 from ._stream import open_binary
 from .canonical import (
@@ -34,13 +37,18 @@ from .canonical import (
     strip_namespace,
     to_canonical,
 )
+from .joint_maps import NameMap, read_name_map
 from .rest_pose import canonicalize_motion
+from .rig_mapping import RigMapping, map_rig
 
 __all__ = [
     "CanonicalMapping",
     "atomic_write",
+    "NameMap",
+    "RigMapping",
     "canonical_mapping",
     "check_outputs",
+    "clip_names",
     "file_kind",
     "file_kinds",
     "fold_skeleton",
@@ -49,6 +57,8 @@ __all__ = [
     "load_character",
     "load_motion",
     "save",
+    "map_rig",
+    "read_name_map",
     "save_motion",
     "strip_namespace",
     "supported_suffixes",
@@ -73,6 +83,12 @@ _CHARACTER_READERS: dict[str, CharacterReader] = {
     ".glb": gltf.read_character,
     ".gltf": gltf.read_character,
 }
+# Formats with several named clips, and how to list them.
+_CLIP_LISTERS: dict[str, Callable[[BinaryIO, Path], list[str]]] = {
+    ".fbx": fbx.clip_names,
+    ".glb": gltf.clip_names,
+    ".gltf": gltf.clip_names,
+}
 # A writer suffix ending in ".gz" is gzip-compressed around the plain writer's output.
 _MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
 
@@ -83,12 +99,20 @@ def _write_glb(motion: Motion, character: Character | None, stream: BinaryIO) ->
     gltf_write.write(character, motion, stream)
 
 
+def _write_onto_glb_file(
+    target: str, motion: Motion, character: Character | None, stream: BinaryIO
+) -> None:
+    gltf_full_rig.write_onto_glb(target, motion, stream)
+
+
 # Every output a retargeted clip can be saved as (``save``): a motion writer writes the
 # skeleton and motion, the GLB writer the character's skinned mesh animated by the motion.
 _RESULT_WRITERS: dict[str, ResultWriter] = {
     # Looked up when called, so that the motion writers stay the one table of BVH writers.
     **{
-        suffix: lambda m, c, s, suffix=suffix: _MOTION_WRITERS[suffix](m, s, rig=None)
+        suffix: lambda m, c, s, suffix=suffix: _MOTION_WRITERS[suffix](
+            m, s, rig=None, end_sites=None if c is None else bvh.end_sites_from_mesh(m.skeleton, c)
+        )
         for suffix in _MOTION_WRITERS
     },
     ".glb": _write_glb,
@@ -159,31 +183,74 @@ def load(path: str | os.PathLike) -> Motion | Character:
     return load_character(path) if file_kind(path) == "character" else load_motion(path)
 
 
-def load_motion(path: str | os.PathLike, *, canonical: bool = True) -> Motion:
+def load_motion(
+    path: str | os.PathLike,
+    *,
+    canonical: bool = True,
+    clip: int | str | None = None,
+    joint_map: NameMap | None = None,
+    t_pose: Skeleton | None = None,
+) -> Motion:
     """Read a motion file.
 
     Args:
-        path: a file with a registered motion suffix (.bvh, .bvh.gz).
+        path: a file with a registered motion suffix (.bvh, .bvh.gz, .glb, .gltf, .fbx).
         canonical: True: onto the canonical 22 joints (``rest_pose.canonicalize_motion``:
-            Decision 1 for Mixamo rigs, rest-pose alignment for CMU and Bandai); False: the
-            file's full rig, names namespace-stripped.
+            any humanoid rig, mapped by ``rig_mapping.map_rig``); False: the file's full
+            rig, names namespace-stripped.
+        clip: for glTF and FBX files, the clip's index or name (``clip_names``); default
+            the file's first (FBX: "mixamo.com" where present).
+        joint_map: map the rig with this naming convention only (``read_name_map``).
+        t_pose: the T-pose that other rigs are aligned onto, e.g. the target character's
+            skeleton (``rest_pose.align_to_canonical``).
     Returns:
-        The motion; its name is the file stem.
+        The motion; its name is the file stem (glTF: the clip's name).
     Raises:
-        StarInputError: if the file is unreadable or malformed, or (canonical) a canonical
-            joint is missing or an intermediate joint rotates.
+        StarInputError: if the file is unreadable or malformed, the clip is not in it (a
+            BVH file's one clip is 0, or its stem), or (canonical) the rig cannot be mapped.
     """
     path = Path(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
+    reader = _MOTION_READERS[suffix]
     with open_binary(path) as stream:
-        motion = _MOTION_READERS[suffix](stream, path)
-    return canonicalize_motion(motion, path) if canonical else motion
+        if clip is None:
+            motion = reader(stream, path)
+        elif suffix not in _CLIP_LISTERS:
+            if clip not in (0, path.name[: -len(suffix)]):
+                raise StarInputError(path, f"a {suffix} file holds one clip (0); no clip {clip!r}")
+            motion = reader(stream, path)
+        else:
+            motion = reader(stream, path, clip=clip)
+    if not canonical:
+        return motion
+    return canonicalize_motion(motion, path, joint_map=joint_map, t_pose=t_pose)
 
 
-def load_character(path: str | os.PathLike) -> Character:
-    """Read a character file (.npz).
+def clip_names(path: str | os.PathLike) -> list[str]:
+    """The names of a motion file's clips, in file order (a BVH file's one clip: its stem).
 
+    Raises:
+        StarInputError: for an unsupported suffix or an unreadable file.
+    """
+    path = Path(path)
+    if (suffix := _suffix(path, _MOTION_READERS)) is None:
+        raise _unsupported(path, _MOTION_READERS)
+    if suffix not in _CLIP_LISTERS:
+        return [path.name[: -len(suffix)]]
+    with open_binary(path) as stream:
+        return _CLIP_LISTERS[suffix](stream, path)
+
+
+def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Character:
+    """Read a character file (.npz, .glb, .gltf, .fbx).
+
+    Args:
+        path: the file.
+        canonical: fold onto the canonical 22 joints; False keeps a glTF or FBX file's
+            full rig (an npz character is canonical already).
+    Returns:
+        The character; ``metadata["file"]`` is ``path``.
     Raises:
         StarInputError: if the file is unreadable, malformed or lacks a field.
     """
@@ -191,7 +258,12 @@ def load_character(path: str | os.PathLike) -> Character:
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
     with open_binary(path) as stream:
-        return _CHARACTER_READERS[suffix](stream, path)
+        if canonical or suffix == ".npz":
+            character = _CHARACTER_READERS[suffix](stream, path)
+        else:
+            character = _CHARACTER_READERS[suffix](stream, path, canonical=False)
+    # The file, so that a result can be written onto its full rig (retarget.save_result).
+    return dataclasses.replace(character, metadata={**character.metadata, "file": str(path)})
 
 
 def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None = None) -> None:
@@ -216,17 +288,32 @@ def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None
             writer(motion, stream, rig=rig)
 
 
-def save(motion: Motion, path: str | os.PathLike, character: Character | None = None) -> Path:
+def save(
+    motion: Motion,
+    path: str | os.PathLike,
+    character: Character | None = None,
+    *,
+    source_rig_motion: Motion | None = None,
+) -> Path:
     """Write a clip atomically, in the format its suffix names (``supported_suffixes()["output"]``).
 
     ``.bvh`` / ``.bvh.gz``: the motion's skeleton and motion; ``.glb``: ``character``'s skinned
     mesh animated by the motion. The one writer path of the project: the CLI, the API, the
     renderer and the viewer all save through it.
 
+    A canonical motion of a character read from a GLB file (``character.metadata["file"]``,
+    set by ``load_character``) is written onto that file's own full rig
+    (``canonical.from_canonical``): every joint in the BVH, and as the GLB the file itself,
+    materials, textures and node names kept, with this clip as its one animation
+    (``gltf_full_rig``). The rig's other joints stay at rest, or take the local rotations of
+    the joints of the same names in ``source_rig_motion`` (e.g. a Mixamo source's fingers).
+
     Args:
         motion: the clip (on ``character.skeleton`` for a GLB).
         path: destination; its folder is created. A ".gz" suffix is gzipped.
         character: the character the motion animates, needed for a GLB.
+        source_rig_motion: a clip of the same frames on a full source rig whose identity
+            rest is its bind T-pose, for the target rig's non-canonical joints.
     Returns:
         ``path`` as a ``Path``.
     Raises:
@@ -238,6 +325,12 @@ def save(motion: Motion, path: str | os.PathLike, character: Character | None = 
     if suffix == ".glb" and character is None:
         raise StarInputError(path, "a GLB output needs the character the motion animates")
     writer = _RESULT_WRITERS[suffix]
+    rig_file = "" if character is None else character.metadata.get("file", "")
+    if rig_file.lower().endswith(".glb") and motion.skeleton.is_canonical:
+        rig = gltf_full_rig.glb_rig(rig_file)
+        motion = from_canonical(motion, rig, rig_file, others=source_rig_motion)
+        if suffix == ".glb":
+            writer = functools.partial(_write_onto_glb_file, rig_file)
     with atomic_write(path, "wb") as stream:
         if suffix.endswith(".gz"):
             with gzip.GzipFile(fileobj=stream, mode="wb", mtime=0) as zipped:

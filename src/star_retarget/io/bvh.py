@@ -11,7 +11,7 @@ carries one trajectory): a non-root joint's position channels must be constant o
 (offset and every channel zero in every frame, one child; Bandai's ``joint_Root``) is dropped
 and its child becomes the root, which changes no world pose. Joint names lose their
 exporter namespace (``mixamorig:Hips`` -> ``Hips``). End Sites carry no joint and are not
-kept; the writer gives each leaf a zero End Site.
+kept; the writer gives each leaf an End Site continuing its bone by half its length.
 
 The reader returns the file's full rig; ``canonical.to_canonical`` folds it (Decision 1).
 """
@@ -19,6 +19,7 @@ The reader returns the file's full rig; ``canonical.to_canonical`` folds it (Dec
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -26,13 +27,13 @@ from typing import BinaryIO
 import numpy as np
 import torch
 
-from ..core import Motion, Skeleton
+from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from ..geometry import euler_to_quat, quat_to_euler
 from ._limits import check_finite_cm
 from .canonical import from_canonical, strip_namespace
 
-__all__ = ["CONSTANT_POSITION_TOL_CM", "FRAME_TIME_RANGE_S", "read", "write"]
+__all__ = ["CONSTANT_POSITION_TOL_CM", "FRAME_TIME_RANGE_S", "end_sites_from_mesh", "read", "write"]
 
 # Task spec: a non-root joint's position channels count as a constant offset to this tolerance.
 CONSTANT_POSITION_TOL_CM = 1e-4
@@ -444,6 +445,48 @@ def _frame_time_text(fps: float) -> str:
     return repr(frame_time_s)
 
 
+# A leaf's End Site continues its bone by this fraction of its length (a hand's the length
+# of the fingers' bones, a toe's to the tip): Blender drops zero-length end bones with a
+# warning. A leaf at its parent's position gets an End Site of this length along +Y, cm.
+_END_SITE_FRACTION = 0.5
+_END_SITE_MIN_CM = 1.0
+
+
+def end_sites_from_mesh(skeleton: Skeleton, character: Character) -> dict[str, np.ndarray]:
+    """End Sites at the far end of each leaf's own part of a character's mesh.
+
+    For a leaf joint of ``skeleton`` that is a joint of ``character`` (a head, hands and
+    toes of a 22-joint rig), the End Site lies along the leaf's bone direction as far as
+    the vertices that it dominates (Decision 4's parts) reach beyond the joint.
+
+    Returns:
+        leaf name -> (3,) End Site offset, cm; leaves without such vertices are left out.
+    """
+    index = {name: k for k, name in enumerate(character.skeleton.joint_names)}
+    rest = character.skeleton.rest_positions_cm
+    out = {}
+    for j, name in enumerate(skeleton.joint_names):
+        k = index.get(name)
+        bone = skeleton.offsets_cm[j]
+        length = float(np.linalg.norm(bone))
+        if k is None or j == 0 or j in skeleton.parents or length < _END_SITE_MIN_CM:
+            continue
+        part = character.rest_vertices_cm[character.vertex_part == k] - rest[k]
+        reach = float((part @ (bone / length)).max()) if len(part) else 0.0
+        if reach >= _END_SITE_MIN_CM:
+            out[name] = bone / length * reach
+    return out
+
+
+def _end_site_cm(skeleton: Skeleton, j: int) -> np.ndarray:
+    """The End Site offset of leaf joint j, in its frame (identity rest, so the world's)."""
+    bone = skeleton.offsets_cm[j]
+    length = float(np.linalg.norm(bone))
+    if j == 0 or length < _END_SITE_MIN_CM:
+        return np.array([0.0, _END_SITE_MIN_CM, 0.0])
+    return _END_SITE_FRACTION * bone
+
+
 def _hierarchy_lines(
     skeleton: Skeleton,
     j: int,
@@ -451,6 +494,7 @@ def _hierarchy_lines(
     rotation_channels: str,
     out: list[str],
     written: list[int],
+    end_sites: Mapping[str, np.ndarray],
 ) -> None:
     """Append joint j's HIERARCHY block (and its subtree's) to ``out``, depth-first.
 
@@ -468,9 +512,11 @@ def _hierarchy_lines(
     out.append(f"{pad}\tCHANNELS {6 if j == 0 else 3} {positions}{rotation_channels}")
     children = [c for c, p in enumerate(skeleton.parents) if p == j]
     for child in children:
-        _hierarchy_lines(skeleton, child, depth + 1, rotation_channels, out, written)
+        _hierarchy_lines(skeleton, child, depth + 1, rotation_channels, out, written, end_sites)
     if not children:
-        out.extend((f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET 0 0 0", f"{pad}\t}}"))
+        ex, ey, ez = end_sites.get(skeleton.joint_names[j], _end_site_cm(skeleton, j))
+        out.extend((f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {ex:.6f} {ey:.6f} {ez:.6f}",
+                    f"{pad}\t}}"))  # fmt: skip
     out.append(f"{pad}}}")
 
 
@@ -480,6 +526,7 @@ def write(
     *,
     rig: Skeleton | None = None,
     order: str = "XYZ",
+    end_sites: Mapping[str, np.ndarray] | None = None,
 ) -> None:
     """Write a motion as BVH text (cm, degrees, %.6f).
 
@@ -491,6 +538,8 @@ def write(
             world rotation is exact (``canonical.from_canonical``). The rig's offsets are
             written.
         order: Euler order of every joint's rotation channels, e.g. "XYZ" or "ZXY".
+        end_sites: leaf name -> End Site offset, cm (``end_sites_from_mesh``); other leaves
+            continue their bone by half its length.
     Raises:
         ValueError: if ``order`` is not an Euler order or ``rig`` is given for a motion that
             is not canonical.
@@ -501,7 +550,7 @@ def write(
         motion = from_canonical(motion, rig)
     out, written = ["HIERARCHY"], []
     rotation_channels = " ".join(f"{axis}rotation" for axis in order)
-    _hierarchy_lines(motion.skeleton, 0, 0, rotation_channels, out, written)
+    _hierarchy_lines(motion.skeleton, 0, 0, rotation_channels, out, written, end_sites or {})
     out += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {_frame_time_text(motion.fps)}"]
     row = " ".join(["%.6f"] * (3 + 3 * motion.skeleton.num_joints))
     # In blocks of frames, so that a long clip's text and Euler temporaries stay small; the
