@@ -82,10 +82,10 @@ def test_demo_refuses_an_unknown_method(tmp_path) -> None:
     assert not (tmp_path / "out").exists()
 
 
-def test_demo_star_without_a_network_writes_nothing(tmp_path, capsys) -> None:
+def test_demo_star_with_a_missing_checkpoint_writes_nothing(tmp_path, capsys) -> None:
     out = tmp_path / "out"
     argv = ["demo", "-o", str(out), "--fps", "15", "--method", "star"]
     assert main([*argv, "--checkpoint", str(tmp_path / "model.pt")]) == ExitStatus.ERROR
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "cannot run method 'star'" in err
+    assert err.count("\n") == 1 and "model.pt: checkpoint not found" in err
     assert not out.exists()
