@@ -35,12 +35,12 @@ from ..bench import (
     write_report,
     write_windows_csv,
 )
-from ..config import parse_overrides
 from ..errors import StarError, StarInputError
 from ..render.report import write_html_report
 from ..retarget.footlock import FEET_MODES
 from ..retarget.methods import METHODS
 from ..retarget.root import BENCHMARK_ROOT, ROOT_POLICIES
+from .method_options import add_method_options, method_options
 
 __all__ = ["register", "run"]
 
@@ -61,14 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME",
         help="another method to run beside it (repeatable), e.g. --baseline gt --baseline copy",
     )
-    parser.add_argument("--checkpoint", type=Path, help="trained model, for methods that need one")
-    parser.add_argument(
-        "--option",
-        dest="options",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a setting of --method (not of the baselines), e.g. --option lambda_lp=30",
+    add_method_options(
+        parser, "a setting of --method (not of the baselines), e.g. --option lambda_lp=30"
     )
     parser.add_argument("--pairs", type=Path, help="CSV of pairs instead of the benchmark")
     parser.add_argument(
@@ -184,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
         Runner,
         methods,
         checkpoint=args.checkpoint,
-        options={split_lock(args.method)[0]: parse_overrides(args.options, "--option")},
+        options={split_lock(args.method)[0]: method_options(args)},
         exclude_from_pen=benchmark.exclude_from_pen,
         window_frames=benchmark.window_frames,
         fps=fps,

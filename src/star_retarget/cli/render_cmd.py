@@ -18,7 +18,6 @@ import argparse
 from pathlib import Path
 
 from .. import io
-from ..config import parse_overrides
 from ..errors import StarError, StarInputError
 from ..render.raster import CAMERAS
 from ..render.scene import glb_panel, retarget_panels
@@ -32,6 +31,7 @@ from ..render.video import (
     video_frames,
 )
 from ..retarget import METHODS
+from .method_options import add_method_options, method_options
 
 __all__ = ["register", "run"]
 
@@ -63,15 +63,7 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="a method panel besides Copy (repeat for several)",
     )
-    parser.add_argument("--checkpoint", type=Path, help="trained model, for --method star")
-    parser.add_argument(
-        "--option",
-        dest="options",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a method setting, e.g. --option lambda_lp=30 for --method optimize",
-    )
+    add_method_options(parser, "a method setting, e.g. --option lambda_lp=30 for --method optimize")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -143,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     if glbs:
         clip = io.load_motion(glbs[0])
     else:
-        options = parse_overrides(args.options, "--option")
+        options = method_options(args)
         source, target = io.load_character(args.source), io.load_character(args.target)
         clip = io.load_motion(args.motion)
     if args.frames is not None:

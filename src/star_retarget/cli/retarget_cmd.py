@@ -31,13 +31,13 @@ import time
 from pathlib import Path
 
 from .. import io
-from ..config import parse_overrides
 from ..errors import StarError
 from ..retarget import METHODS, retarget, retarget_folder, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
 from ..retarget.footlock import FEET_MODES
 from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
 from .clip_summary import add_summary_options, print_summary, summarise
+from .method_options import add_method_options, method_options
 from .motion_options import add_motion_options, load_chosen_motion
 
 __all__ = ["register", "run"]
@@ -71,16 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="copy",
         help="retargeting method (default copy: the source's joint rotations as they are)",
     )
-    parser.add_argument(
-        "--checkpoint", type=Path, help="trained model, for --method star (default: none)"
-    )
-    parser.add_argument(
-        "--option",
-        dest="options",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a method setting, e.g. --option lambda_lp=30 for optimize (repeatable)",
+    add_method_options(
+        parser, "a method setting, e.g. --option lambda_lp=30 for optimize (repeatable)"
     )
     parser.add_argument(
         "--root",
@@ -107,7 +99,7 @@ def _say(args: argparse.Namespace, line: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    options = parse_overrides(args.options, "--option")
+    options = method_options(args)
     target = io.load_character(args.target)
     source = None if args.source is None else io.load_character(args.source)
     if args.motion.is_dir():

@@ -16,10 +16,10 @@ import argparse
 from pathlib import Path
 
 from .. import io
-from ..config import parse_overrides
 from ..errors import StarError
 from ..render.scene import glb_panel, retarget_panels
 from ..render.viewer import serve, write_viewer
+from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
 
 __all__ = ["register", "run"]
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         if glbs:
             panels = [glb_panel(path, progress=not args.quiet) for path in glbs]
         else:
-            options = parse_overrides(args.options, "--option")
+            options = method_options(args)
             source, target = io.load_character(args.source), io.load_character(args.target)
             panels = retarget_panels(
                 io.load_motion(args.motion), source, target, scene_methods(args),
