@@ -146,7 +146,8 @@ class TrainingData:
             for m in self.meshes
         ]
 
-    def _shape(self, clip: TrainingClip, draw: int) -> Tensor:
+    def source_shape(self, clip: TrainingClip, draw: int) -> Tensor:
+        """(1024,) frozen shape feature of a source clip's character, draw ``draw``."""
         if clip.character is None:  # Decision 6: a mesh-less rig has a zero shape encoding
             return torch.zeros(self.shapes.shape[-1])
         return self.shapes[self.mesh_index[clip.character], draw]
@@ -171,7 +172,7 @@ class TrainingData:
             tensors = self.clips[clip.path]
             start = random_window_start(tensors.num_frames, window_frames, generator)
             windows.append(tensors.window(start, window_frames))
-            shape_a.append(self._shape(clip, pick(draws)))
+            shape_a.append(self.source_shape(clip, pick(draws)))
             if float(torch.rand((), generator=generator)) < self_prob:
                 is_self.append(True)
                 offsets.append(windows[-1].offsets.float())

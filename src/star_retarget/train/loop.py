@@ -129,7 +129,7 @@ class _Validation:
         for clip, start, target in self.items:
             window = data.clips[clip.path].window(start, config.window_frames)
             q_a = window.rotations.float()[None]
-            shape_a = data._shape(clip, 0)[None]
+            shape_a = data.source_shape(clip, 0)[None]
             shape_b = data.shapes[target, 0][None]
             q_b = net(q_a, shape_a, shape_b)[0]
             offsets = data.target_offsets[target]
