@@ -15,7 +15,9 @@ from star_retarget.geometry import (
     forward_kinematics,
     joint_vectors,
     quat_identity,
+    quat_mul,
     quat_normalize,
+    quat_rotate,
 )
 
 from ._synthetic import synthetic_offsets
@@ -58,6 +60,33 @@ def test_batched_and_joint_vectors() -> None:
         quat_identity((22,), like=q), synthetic_offsets(), CANONICAL_PARENTS
     )
     assert_close(joint_vectors(rest), torch.tensor([0.0, 0, 1], dtype=torch.float64).expand(22, 3))
+
+
+def _joint_by_joint(q: torch.Tensor, offsets: torch.Tensor, parents: tuple[int, ...], root):
+    """The textbook loop, one joint at a time: the reference for the level-order FK."""
+    rotations, positions = [q[..., 0, :]], [root]
+    for j in range(1, len(parents)):
+        p = parents[j]
+        positions.append(positions[p] + quat_rotate(rotations[p], offsets[..., j, :]))
+        rotations.append(quat_mul(rotations[p], q[..., j, :]))
+    return torch.stack(rotations, dim=-2), torch.stack(positions, dim=-2)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_level_order_equals_joint_by_joint_bit_for_bit(dtype: torch.dtype) -> None:
+    g = torch.Generator().manual_seed(2)
+    q = quat_normalize(torch.randn(3, 5, 22, 4, generator=g, dtype=dtype))
+    offsets = synthetic_offsets().to(dtype).expand(3, 5, 22, 3)
+    root = torch.randn(3, 5, 3, generator=g, dtype=dtype)
+    expected = _joint_by_joint(q, offsets, CANONICAL_PARENTS, root)
+    got = forward_kinematics(q, offsets, CANONICAL_PARENTS, root)
+    assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
+    # A parent list that is not level-sorted (a chain hanging off a later joint).
+    parents = (-1, 0, 0, 1, 2, 4, 3)
+    q7, off7 = q[..., :7, :], offsets[..., :7, :]
+    expected = _joint_by_joint(q7, off7, parents, root)
+    got = forward_kinematics(q7, off7, parents, root)
+    assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
 
 
 def test_bad_parents_rejected() -> None:

@@ -3,11 +3,19 @@
 Rest pose = identity local rotations (spec §0.1). Joint j's world rotation is
 G_j = G_parent ⊗ Q_j and its world position p_j = p_parent + G_parent · offset_j; the root
 takes its position from ``root_positions`` when given, else from ``offsets[0]``.
+
+The joints are visited a tree level at a time (all joints of depth d together, their
+parents all of depth d - 1), not one at a time: 7 rounds of tensor ops on the 22-joint
+canonical skeleton instead of 21. Each joint still gets exactly the products above, so the
+result is bit-identical to the joint-by-joint loop; the fewer, larger ops matter because
+the losses run FK many times per step on small batches, where every op costs its overhead.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
+from functools import lru_cache
 
 import torch
 from torch import Tensor
@@ -16,6 +24,32 @@ from ._checks import check_last_dims
 from .quat import quat_mul, quat_rotate
 
 __all__ = ["forward_kinematics", "joint_vectors"]
+
+
+@lru_cache(maxsize=64)
+def _levels(parents: tuple[int, ...]) -> tuple[tuple[list[int], list[int]], ...]:
+    """Per tree level below the root: (its joints, each one's parent's slot in the level above)."""
+    depth = [0] * len(parents)
+    for j in range(1, len(parents)):
+        depth[j] = depth[parents[j]] + 1
+    by_level: list[list[int]] = [[] for _ in range(max(depth) + 1)]
+    for j, d in enumerate(depth):
+        by_level[d].append(j)
+    levels = []
+    for above, joints in itertools.pairwise(by_level):
+        slot = {j: i for i, j in enumerate(above)}
+        levels.append((joints, [slot[parents[j]] for j in joints]))
+    return tuple(levels)
+
+
+@lru_cache(maxsize=64)
+def _inverse_order(parents: tuple[int, ...]) -> list[int]:
+    """Position of each joint in the level-by-level concatenation."""
+    order = [0] + [j for joints, _ in _levels(parents) for j in joints]
+    inverse = [0] * len(order)
+    for position, j in enumerate(order):
+        inverse[j] = position
+    return inverse
 
 
 def forward_kinematics(
@@ -45,13 +79,23 @@ def forward_kinematics(
     local_rotations = local_rotations.expand(batch + local_rotations.shape[-2:])
     offsets = offsets.expand(batch + offsets.shape[-2:])
     root = offsets[..., 0, :] if root_positions is None else root_positions.expand(batch + (3,))
-    rotations: list[Tensor] = [local_rotations[..., 0, :]]
-    positions: list[Tensor] = [root]
-    for j in range(1, len(parents)):
-        p = parents[j]
-        positions.append(positions[p] + quat_rotate(rotations[p], offsets[..., j, :]))
-        rotations.append(quat_mul(rotations[p], local_rotations[..., j, :]))
-    return torch.stack(rotations, dim=-2), torch.stack(positions, dim=-2)
+    parents = tuple(parents)
+    rotations: list[Tensor] = [local_rotations[..., :1, :]]  # per level: (..., n_level, 4)
+    positions: list[Tensor] = [root[..., None, :]]
+    for joints, parent_slots in _levels(parents):
+        index = torch.tensor(joints, device=local_rotations.device)
+        slots = torch.tensor(parent_slots, device=local_rotations.device)
+        parent_rotations = rotations[-1].index_select(-2, slots)
+        positions.append(
+            positions[-1].index_select(-2, slots)
+            + quat_rotate(parent_rotations, offsets.index_select(-2, index))
+        )
+        rotations.append(quat_mul(parent_rotations, local_rotations.index_select(-2, index)))
+    inverse = torch.tensor(_inverse_order(parents), device=local_rotations.device)
+    return (
+        torch.cat(rotations, dim=-2).index_select(-2, inverse),
+        torch.cat(positions, dim=-2).index_select(-2, inverse),
+    )
 
 
 def joint_vectors(
