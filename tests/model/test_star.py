@@ -9,7 +9,7 @@ from torch import nn
 from star_retarget.core import LIMB_JOINTS
 from star_retarget.geometry import quat_normalize
 from star_retarget.model import ModelConfig, StarNet
-from star_retarget.model.star import Attn
+from star_retarget.model.star import Attn, Dropout
 
 NON_LIMB = [j for j in range(22) if j not in LIMB_JOINTS]
 
@@ -75,6 +75,25 @@ def test_zero_output_decodes_to_normalised_mean() -> None:
     o = torch.zeros(1, 1, 10, 4)
     expected = quat_normalize(net.quat_mean[list(LIMB_JOINTS)])
     torch.testing.assert_close(net.decode_delta(o)[0, 0], expected)
+
+
+def test_dropout_rate_scale_seed_and_eval() -> None:
+    x = torch.ones(1000, 1001)  # an odd count: the last 64-bit word is part used
+    drop = Dropout(0.2).train()
+    torch.manual_seed(0)
+    y = drop(x)
+    dropped = float((y == 0).float().mean())
+    assert abs(dropped - 0.2) < 0.002  # 1,001,000 draws: the rate's sd is 0.0004
+    assert torch.equal(y.unique(), torch.tensor([0.0, 1.25]))
+    # Each int16 lane of a word is used: no lane is kept or dropped always.
+    lanes = (y.flatten()[:1_000_000] == 0).view(-1, 4).float().mean(0)
+    assert bool(((lanes - 0.2).abs() < 0.004).all()), lanes
+    torch.manual_seed(0)
+    assert torch.equal(drop(x), y)  # seeded like nn.Dropout
+    assert not torch.equal(drop(x), drop(x))  # a fresh mask per call
+    assert drop.eval()(x) is x and Dropout(0.0).train()(x) is x
+    with pytest.raises(ValueError, match="dropout"):
+        Dropout(1.0)
 
 
 def test_parameter_and_buffer_counts() -> None:

@@ -30,13 +30,57 @@ from ..core import CANONICAL_JOINTS, LIMB_JOINTS
 from ..geometry import quat_identity, quat_mul, quat_normalize, rot6d_to_quat
 from .config import ModelConfig
 
-__all__ = ["Attn", "MLP", "TLayer", "TokenEncoder", "ShapeEncoder", "Decoder", "StarNet"]
+__all__ = [
+    "Attn",
+    "Dropout",
+    "MLP",
+    "TLayer",
+    "TokenEncoder",
+    "ShapeEncoder",
+    "Decoder",
+    "StarNet",
+]
 
 NUM_JOINTS = len(CANONICAL_JOINTS)
 # The strided shape convolutions: 1 channel x 1024 -> 22 tokens x 64 (Decision 3).
 SHAPE_CONV_CHANNELS: tuple[int, ...] = (1, 4, 8, 16, NUM_JOINTS)
 # The identity rotation in the 6D layout of ``geometry.quat_to_rot6d`` (matrix columns 0, 1).
 ROT6D_IDENTITY: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+
+class Dropout(nn.Module):
+    """Inverted dropout whose masks cost a quarter of a random number per element.
+
+    ``nn.Dropout`` draws one Bernoulli number per element, and on a CPU that was 0.27 s of a
+    1.3 s training step (``benchmarks/train_speed.py``): the network drops out ~30 M
+    activations a step. Here each 64-bit word of the default generator is read as four
+    16-bit uniforms, and an element is kept where its uniform is at least ``round(p * 2^16)``
+    of 2^16: the drop probability is p to within 2^-17 (0.2 -> 0.199997), the kept
+    elements are scaled by 1 / (1 - p), and the masks are reproducible from
+    ``torch.manual_seed`` like ``nn.Dropout``'s. Identity in eval mode or with p = 0.
+    """
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {p}")
+        self.p = p
+        # int16 uniforms span [-2^15, 2^15): keep those at or above the p-quantile.
+        self.threshold = round(p * 65536) - 32768
+
+    def forward(self, x: Tensor) -> Tensor:
+        """(...) -> (...), the same shape; a fresh mask per call in training mode."""
+        if not self.training or self.p == 0.0:
+            return x
+        n = x.numel()
+        words = torch.empty((n + 3) // 4, dtype=torch.int64, device=x.device)
+        # from = int64 min and to = None draw all 64 bits (each int16 lane uniform).
+        uniforms = words.random_(-(2**63), None).view(torch.int16)[:n].view(x.shape)
+        scale = (uniforms >= self.threshold).to(x.dtype).mul_(1.0 / (1.0 - self.p))
+        return x * scale
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
 
 
 class Attn(nn.Module):
@@ -53,7 +97,7 @@ class Attn(nn.Module):
         self.scale = d_in**-0.5
         self.qkv = nn.Linear(d_in, 3 * d_in)
         self.proj = nn.Linear(d_in, d_out)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: Tensor, key_valid: Tensor | None = None) -> Tensor:
         """(N, L, d_in) tokens -> (N, L, d_out); ``key_valid`` (N, L) bool hides padded keys."""
@@ -74,7 +118,7 @@ class MLP(nn.Module):
         super().__init__()
         self.fc1 = nn.Linear(d, 2 * d)
         self.fc2 = nn.Linear(2 * d, d)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         """(..., d) -> (..., d)."""
@@ -181,7 +225,7 @@ class Decoder(nn.Module):
         self.out_channels = 6 if config.use_rot6d else 4
         width = config.fused_channels
         self.joint = nn.Linear(width, width)
-        self.drop = nn.Dropout(config.dropout)
+        self.drop = Dropout(config.dropout)
         self.per_joint = nn.Linear(width, config.decoder_joint_channels)
         self.out = nn.Linear(
             NUM_JOINTS * config.decoder_joint_channels, len(LIMB_JOINTS) * self.out_channels
