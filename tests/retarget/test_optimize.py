@@ -10,6 +10,7 @@ from torch.testing import assert_close
 
 from star_retarget.core import LIMB_JOINTS
 from star_retarget.errors import StarError, StarInputError
+from star_retarget.geometry import axis_angle_to_quat, quat_mul
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.metrics import penetration_rate
 from star_retarget.retarget import retarget
@@ -18,6 +19,7 @@ from star_retarget.retarget.optimize import (
     OptimizeConfig,
     _exp_map,
     cross_fade,
+    optimize_rotations,
     spline_basis,
     window_spans,
 )
@@ -107,6 +109,38 @@ def test_optimize_changes_only_limb_joints(stout_clap) -> None:
     )
     assert_close(torch.tensor(optimized.root_positions_cm), torch.tensor(copy.root_positions_cm))
     assert not torch.equal(torch.tensor(optimized.rotations), torch.tensor(copy.rotations))
+
+
+@pytest.mark.parametrize("anchor", ["start", "copy"])
+def test_l_con_holds_the_result_near_its_anchor(stout_clap, anchor: str) -> None:
+    motion, slim, stout = stout_clap
+    config = OptimizeConfig(steps=20, min_steps=20, lr=0.05, lambda_lp=0, lambda_tc=0, lambda_con=1,
+                            guard=False, anchor=anchor)  # fmt: skip
+    limbs = list(LIMB_JOINTS)
+    seen: dict[str, torch.Tensor] = {}
+
+    def method(request):
+        q_copy = request.source.rotations
+        turn = axis_angle_to_quat(torch.tensor([1.0, 0, 0], dtype=q_copy.dtype),
+                                  torch.tensor(0.3, dtype=q_copy.dtype))  # fmt: skip
+        start = q_copy.clone()
+        start[:, limbs] = quat_mul(q_copy[:, limbs], turn)  # every limb 0.3 rad off Copy
+        seen.update(copy=q_copy, start=start)
+        seen["result"] = optimize_rotations(request, config, start=start)
+        return seen["result"]
+
+    retarget(motion, slim, stout, method)
+    result, start, copy = seen["result"], seen["start"], seen["copy"]
+    if anchor == "start":  # L_con is zero with a zero gradient at the start: nothing moves
+        assert_close(result, start, atol=1e-6, rtol=0)  # the fit runs in float32
+    else:  # pulled from the start towards Copy
+        moved = (result[:, limbs] - start[:, limbs]).abs().max()
+        assert (result - copy).abs().sum() < 0.9 * (start - copy).abs().sum() and moved > 1e-3
+
+
+def test_anchor_is_checked() -> None:
+    with pytest.raises(StarInputError, match="anchor must be 'copy' or 'start'"):
+        OptimizeConfig.from_options({"anchor": "gt"})
 
 
 @pytest.mark.slow

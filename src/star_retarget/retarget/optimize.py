@@ -84,7 +84,8 @@ class OptimizeConfig:
     # benchmarks/optimize_clips.py --sweep (README).
     lambda_lp: float = 10.0
     lambda_tc: float = 1.0  # temporal consistency L_tc
-    lambda_con: float = 0.05  # constraint L_con to Copy (cm² + quaternion term)
+    lambda_con: float = 0.05  # constraint L_con to the anchor (cm² + quaternion term)
+    anchor: str = "copy"  # what L_con holds the result near: "copy" (Q_A) or "start" (Q_S)
     lambda_j: float = 0.0  # joint orientation L_j
     lp_max_depth_cm: float = 3.0  # depth cap of L_lp (module docstring)
     num_query: int = 300  # N_l limb query vertices per limb (Decision 4, code preset)
@@ -108,6 +109,8 @@ class OptimizeConfig:
             raise ValueError("overlap_frames must be in [0, window_frames / 2)")
         if min(self.lambda_lp, self.lambda_tc, self.lambda_con, self.lambda_j, self.lr) < 0:
             raise ValueError("loss weights and lr must be >= 0")
+        if self.anchor not in ("copy", "start"):
+            raise ValueError(f"anchor must be 'copy' or 'start', got {self.anchor!r}")
         if not self.lp_max_depth_cm > 0:
             raise ValueError(f"lp_max_depth_cm must be > 0, got {self.lp_max_depth_cm}")
 
@@ -286,6 +289,7 @@ def _fit_window(
     source_positions = source.local_positions[frames].to(dtype)[None]
     source_offsets = source.offsets.to(dtype)
     limbs = list(LIMB_JOINTS)
+    q_anchor = q_start if config.anchor == "start" else q_a
     basis = spline_basis(
         num_frames, max(4, math.ceil(config.knots_per_120_frames * num_frames / 120)), dtype
     )
@@ -311,14 +315,16 @@ def _fit_window(
         group = PenetrationGroup(torch.zeros(1, dtype=torch.int64), mesh_offsets, samples,
                                  reference_idx)  # fmt: skip
         loss, terms = retarget_loss(
-            losses, q_b[None], q_a[None], gamma_b, source_offsets, source_positions, [group]
+            losses, q_b[None], q_anchor[None], gamma_b, source_offsets, source_positions, [group]
         )
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
         history.append(loss.item())
         bar.update()
-        bar.set_postfix(loss=f"{history[-1]:.4f}", lp=f"{terms['lp'].item():.4f}")
+        bar.set_postfix(  # L_lp is absent with lambda_lp = 0
+            loss=f"{history[-1]:.4f}", lp=f"{terms['lp'].item():.4f}" if "lp" in terms else "-"
+        )
         if len(history) > max(config.patience, config.min_steps):
             before = history[-config.patience - 1]
             if before - history[-1] < config.tolerance * abs(before):

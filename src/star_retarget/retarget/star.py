@@ -9,7 +9,13 @@ it runs on any length; a long clip goes through in overlapping windows of
 attention is quadratic in the window). Global motion is not learned (Decision 12).
 
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
-instead of Copy, with its guard (never above Copy's Pen on any window).
+instead of Copy, with its guard (never above Copy's Pen on any window). It refines the
+network: L_con holds the result near the network's output (``anchor="start"``), and it runs
+at most ``STAR_OPTIMIZE_DEFAULTS["steps"]`` = 50 Adam steps per window, half of optimize's
+budget. Anchored at Copy instead, as optimize is, the fit walks back from the network's
+trade-off to optimize's: on the 10-clip set of ``benchmarks/optimize_clips.py`` the network
+alone has Pen 0.37 x Copy at MSE_lc 1.27 x, 50 steps anchored at Copy end at 0.54 x / 1.07 x
+(optimize: 0.56 x / 1.06 x), anchored at the start at 0.23 x / 1.28 x (README).
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
@@ -35,9 +41,18 @@ from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .optimize import OptimizeConfig, cross_fade, limb_residual, optimize_rotations, window_spans
 
-__all__ = ["DEFAULT_MODEL", "StarOptions", "build_star", "build_star_optimize", "default_model"]
+__all__ = [
+    "DEFAULT_MODEL",
+    "STAR_OPTIMIZE_DEFAULTS",
+    "StarOptions",
+    "build_star",
+    "build_star_optimize",
+    "default_model",
+]
 
 DEFAULT_MODEL = "star_v1.safetensors"
+# star_optimize's own defaults, under any ``--option`` (module docstring).
+STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {"steps": 50, "anchor": "start"}
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
@@ -125,8 +140,8 @@ def build_star_optimize(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
     """Test-time optimisation warm-started at the network's output; ``options`` are
-    ``OptimizeConfig`` fields."""
-    config = OptimizeConfig.from_options(options)
+    ``OptimizeConfig`` fields over ``STAR_OPTIMIZE_DEFAULTS``."""
+    config = OptimizeConfig.from_options({**STAR_OPTIMIZE_DEFAULTS, **options})
     network = _Network(checkpoint, device)
     scorers = PenetrationScorers()
 
