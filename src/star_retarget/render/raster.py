@@ -16,13 +16,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from ..errors import StarDependencyError, StarError
 from .scene import Panel
+
+if TYPE_CHECKING:
+    import moderngl
 
 __all__ = [
     "BASE_RGB",
@@ -208,6 +211,19 @@ def _create_context():  # -> moderngl.Context
         ) from err
 
 
+@dataclass(frozen=True, eq=False)
+class _PanelBuffers:
+    """One panel's GL objects: vertices and red flags rewritten each frame, the mesh drawn
+    whole (its faces (F, 3) uint32, uploaded once) and the x-ray pass over the red faces."""
+
+    faces: np.ndarray
+    positions: moderngl.Buffer  # (V, 3) float32
+    red: moderngl.Buffer  # (V,) float32, 1 = penetrating
+    red_faces: moderngl.Buffer  # (F, 3) uint32, the first R rows used
+    mesh: moderngl.VertexArray  # every face
+    red_mesh: moderngl.VertexArray  # the red faces
+
+
 class PanelRenderer:
     """Draws panels side by side into an offscreen framebuffer, one frame at a time.
 
@@ -249,13 +265,22 @@ class PanelRenderer:
         )
         self._buffers = []
         for panel in self.panels:
+            faces = panel.character.faces.astype(np.uint32)
             positions = ctx.buffer(reserve=panel.vertices_cm[0].nbytes, dynamic=True)
             red = ctx.buffer(reserve=panel.character.num_vertices * 4, dynamic=True)
-            faces = ctx.buffer(panel.character.faces.astype(np.uint32).tobytes())
-            vao = ctx.vertex_array(
-                self._mesh, [(positions, "3f", "in_position"), (red, "1f", "in_red")], faces
+            red_faces = ctx.buffer(reserve=faces.nbytes, dynamic=True)
+            content = [(positions, "3f", "in_position"), (red, "1f", "in_red")]
+            self._buffers.append(
+                _PanelBuffers(
+                    faces,
+                    positions,
+                    red,
+                    red_faces,
+                    ctx.vertex_array(self._mesh, content, ctx.buffer(faces.tobytes())),
+                    ctx.vertex_array(self._mesh, content, red_faces),
+                )
             )
-            self._buffers.append((positions, red, vao))
+        self._pixels = bytearray(size[0] * size[1] * 3)  # the read-back, reused every frame
         self._font = ImageFont.load_default(max(12, height // 22))
 
     @property
@@ -276,9 +301,7 @@ class PanelRenderer:
         self._fbo.use()
         self.ctx.enable(moderngl.DEPTH_TEST)
         self._fbo.clear(*_BACKGROUND_RGB, 1.0)
-        for k, (panel, (positions, red, vao)) in enumerate(
-            zip(self.panels, self._buffers, strict=True)
-        ):
+        for k, (panel, gpu) in enumerate(zip(self.panels, self._buffers, strict=True)):
             self.ctx.viewport = (k * width, 0, width, height)
             eye, target = self.camera.eye_and_target(panel.joints_cm[frame, 0], time_s)
             view_proj = self.camera.view_proj(eye, target).tobytes()
@@ -286,35 +309,48 @@ class PanelRenderer:
             self._grid.render(moderngl.LINES)
             self._mesh["view_proj"].write(view_proj)
             self._mesh["eye"].value = tuple(eye)
-            positions.write(panel.vertices_cm[frame].tobytes())
-            red.write((panel.penetrating[frame] & show_penetration).astype(np.float32))
+            gpu.positions.write(panel.vertices_cm[frame])
+            red = panel.penetrating[frame] & show_penetration
+            gpu.red.write(red.astype(np.float32))
             self._mesh["xray"].value = 0.0
-            vao.render(moderngl.TRIANGLES)
-            self.ctx.disable(moderngl.DEPTH_TEST)
-            self.ctx.enable(moderngl.BLEND)
-            self._mesh["xray"].value = _XRAY_OPACITY
-            vao.render(moderngl.TRIANGLES)
-            self.ctx.disable(moderngl.BLEND)
-            self.ctx.enable(moderngl.DEPTH_TEST)
+            gpu.mesh.render(moderngl.TRIANGLES)
+            # The x-ray pass discards every fragment with v_red < 0.5, so a face with no red
+            # vertex (v_red = 0 all over it) draws nothing: only the faces touching a red
+            # vertex are sent, in mesh order, which draws the same pixels in a fraction of
+            # the time (llvmpipe's cost here is per triangle, not per pixel).
+            red_faces = gpu.faces[red[gpu.faces].any(axis=1)]
+            if len(red_faces):
+                gpu.red_faces.write(red_faces)
+                self.ctx.disable(moderngl.DEPTH_TEST)
+                self.ctx.enable(moderngl.BLEND)
+                self._mesh["xray"].value = _XRAY_OPACITY
+                gpu.red_mesh.render(moderngl.TRIANGLES, vertices=red_faces.size)
+                self.ctx.disable(moderngl.BLEND)
+                self.ctx.enable(moderngl.DEPTH_TEST)
         if self._resolved is not self._fbo:
             self.ctx.copy_framebuffer(self._resolved, self._fbo)
-        raw = self._resolved.read(components=3, alignment=1)
-        image = np.frombuffer(raw, dtype=np.uint8).reshape(height, -1, 3)[::-1]
-        return self._label(image, frame)
+        self._resolved.read_into(self._pixels, components=3, alignment=1)
+        image = np.frombuffer(self._pixels, dtype=np.uint8).reshape(height, -1, 3)[::-1].copy()
+        self._label(image, frame)
+        return image
 
-    def _label(self, image: np.ndarray, frame: int) -> np.ndarray:
-        picture = Image.fromarray(image)
-        draw = ImageDraw.Draw(picture)
+    def _label(self, image: np.ndarray, frame: int) -> None:
+        """Write each panel's label box into ``image`` (H, W·P, 3) uint8, in place.
+
+        Each box is drawn on a white tile of its own size and copied in: the same pixels as
+        drawing on the whole image, without converting the whole image to and from Pillow.
+        """
         pad = max(4, self.panel_size[1] // 60)
         for k, panel in enumerate(self.panels):
             text = f"{panel.label}  Pen {100 * panel.pen[frame]:.1f} %"
             if k == 0:
                 text = f"frame {panel.frame_idx[frame]}  {text}"
-            x, y = k * self.panel_size[0] + pad, pad
-            box = draw.textbbox((x + pad, y + pad), text, font=self._font)
-            draw.rectangle((x, y, box[2] + pad, box[3] + pad), fill=(255, 255, 255))
-            draw.text((x + pad, y + pad), text, fill=(0, 0, 0), font=self._font)
-        return np.asarray(picture)
+            _, _, right, bottom = self._font.getbbox(text)
+            tile = Image.new("RGB", (right + 2 * pad + 1, bottom + 2 * pad + 1), (255, 255, 255))
+            ImageDraw.Draw(tile).text((pad, pad), text, fill=(0, 0, 0), font=self._font)
+            x = k * self.panel_size[0] + pad
+            window = image[pad : pad + tile.height, x : x + tile.width]  # clipped at the edges
+            window[:] = np.asarray(tile)[: window.shape[0], : window.shape[1]]
 
     def close(self) -> None:
         """Release the OpenGL context."""
