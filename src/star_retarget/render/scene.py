@@ -12,6 +12,7 @@ the same pose on the same skeleton.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from collections.abc import Iterator, Sequence
@@ -85,6 +86,24 @@ def _chunks(num_frames: int) -> Iterator[slice]:
         yield slice(start, min(start + _FRAMES_PER_CHUNK, num_frames))
 
 
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """torch on one thread inside the block, its thread count restored after.
+
+    The Pen test's time is pykdtree's (tree builds, then queries on its own OpenMP threads,
+    a second libgomp beside torch's). torch's OpenMP workers, spinning after each of the
+    small ops between the queries, took the cores from them: marking XBot's vertices took
+    23-48 ms a frame with one torch thread against 47-77 ms with two, alternated in one
+    process on the 2-core machine under load (benchmarks/render_speed.py's pose figures).
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def pose_panel(
     label: str,
     character: Character,
@@ -125,12 +144,13 @@ def pose_panel(
     penetrating = np.empty((num_frames, character.num_vertices), dtype=bool)
     bar = tqdm(total=num_frames, desc=f"pose {label}", unit="frame",
                disable=None if progress else True)  # fmt: skip
-    for frames in _chunks(num_frames):
-        bar.update(frames.stop - frames.start)
-        # Skinned about the root at the origin (as the metric is); then moved to the world.
-        posed, normals = scorer.skin(rotations[frames], offsets)
-        penetrating[frames] = penetration_mask(posed, normals, scorer.limb_groups).numpy()
-        vertices[frames] = (posed + joints[frames, :1]).numpy()
+    with _one_torch_thread():
+        for frames in _chunks(num_frames):
+            bar.update(frames.stop - frames.start)
+            # Skinned about the root at the origin (as the metric is); then moved to the world.
+            posed, normals = scorer.skin(rotations[frames], offsets)
+            penetrating[frames] = penetration_mask(posed, normals, scorer.limb_groups).numpy()
+            vertices[frames] = (posed + joints[frames, :1]).numpy()
     bar.close()
     counts = penetrating.sum(axis=1)
     return Panel(
