@@ -3,13 +3,17 @@
 1. Per panel: one 640 x 360 panel of a ~10k-vertex character (XBot, 10,514 vertices, Copy
    of a real clip, 120 frames), ms per frame of each stage: posing (skinning, then marking
    the penetrating vertices with the Pen metric's exact test, Decision 5), drawing (GL with
-   4x MSAA, resolve and read-back), labels, and H.264 encoding (the wall time ``render_file``
-   adds over drawing alone: ffmpeg runs beside it). Then frames per second per panel: drawn
-   (posed frames to images) and end to end (posing included).
+   4x MSAA, resolve and read-back; labels), and H.264 encoding (what ``render_file`` adds
+   over drawing alone; ffmpeg runs beside it). Then frames per second per panel: drawn
+   (posed frames to labelled images) and with the posing.
 2. A 10 s clip (600 frames at 60 fps) with two panels, the source on Sporty_Granny and Copy
    on XBot (``--method M`` adds a panel per method), to MP4: the steps ``star render OUT.mp4
-   --motion CLIP --source A --target B`` runs, each timed: reading the files, the methods
-   (``retarget``, method time) and the rendering (posing each panel, drawing + encoding).
+   --motion CLIP --source A --target B`` runs (cli/render_cmd.py), each timed: reading the
+   files, the methods (``retarget``: method time) and the rendering (posing each panel,
+   drawing + encoding: render time).
+
+Wall times depend on the machine's load (printed first); CPU times (this process and
+ffmpeg) much less.
 
     python benchmarks/render_speed.py [--seconds 10] [--method optimize] [--threads N]
 """
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -37,79 +42,116 @@ SIZE = (640, 360)
 PANEL_FRAMES = 120
 
 
+class Stopwatch:
+    """Wall and CPU seconds (this process and its finished children, ffmpeg included)."""
+
+    def __init__(self) -> None:
+        self.wall_s, self.cpu_s = time.perf_counter(), self._cpu_s()
+
+    @staticmethod
+    def _cpu_s() -> float:
+        own, children = (
+            resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+        )
+        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+    def lap(self) -> tuple[float, float]:
+        """(wall s, CPU s) since the last lap, or since the start."""
+        wall_s, cpu_s = time.perf_counter(), self._cpu_s()
+        lap = (wall_s - self.wall_s, cpu_s - self.cpu_s)
+        self.wall_s, self.cpu_s = wall_s, cpu_s
+        return lap
+
+
 def per_panel() -> None:
     """Part 1: where one panel's frame goes, and its frames per second."""
     motion = load_motion(MOTION).slice(0, PANEL_FRAMES)
     source, target = load_character(SOURCE), load_character(TARGET)
     result = retarget(motion, source, target, "copy")
     pose_panel("copy", target, result.slice(0, 2))  # first-call costs out of the timing
-    start = time.perf_counter()
-    panel = pose_panel("copy", target, result)
-    pose_ms = 1000 * (time.perf_counter() - start) / PANEL_FRAMES
     scorer, clip = PenetrationScorer(target), result.to_tensors()
     threads = torch.get_num_threads()
+    watch = Stopwatch()
+    panel = pose_panel("copy", target, result)
+    laps = {"pose": watch.lap()}
     torch.set_num_threads(1)  # as pose_panel skins
-    start = time.perf_counter()
     scorer.skin(clip.rotations, clip.offsets_cm)
-    skin_ms = 1000 * (time.perf_counter() - start) / PANEL_FRAMES
+    laps["skinning"] = watch.lap()
     torch.set_num_threads(threads)
-
     renderer = PanelRenderer([panel], Camera.framing([panel], "front", SIZE[0] / SIZE[1]), SIZE)
     renderer.draw(0)  # compile shaders, first upload
-    start = time.perf_counter()
+    watch.lap()
     images = [renderer.draw(frame) for frame in range(PANEL_FRAMES)]
-    draw_ms = 1000 * (time.perf_counter() - start) / PANEL_FRAMES
-    start = time.perf_counter()
+    laps["draw"] = watch.lap()
     for frame, image in enumerate(images):
         renderer._label(image, frame)  # what draw() spends on the labels
-    label_ms = 1000 * (time.perf_counter() - start) / PANEL_FRAMES
+    laps["labels"] = watch.lap()
     renderer.close()
     with tempfile.TemporaryDirectory() as folder:
-        start = time.perf_counter()
+        watch.lap()
         render_file([panel], Path(folder) / "panel.mp4", panel_size=SIZE)
-        video_ms = 1000 * (time.perf_counter() - start) / PANEL_FRAMES
+        laps["mp4"] = watch.lap()
+
+    def ms(*names: str, minus: tuple[str, ...] = ()) -> tuple[float, float]:
+        return tuple(
+            1000 * (sum(laps[n][i] for n in names) - sum(laps[n][i] for n in minus)) / PANEL_FRAMES
+            for i in (0, 1)
+        )
+
+    stages = {
+        "pose (skinning + Pen marking)": ms("pose"),
+        "  skinning": ms("skinning"),
+        "  Pen marking (phi > 0)": ms("pose", minus=("skinning",)),
+        "draw (GL + read-back + labels)": ms("draw"),
+        "  GL (4x MSAA) + read-back": ms("draw", minus=("labels",)),
+        "  labels": ms("labels"),
+        "encode (MP4 minus draw)": ms("mp4", minus=("draw",)),
+    }
     print(f"1. one {SIZE[0]}x{SIZE[1]} panel of {target.name} ({target.num_vertices} vertices,")
-    print(f"   {len(target.faces)} faces), Copy of {PANEL_FRAMES} frames; ms per frame:")
-    print(f"   pose {pose_ms:.1f} (skinning {skin_ms:.1f}, Pen marking {pose_ms - skin_ms:.1f})")
-    print(f"   draw {draw_ms:.1f} (GL + read-back {draw_ms - label_ms:.1f}, labels {label_ms:.1f})")
-    print(f"   encode {video_ms - draw_ms:.1f} (MP4 minus draw)")
-    print(f"   => {1000 / draw_ms:.1f} fps per panel drawn, {1000 / (pose_ms + draw_ms):.1f} fps")
-    print("      posing included")
+    print(f"   {len(target.faces)} faces), Copy, {PANEL_FRAMES} frames; ms per frame, wall (CPU):")
+    for name, (wall_ms, cpu_ms) in stages.items():
+        print(f"   {name:32s} {wall_ms:6.1f} ({cpu_ms:.1f})")
+    draw_ms = stages["draw (GL + read-back + labels)"][0]
+    posed_ms = draw_ms + stages["pose (skinning + Pen marking)"][0]
+    print(f"   fps per panel: {1000 / draw_ms:.1f} drawn; {1000 / posed_ms:.1f} posing included")
 
 
 def ten_second_clip(seconds: float, methods: list[str]) -> None:
     """Part 2: a clip through ``star render``'s steps, method time apart from render time."""
-    start = time.perf_counter()
+    watch = Stopwatch()
     motion = load_motion(MOTION)
     source, target = load_character(SOURCE), load_character(TARGET)
     num_frames = round(seconds * motion.fps)
     clip = to_canonical(motion.slice(0, num_frames), motion.name)
-    read_s = time.perf_counter() - start
-    method_s: dict[str, float] = {}
+    laps = {"read": watch.lap()}
     results = {}
     for method in ["copy", *methods]:
-        start = time.perf_counter()
         results[method] = retarget(clip, source, target, method)
-        method_s[method] = time.perf_counter() - start
-    start = time.perf_counter()
+        laps[method] = watch.lap()
     panels = [pose_panel(SOURCE_LABEL, source, clip)]
-    panels += [pose_panel(method, target, result) for method, result in results.items()]
-    pose_s = time.perf_counter() - start
+    laps["pose Source"] = watch.lap()
+    for method, result in results.items():
+        panels.append(pose_panel(method, target, result))
+        laps[f"pose {method}"] = watch.lap()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "clip.mp4"
-        start = time.perf_counter()
         render_file(panels, out, panel_size=SIZE)
-        video_s = time.perf_counter() - start
+        laps["draw + encode"] = watch.lap()
         size_mb = out.stat().st_size / 1e6
-    method_total_s = sum(method_s.values())
-    render_s = pose_s + video_s
+
+    def total(names: list[str]) -> str:
+        wall_s, cpu_s = (sum(laps[n][i] for n in names) for i in (0, 1))
+        parts = ", ".join(f"{n} {laps[n][0]:.1f}" for n in names)
+        return f"{wall_s:.1f} s (CPU {cpu_s:.1f} s; {parts})"
+
+    pose = [n for n in laps if n.startswith("pose")]
     names = " | ".join(f"{m} on {target.name}" for m in results)
     print(f"2. {seconds:g} s clip ({num_frames} frames, {motion.fps:g} fps), {len(panels)} panels")
-    print(f"   ({SOURCE_LABEL} on {source.name} | {names}) to a {size_mb:.1f} MB MP4:")
-    print(f"   wall {read_s + method_total_s + render_s:.1f} s = read {read_s:.1f}")
-    methods_text = ", ".join(f"{m} {s:.1f}" for m, s in method_s.items())
-    print(f"   + method {method_total_s:.1f} ({methods_text})")
-    print(f"   + render {render_s:.1f} (pose {pose_s:.1f}, draw + encode {video_s:.1f})")
+    print(f"   ({SOURCE_LABEL} on {source.name} | {names}) to a {size_mb:.1f} MB MP4, wall:")
+    print(f"   total  {total(list(laps))}")
+    print(f"   read   {total(['read'])}")
+    print(f"   method {total(list(results))}")
+    print(f"   render {total([*pose, 'draw + encode'])}")
 
 
 def main() -> None:
