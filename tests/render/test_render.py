@@ -16,7 +16,7 @@ from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import load_character, load_motion, save_motion
 from star_retarget.metrics import penetration_rate
-from star_retarget.render.raster import is_red
+from star_retarget.render.raster import Camera, PanelRenderer, is_red
 from star_retarget.render.scene import pose_panel
 from star_retarget.render.video import parse_frames, video_frames
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
@@ -67,6 +67,21 @@ def test_panel_pen_is_the_metric(files) -> None:
     assert panel.pen[0] > 0.01 and panel.pen[2] > 0.01  # swinging arms, then the clap
     assert panel.pen[1] == 0.0  # standing between the two
     assert panel.penetrating.shape == (3, character.num_vertices)
+
+
+def test_red_behind_the_body_shows_through_it(gl, files) -> None:
+    """The x-ray pass: red on the back (the rearmost 5 % of vertices) is seen from the front."""
+    glb = files["glb"]
+    panel = pose_panel("stout", load_character(glb), load_motion(glb), frames=[STANDING])
+    depth = panel.vertices_cm[0, :, 2]
+    back = dataclasses.replace(panel, penetrating=(depth < np.quantile(depth, 0.05))[None])
+    renderer = PanelRenderer([back], Camera.framing([back], "front", 4 / 3), (160, 120))
+    try:
+        red = is_red(renderer.draw(0)).sum()  # 260 measured; 0 without the x-ray pass
+        hidden = is_red(renderer.draw(0, show_penetration=False)).sum()
+    finally:
+        renderer.close()
+    assert red > 100 and hidden == 0
 
 
 def test_png_of_a_glb_is_red_only_where_it_penetrates(gl, files, tmp_path, capsys) -> None:
