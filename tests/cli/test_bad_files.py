@@ -153,7 +153,7 @@ def test_folder_mode_skips_a_corrupt_bvh_gz(
     out = tmp_path / "out"
     args = ["-q", "retarget", str(clips), "--target", str(shared_data / NPZ), "-o", str(out)]
     assert main(args) == 1
-    assert sorted(p.name for p in out.iterdir()) == ["Angry.bvh", "Gangnam Style.bvh"]
+    assert sorted(p.name for p in out.glob("*.bvh")) == ["Angry.bvh", "Gangnam Style.bvh"]
     err = capsys.readouterr().err
     assert "Broken.bvh.gz: broken gzip stream" in err and "internal error" not in err
 

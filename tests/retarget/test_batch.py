@@ -32,7 +32,7 @@ def test_a_folder_with_one_bad_file(tmp_path, stout) -> None:
     assert "c_broken.bvh" in str(items[2].error)
     assert items[0].outputs == (tmp_path / "out" / "a_walk.bvh", tmp_path / "out" / "a_walk.glb")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "a_walk.bvh", "a_walk.glb", "b_walk.bvh", "b_walk.glb",
+        "a_walk.bvh", "a_walk.glb", "b_walk.bvh", "b_walk.glb", "manifest.jsonl", "summary.csv",
     ]  # fmt: skip
     assert load_motion(items[1].outputs[0]).num_frames == 35  # 1.75 s at 20 fps
 

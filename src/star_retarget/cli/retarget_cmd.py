@@ -1,7 +1,8 @@
 """star retarget: put a clip, or every clip of a folder, onto a target character.
 
-One clip:     star retarget MOTION --target TGT [--source SRC] -o OUT.bvh [-o OUT.glb]
-A folder:     star retarget DIR --target TGT [--source SRC] -o OUTDIR [--format bvh --format glb]
+One clip:  star retarget MOTION --target TGT [--source SRC] -o OUT.bvh [-o OUT.glb]
+A library: star retarget SRC_DIR --target TGT [--target TGT2 ...] -o OUT_DIR [--format glb]
+           [--jobs N] [--force] [--pen] [--executor ray [--address ADDR]]
 
 MOTION is a motion file (.bvh, .bvh.gz, .glb, .fbx) of any humanoid rig (see star inspect
 for how its joints are mapped); TGT and SRC are character files (.npz, .glb, .fbx). Without
@@ -11,10 +12,17 @@ is written onto its own full rig: every joint (fingers from a Mixamo source, els
 and, in a .glb output, its materials, textures and node names. --clip picks a clip of a
 glTF/FBX file, --frames a part of it, --joint-map names the rig's joints when no packaged
 convention fits.
-Given a folder, every motion file directly in it is retargeted to OUTDIR/<clip>.<format>
-(default format bvh) with a progress bar; a file that cannot be used is reported and
-skipped (exit status 1 at the end). Outputs are written atomically: an error or Ctrl-C
-never leaves a partial file.
+Given a folder, every motion file under it is retargeted, the tree mirrored: to
+OUT_DIR/<sub/folders>/<clip>.<format> (default format bvh), under OUT_DIR/<target name>/
+with several --target; --clip, --frames and --joint-map apply to every file. --jobs worker
+processes (default: the cores; Ray: the cluster's CPUs) with a progress bar (clips/s, ETA).
+A file that cannot be used is recorded and skipped (exit status 1 at the end). OUT_DIR gets
+manifest.jsonl (one line per clip and target done) and summary.csv: a rerun skips what is
+done and unchanged (same input bytes, target, method, options, checkpoint, settings) and
+redoes the rest, --force redoes all; a run killed at any moment and rerun writes the same
+outputs as one that was not. --pen records Pen before (Copy) and after for each clip (a
+skinning pass each). Outputs are written atomically: an error, Ctrl-C or kill never leaves
+a partial file.
 
 --root picks the root-motion policy (default legs: the root path scaled by the leg-length
 ratio; height: Decision 2's height ratio, the paper's rule; in_place; source), --feet lock
@@ -26,7 +34,6 @@ Curv, --json prints it for machines).
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -34,11 +41,13 @@ from .. import io
 from ..errors import StarError
 from ..retarget import METHODS, retarget, retarget_folder, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
+from ..retarget.batch_executors import EXECUTORS, core_count
 from ..retarget.footlock import FEET_MODES
 from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
+from .batch_summary import print_batch_summary
 from .clip_summary import add_summary_options, print_summary, summarise
 from .method_options import add_method_options, method_options
-from .motion_options import add_motion_options, load_chosen_motion
+from .motion_options import add_motion_options, load_chosen_motion, motion_selection
 
 __all__ = ["register", "run"]
 
@@ -51,7 +60,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("motion", type=Path, help="a motion file, or a folder of them")
-    parser.add_argument("--target", type=Path, required=True, help="the target character file")
+    parser.add_argument(
+        "--target",
+        type=Path,
+        action="append",
+        required=True,
+        help="the target character file (repeat for several, with a folder of motions)",
+    )
     parser.add_argument(
         "--source",
         type=Path,
@@ -90,6 +105,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_motion_options(parser)
     add_summary_options(parser)
+    batch = parser.add_argument_group("a folder of motions")
+    batch.add_argument(
+        "--jobs", type=int, metavar="N", help="worker processes (default: the cores; Ray: its CPUs)"
+    )
+    batch.add_argument("--force", action="store_true", help="redo every clip, done or not")
+    batch.add_argument(
+        "--pen",
+        action="store_true",
+        help="record Pen (%% of limb vertices inside the body) of Copy and of the result per clip",
+    )
+    batch.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local worker processes (default) or Ray tasks (pip install 'star-retarget[ray]')",
+    )
+    batch.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="the Ray cluster (auto, ray://HEAD:10001; default: a local Ray for this batch)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -100,39 +136,21 @@ def _say(args: argparse.Namespace, line: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     options = method_options(args)
-    target = io.load_character(args.target)
-    source = None if args.source is None else io.load_character(args.source)
     if args.motion.is_dir():
-        if len(args.output) != 1:
-            raise StarError("a folder of motions needs exactly one -o OUTDIR")
-        _check_folder_options(args)
-        items = retarget_folder(
-            args.motion,
-            target,
-            args.output[0],
-            source=source,
-            method=args.method,
-            checkpoint=args.checkpoint,
-            options=options,
-            root=args.root,
-            feet=args.feet,
-            formats=tuple(args.formats or ("bvh",)),
-            progress=not args.quiet,
-        )
-        failed = [item for item in items if item.error is not None]
-        for item in failed:
-            print(f"star: skipped {item.error}", file=sys.stderr)
-        _say(
-            args,
-            f"retargeted {len(items) - len(failed)} of {len(items)} clips onto {target.name}"
-            f" into {args.output[0]}",
-        )
-        return 1 if failed else 0
+        return _run_folder(args, options)
+    if len(args.target) != 1:
+        raise StarError("several --target need a folder of motions; give one for one file")
+    given = [f"--{k}" for k in ("jobs", "address") if getattr(args, k) is not None]
+    given += [f"--{k}" for k in ("force", "pen") if getattr(args, k)]
+    if given or args.executor != "local":
+        raise StarError(f"{', '.join(given) or '--executor'}: for a folder of motions")
     if args.formats:
         raise StarError("--format is for a folder of motions; name each output file with -o")
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
-    io.check_outputs(args.output, (args.motion, args.target, args.source))  # all, before any
+    target = io.load_character(args.target[0])
+    source = None if args.source is None else io.load_character(args.source)
+    io.check_outputs(args.output, (args.motion, args.target[0], args.source))  # all, before any
     started = time.perf_counter()
     motion, source_rig_motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
     result = retarget(
@@ -156,6 +174,42 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_folder(args: argparse.Namespace, options: dict[str, object]) -> int:
+    """A library: every clip under args.motion onto every --target (``retarget_folder``)."""
+    if len(args.output) != 1:
+        raise StarError("a folder of motions needs exactly one -o OUTDIR")
+    _check_folder_options(args)
+    if args.jobs is not None and args.jobs < 1:
+        raise StarError(f"--jobs must be >= 1, got {args.jobs}")
+    targets = [io.load_character(path) for path in args.target]
+    source = None if args.source is None else io.load_character(args.source)
+    started = time.perf_counter()
+    items = retarget_folder(
+        args.motion,
+        targets,
+        args.output[0],
+        source=source,
+        method=args.method,
+        checkpoint=args.checkpoint,
+        options=options,
+        root=args.root,
+        feet=args.feet,
+        formats=tuple(args.formats or ("bvh",)),
+        selection=motion_selection(args),
+        pen=args.pen,
+        force=args.force,
+        jobs=args.jobs,
+        executor=args.executor,
+        address=args.address,
+        progress=not args.quiet,
+    )
+    jobs = args.jobs or ("the cluster's CPUs" if args.executor == "ray" else core_count())
+    workers = f"{args.executor}, {jobs} jobs" if isinstance(jobs, int) else f"ray, {jobs}"
+    print_batch_summary(args, items, args.motion, [t.name for t in targets], args.output[0],
+                        time.perf_counter() - started, workers)  # fmt: skip
+    return 1 if any(item.status == "failed" for item in items) else 0
+
+
 def _check_folder_options(args: argparse.Namespace) -> None:
     """Refuse what a folder batch cannot do, before any work."""
     out = args.output[0]
@@ -165,7 +219,5 @@ def _check_folder_options(args: argparse.Namespace) -> None:
         pass
     else:
         raise StarError(f"{out}: looks like a file; a folder of motions needs -o OUTDIR (a folder)")
-    given = [f"--{k.replace('_', '-')}" for k in ("clip", "frames", "joint_map", "metrics", "json")
-             if getattr(args, k)]  # fmt: skip
-    if given:
-        raise StarError(f"{', '.join(given)}: for one motion file, not a folder")
+    if given := [f"--{k}" for k in ("metrics", "json") if getattr(args, k)]:
+        raise StarError(f"{', '.join(given)}: for one motion file; a folder records --pen")

@@ -21,13 +21,14 @@ import functools
 import gzip
 import os
 from collections.abc import Callable
+from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO, Literal
 
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from . import bvh, fbx, gltf, gltf_full_rig, gltf_write, npz
-from ._atomic import atomic_write, check_outputs
+from ._atomic import atomic_write, check_outputs, remove_stale_temporaries
 from ._stream import open_binary
 from .canonical import (
     CanonicalMapping,
@@ -57,6 +58,8 @@ __all__ = [
     "load_character",
     "load_motion",
     "save",
+    "save_bytes",
+    "remove_stale_temporaries",
     "map_rig",
     "read_name_map",
     "save_motion",
@@ -320,6 +323,35 @@ def save(
         StarInputError: for an unsupported suffix, or a GLB without a character.
     """
     path = Path(path)
+    write = _result_writer(motion, path, character, source_rig_motion)
+    with atomic_write(path, "wb") as stream:
+        write(stream)
+    return path
+
+
+def save_bytes(
+    motion: Motion,
+    path: str | os.PathLike,
+    character: Character | None = None,
+    *,
+    source_rig_motion: Motion | None = None,
+) -> bytes:
+    """The bytes ``save`` would write to ``path``, held in memory; nothing is written.
+
+    For a process that computes a clip where another one writes it (a batch's workers).
+
+    Raises:
+        StarInputError: as ``save``.
+    """
+    buffer = BytesIO()
+    _result_writer(motion, Path(path), character, source_rig_motion)(buffer)
+    return buffer.getvalue()
+
+
+def _result_writer(
+    motion: Motion, path: Path, character: Character | None, source_rig_motion: Motion | None
+) -> Callable[[BinaryIO], None]:
+    """stream -> None writing ``motion`` as ``save`` does for ``path``'s suffix."""
     if (suffix := _suffix(path, _RESULT_WRITERS)) is None:
         raise _unsupported(path, _RESULT_WRITERS)
     if suffix == ".glb" and character is None:
@@ -331,10 +363,12 @@ def save(
         motion = from_canonical(motion, rig, rig_file, others=source_rig_motion)
         if suffix == ".glb":
             writer = functools.partial(_write_onto_glb_file, rig_file)
-    with atomic_write(path, "wb") as stream:
+
+    def write(stream: BinaryIO) -> None:
         if suffix.endswith(".gz"):
             with gzip.GzipFile(fileobj=stream, mode="wb", mtime=0) as zipped:
                 writer(motion, character, zipped)
         else:
             writer(motion, character, stream)
-    return path
+
+    return write

@@ -34,6 +34,7 @@ Lengths: CMU files are in the CMU ASF unit, 2.54 / 0.45 cm (CMU's FAQ: metres = 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -166,6 +167,13 @@ class NameMap:
             raise ValueError(f"{self.name}: rest must be 'fold' or 'align', got {self.rest!r}")
         if self.cm_per_unit is not None and self.cm_per_unit <= 0:
             raise ValueError(f"{self.name}: cm_per_unit must be positive")
+
+    def __reduce__(self) -> tuple[type, tuple]:
+        # Rebuilt from plain dicts: a mappingproxy cannot be pickled, and a batch sends the
+        # map to its worker processes.
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        fields.update(joints=dict(self.joints), inserted=dict(self.inserted))
+        return type(self), tuple(fields.values())
 
     def complete(self) -> JointMap:
         """This map as a ``JointMap``, when it names every canonical joint once.

@@ -1,17 +1,29 @@
-"""Batch mode: every motion file of a folder onto one target, with a progress bar.
+"""Batch mode: every motion file under a folder onto one or more targets, resumable.
 
-Outputs are named after the clip (``Angry.bvh.gz`` -> ``OUT/Angry.bvh``, ``OUT/Angry.glb``)
-and written atomically one by one. A file that cannot be used (``StarInputError``: unreadable,
-an unknown rig, a rotating intermediate joint) is recorded in its ``BatchItem`` and the batch
-goes on; any other error (an unknown method, a method that cannot run) stops it.
+The source tree is mirrored: ``SRC/walks/Angry.bvh.gz`` -> ``OUT/walks/Angry.bvh`` with one
+target, ``OUT/<target>/walks/Angry.bvh`` with several (one folder per target's name). Each
+(clip, target) is a work item, run here, in worker processes or on Ray
+(``batch_executors``); the outputs come back as bytes and this process writes them
+atomically, then appends the item's line to ``OUT/manifest.jsonl`` (``batch_manifest``).
+A rerun skips what the manifest shows done with the same request (same input bytes,
+target, method, options, checkpoint and settings) and outputs still in place, redoes the
+rest, and ``force`` redoes all; a run killed at any moment and rerun writes exactly the
+outputs of an uninterrupted run. ``OUT/summary.csv`` lists this run's items.
+
+A file that cannot be used (``StarInputError``: unreadable, an unknown rig, a frame range
+past its end, a worker that died on it) is recorded in its ``BatchItem`` and the manifest
+and the batch goes on; any other error (an unknown method, a method that cannot run) stops it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
+from importlib.metadata import version
 from pathlib import Path
 
 from tqdm import tqdm
@@ -20,29 +32,60 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
-from .api import OUTPUT_FORMATS, retarget, save_result
+from .api import OUTPUT_FORMATS
+from .batch_executors import EXECUTORS, core_count, local_results, ray_results
+from .batch_manifest import (
+    MANIFEST_NAME,
+    SUMMARY_NAME,
+    ManifestRecord,
+    ManifestWriter,
+    character_sha256,
+    file_sha256,
+    name_map_sha256,
+    read_manifest,
+    write_summary,
+)
+from .batch_worker import BatchSetup, ItemResult, WorkItem
 from .footlock import check_feet_mode
 from .methods import build_method
 from .root import DEFAULT_ROOT, check_root_policy
+from .selection import MotionSelection
+from .star import default_model
 
 __all__ = ["BatchItem", "motion_files", "retarget_folder"]
 
 log = logging.getLogger(__name__)
 
+# The methods whose default checkpoint is the packaged model (its hash is in the request).
+_MODEL_METHODS = ("star", "star_optimize")
+
 
 @dataclass(frozen=True)
 class BatchItem:
-    """One input file of a batch and what became of it.
+    """One (input file, target) of a batch and what became of it.
 
     Attributes:
         motion_path: the input clip.
-        outputs: the files written for it (empty if it failed).
+        outputs: the files written for it, or found done (empty if it failed).
         error: why it failed, or None.
+        target: the target's name.
+        status: "done" (retargeted in this run), "skipped" (done before, unchanged) or
+            "failed".
+        frames: frames retargeted (0 if it failed).
+        seconds: compute time, s (of the run that did it, for a skipped item).
+        pen_before_pct: with ``pen``, Copy's Pen on the target, %.
+        pen_after_pct: with ``pen``, the result's Pen, %.
     """
 
     motion_path: Path
     outputs: tuple[Path, ...] = ()
     error: StarInputError | None = None
+    target: str = ""
+    status: str = "done"
+    frames: int = 0
+    seconds: float = 0.0
+    pen_before_pct: float | None = None
+    pen_after_pct: float | None = None
 
 
 def _clip_stem(path: Path) -> str:
@@ -54,30 +97,95 @@ def _clip_stem(path: Path) -> str:
     return path.stem
 
 
-def motion_files(folder: str | os.PathLike) -> list[Path]:
-    """The motion files directly in ``folder`` (registered motion suffixes), sorted by name.
+def motion_files(
+    folder: str | os.PathLike, *, exclude: str | os.PathLike | None = None
+) -> list[Path]:
+    """The motion files under ``folder`` (registered motion suffixes), sorted by path.
+
+    Sub-folders are searched (not through links to folders); hidden files and folders
+    (".name") are left out, and so is ``exclude`` (an output folder inside ``folder``).
 
     Raises:
         StarInputError: if ``folder`` is not a folder, holds no motion file, or two files
-            would give the same output name (``a.bvh`` and ``a.bvh.gz``).
+            of one folder would give the same output name (``a.bvh`` and ``a.bvh.gz``).
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise StarInputError(folder, "not a folder")
     suffixes = io.supported_suffixes()["motion"]
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.name.lower().endswith(suffixes))
+    skip = None if exclude is None else Path(exclude).resolve()
+    files = []
+    for parent, dirs, names in os.walk(folder):
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".")
+                         and (Path(parent) / d).resolve() != skip)  # fmt: skip
+        stems: dict[str, str] = {}
+        for name in sorted(names):
+            path = Path(parent) / name
+            if name.startswith(".") or not name.lower().endswith(suffixes) or not path.is_file():
+                continue
+            if (other := stems.setdefault(_clip_stem(path), name)) != name:
+                raise StarInputError(path.parent, f"{other} and {name} would share one output")
+            files.append(path)
     if not files:
         raise StarInputError(folder, f"no motion files ({', '.join(suffixes)}) in this folder")
-    stems: dict[str, Path] = {}
+    return sorted(files, key=lambda p: p.relative_to(folder).as_posix())
+
+
+def _target_names(targets: Sequence[Character]) -> list[str]:
+    names = [t.name for t in targets]
+    if repeated := sorted({n for n in names if names.count(n) > 1}):
+        raise StarError(f"two targets are named {repeated[0]!r}; each needs its own folder")
+    return names
+
+
+def _plan(
+    files: Sequence[Path],
+    folder: Path,
+    names: Sequence[str],
+    out_dir: Path,
+    formats: Sequence[str],
+) -> list[tuple[str, WorkItem]]:
+    """(input relative to ``folder``, item) per file and target, outputs named."""
+    plan = []
+    inputs = {path.resolve() for path in files}
     for path in files:
-        if (other := stems.setdefault(_clip_stem(path), path)) is not path:
-            raise StarInputError(folder, f"{other.name} and {path.name} would share one output")
-    return files
+        relative = path.relative_to(folder)
+        for index, name in enumerate(names):
+            base = Path(name) if len(names) > 1 else Path()
+            stem = base / relative.parent / _clip_stem(path)
+            outputs = tuple((stem.parent / f"{stem.name}.{fmt}").as_posix() for fmt in formats)
+            for output in outputs:
+                if (out_dir / output).resolve() in inputs:
+                    raise StarError(f"{out_dir}: the output {output} would overwrite an input")
+            plan.append((relative.as_posix(), WorkItem(path.resolve(), index, outputs)))
+    return plan
+
+
+def _request(
+    setup: BatchSetup, formats: Sequence[str], checkpoint_file: Path | None
+) -> dict[str, object]:
+    """The settings every item shares, as they go into each manifest line's request."""
+    selection = setup.selection
+    return {
+        "source_sha256": None if setup.source is None else character_sha256(setup.source),
+        "method": setup.method,
+        "options": {str(k): str(v) for k, v in sorted(setup.options.items())},
+        "checkpoint_sha256": None if checkpoint_file is None else file_sha256(checkpoint_file),
+        "root": setup.root,
+        "feet": setup.feet,
+        "clip": selection.clip,
+        "frames": selection.frames,
+        "joint_map_sha256": None if selection.joint_map is None
+        else name_map_sha256(selection.joint_map),
+        "formats": list(formats),
+        "pen": setup.pen,
+        "star_version": version("star-retarget"),
+    }  # fmt: skip
 
 
 def retarget_folder(
     folder: str | os.PathLike,
-    target: Character,
+    target: Character | Sequence[Character],
     out_dir: str | os.PathLike,
     *,
     source: Character | None = None,
@@ -87,14 +195,20 @@ def retarget_folder(
     root: str = DEFAULT_ROOT,
     feet: str | None = None,
     formats: tuple[str, ...] = ("bvh",),
+    selection: MotionSelection | None = None,
+    pen: bool = False,
+    force: bool = False,
+    jobs: int | None = 1,
+    executor: str = "local",
+    address: str | None = None,
     progress: bool = True,
 ) -> list[BatchItem]:
-    """Retarget every motion file of ``folder`` onto ``target`` (see ``retarget``).
+    """Retarget every motion file under ``folder`` onto each target (module docstring).
 
     Args:
-        folder: the folder of source clips (not searched recursively).
-        target: the target character (canonical skeleton).
-        out_dir: where the outputs go; created if needed.
+        folder: the folder of source clips, searched recursively (``motion_files``).
+        target: the target character, or several (canonical skeletons).
+        out_dir: where the outputs, ``manifest.jsonl`` and ``summary.csv`` go; created.
         source: the source character shared by all clips, or None (mesh-less rig).
         method: a registered method name.
         checkpoint: a trained model file, for the methods that need one.
@@ -102,43 +216,165 @@ def retarget_folder(
         root: the root-motion policy (see ``retarget``).
         feet: None or "lock" (see ``retarget``).
         formats: output formats per clip, from ``OUTPUT_FORMATS``.
+        selection: the clip, frames and rig naming of every file (default: all of the
+            first clip, the packaged conventions).
+        pen: score each result's Pen and Copy's (a skinning pass each per clip).
+        force: redo every item, whatever the manifest says.
+        jobs: worker processes (Ray: actors); None: the cores (Ray: the cluster's CPUs).
+        executor: "local" or "ray" (the ``ray`` extra).
+        address: the Ray cluster to use, or None to start a local one.
         progress: show a tqdm bar on stderr (only when stderr is a terminal).
     Returns:
-        One ``BatchItem`` per input file, in name order.
+        One ``BatchItem`` per input file and target, in path order, targets in turn.
     Raises:
         StarInputError: if ``folder`` has no usable listing (see ``motion_files``).
-        StarError: for an unknown method or format, an output that would overwrite an
-            input, or a method that cannot run.
+        StarError: for an unknown method, format or executor, an output that would
+            overwrite an input, another batch writing ``out_dir``, or a method that cannot run.
     """
     if unknown := [f for f in formats if f not in OUTPUT_FORMATS]:
         raise StarError(f"unknown output format {unknown[0]!r}; known: {', '.join(OUTPUT_FORMATS)}")
     if not formats:
         raise StarError("no output format given")
-    run = build_method(method, checkpoint, options)  # once; a bad method fails before any work
+    if executor not in EXECUTORS:
+        raise StarError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    targets = (target,) if isinstance(target, Character) else tuple(target)
+    names = _target_names(targets)
     check_root_policy(root)
     check_feet_mode(feet)
-    files = motion_files(folder)
-    out_dir = Path(out_dir)
-    inputs = {path.resolve() for path in files}
-    for path in files:
-        for fmt in formats:
-            if (out_dir / f"{_clip_stem(path)}.{fmt}").resolve() in inputs:
-                raise StarError(
-                    f"{out_dir}: the output {_clip_stem(path)}.{fmt} would overwrite an input"
-                )
-    items = []
-    with logging_redirect_tqdm():
-        for path in tqdm(files, desc="retarget", unit="clip", disable=None if progress else True):
-            try:
-                motion = io.load_motion(path)
-                result = retarget(motion, source, target, run, root=root, feet=feet)
-                outputs = tuple(
-                    save_result(result, target, out_dir / f"{_clip_stem(path)}.{fmt}")
-                    for fmt in formats
-                )
-            except StarInputError as err:
-                log.warning("skipped %s", err)
-                items.append(BatchItem(path, error=err))
-                continue
-            items.append(BatchItem(path, outputs))
+    options = dict(options or {})
+    build_method(method, checkpoint, options)  # a bad method fails here, before any work
+    folder, out_dir = Path(folder), Path(out_dir)
+    files = motion_files(folder, exclude=out_dir)
+    plan = _plan(files, folder, names, out_dir, formats)
+    checkpoint_file = Path(checkpoint) if checkpoint is not None else (
+        default_model() if method in _MODEL_METHODS else None)  # fmt: skip
+    setup = BatchSetup(method, options, checkpoint_file, None, source, targets, root, feet,
+                       selection or MotionSelection(), pen)  # fmt: skip
+    shared = _request(setup, formats, checkpoint_file)
+    target_hashes = [character_sha256(t) for t in targets]
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise StarInputError(out_dir, f"cannot write: {err.strerror or err}") from err
+    records, tidy = read_manifest(out_dir / MANIFEST_NAME)
+    for folder_path in {out_dir, *((out_dir / o).parent for _, i in plan for o in i.outputs)}:
+        io.remove_stale_temporaries(folder_path)  # of a batch killed while writing
+    input_hashes: dict[Path, str] = {}
+    requests, todo, done = [], [], {}
+    for position, (relative, item) in enumerate(plan):
+        if item.motion_path not in input_hashes:
+            input_hashes[item.motion_path] = file_sha256(item.motion_path)
+        request = {"input_sha256": input_hashes[item.motion_path],
+                   "target_sha256": target_hashes[item.target_index], **shared}  # fmt: skip
+        requests.append(request)
+        record = records.get((relative, names[item.target_index]))
+        if not force and record is not None and record.is_done(request, out_dir):
+            done[position] = _skipped(item, record, names, out_dir)
+        else:
+            todo.append(position)
+    jobs = core_count() if jobs is None and executor == "local" else jobs
+    results = (
+        local_results(setup, [plan[p][1] for p in todo], jobs or 1)
+        if executor == "local"
+        else ray_results(setup, [plan[p][1] for p in todo], jobs, address)
+    )
+    with ManifestWriter(out_dir, records, tidy) as manifest:
+        for index, result in _progress(results, len(todo), len(done), progress):
+            position = todo[index]
+            relative, item = plan[position]
+            done[position] = _finish(relative, item, result, requests[position], names,
+                                     out_dir, manifest)  # fmt: skip
+    items = [done[p] for p in range(len(plan))]
+    write_summary(out_dir / SUMMARY_NAME, (_summary_row(plan[p][0], i, out_dir)
+                                           for p, i in enumerate(items)))  # fmt: skip
     return items
+
+
+def _progress(results: Iterator, total: int, skipped: int, show: bool) -> Iterator:
+    """The results, with a bar of clips done, clips/s and ETA; failures as a postfix."""
+    failed = 0
+    with logging_redirect_tqdm():
+        bar = tqdm(total=total, desc="retarget", unit="clip", disable=None if show else True)
+        if skipped:
+            bar.set_postfix(skipped=skipped)
+        try:
+            for index, result in results:
+                yield index, result
+                failed += result.error is not None
+                if failed:
+                    bar.set_postfix(skipped=skipped, failed=failed)
+                bar.update()
+        finally:
+            bar.close()
+
+
+def _skipped(
+    item: WorkItem, record: ManifestRecord, names: Sequence[str], out_dir: Path
+) -> BatchItem:
+    return BatchItem(
+        item.motion_path,
+        tuple(out_dir / o for o in item.outputs),
+        target=names[item.target_index],
+        status="skipped",
+        frames=record.frames or 0,
+        seconds=record.seconds,
+        pen_before_pct=record.pen_before_pct,
+        pen_after_pct=record.pen_after_pct,
+    )
+
+
+def _finish(
+    relative: str,
+    item: WorkItem,
+    result: ItemResult,
+    request: dict[str, object],
+    names: Sequence[str],
+    out_dir: Path,
+    manifest: ManifestWriter,
+) -> BatchItem:
+    """Write an item's outputs, then its manifest line (in that order: module docstring)."""
+    error = result.error
+    outputs = []
+    if error is None:
+        try:
+            for name, data in zip(item.outputs, result.data, strict=True):
+                with io.atomic_write(out_dir / name, "wb") as stream:
+                    stream.write(data)
+                digest = hashlib.sha256(data).hexdigest()
+                outputs.append({"path": name, "sha256": digest, "bytes": len(data)})
+        except StarInputError as err:  # an output that cannot be written (a full disk)
+            error = err
+    if error is not None:
+        log.warning("skipped %s", error)
+        outputs = []
+    manifest.append(ManifestRecord(
+        relative, names[item.target_index], request, outputs,
+        None if error is not None else result.frames, round(result.seconds, 6),
+        datetime.now(UTC).isoformat(timespec="seconds"), None if error is None else str(error),
+        result.pen_before_pct, result.pen_after_pct,
+    ))  # fmt: skip
+    return BatchItem(
+        item.motion_path,
+        tuple(out_dir / o["path"] for o in outputs),
+        error,
+        names[item.target_index],
+        "failed" if error is not None else "done",
+        result.frames if error is None else 0,
+        result.seconds,
+        result.pen_before_pct,
+        result.pen_after_pct,
+    )
+
+
+def _summary_row(relative: str, item: BatchItem, out_dir: Path) -> dict[str, object]:
+    return {
+        "input": relative,
+        "target": item.target,
+        "status": item.status,
+        "frames": item.frames if item.error is None else None,
+        "seconds": f"{item.seconds:.3f}",
+        "pen_before_pct": None if item.pen_before_pct is None else f"{item.pen_before_pct:.4f}",
+        "pen_after_pct": None if item.pen_after_pct is None else f"{item.pen_after_pct:.4f}",
+        "outputs": [p.relative_to(out_dir).as_posix() for p in item.outputs],
+        "error": None if item.error is None else str(item.error),
+    }

@@ -1,0 +1,251 @@
+"""A batch's record of its work: ``manifest.jsonl`` and ``summary.csv`` in the output folder.
+
+The manifest has one JSON object per line, one line per (input, target) finished: the
+request (input path and content hash, target and its hash, method, options, checkpoint hash
+and every other setting that changes the outputs) and what came of it (each output's path,
+SHA-256 and size, frames, seconds, when, the error, Pen before/after with ``--pen``). A
+rerun skips an item whose last line has the same request, no error and every output still
+there at its recorded size; anything else is redone.
+
+Why it survives ``kill -9``: a line is appended with one ``os.write`` only after every
+output of the item has been renamed into place, so a line never names an output that is not
+there; an item killed before its line is unfinished and is redone, writing the same bytes. A
+line cut short (the disk filled) is ignored when read, and the manifest is rewritten
+atomically without it before anything is appended.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import hashlib
+import json
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import io
+from ..core import Character
+from ..errors import StarError, StarInputError
+from ..io.joint_maps import NameMap
+
+__all__ = [
+    "MANIFEST_NAME",
+    "SUMMARY_NAME",
+    "ManifestRecord",
+    "ManifestWriter",
+    "character_sha256",
+    "file_sha256",
+    "name_map_sha256",
+    "read_manifest",
+    "write_summary",
+]
+
+MANIFEST_NAME = "manifest.jsonl"
+SUMMARY_NAME = "summary.csv"
+
+# Read in 1 MiB blocks, so that hashing a long clip does not hold it.
+_BLOCK_BYTES = 1 << 20
+
+
+def _os_error(path: Path, verb: str, err: OSError) -> StarInputError:
+    return StarInputError(path, f"cannot {verb}: {err.strerror or err}")
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        while block := stream.read(_BLOCK_BYTES):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def character_sha256(character: Character) -> str:
+    """The hex SHA-256 of a character: its file's bytes (a GLB target's output is that file,
+    rewritten), or for a character made in memory its name, arrays and skeleton."""
+    if file := character.metadata.get("file"):
+        return file_sha256(file)
+    digest = hashlib.sha256(character.name.encode())
+    skeleton = character.skeleton
+    digest.update(json.dumps([skeleton.joint_names, skeleton.parents]).encode())
+    for array in (skeleton.offsets_cm, character.rest_vertices_cm, character.faces,
+                  character.skinning_weights):  # fmt: skip
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
+def name_map_sha256(name_map: NameMap) -> str:
+    """The hex SHA-256 of a rig naming's content (``--joint-map``)."""
+    fields = {f.name: getattr(name_map, f.name) for f in dataclasses.fields(name_map)}
+    plain = {k: dict(v) if isinstance(v, Mapping) else v for k, v in fields.items()}
+    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class ManifestRecord:
+    """One line of the manifest: an item's request and what came of it.
+
+    Attributes:
+        input: the clip's path relative to the source folder, with "/".
+        target: the target's name (its folder under the output folder with several).
+        request: every setting that changes the outputs, each a JSON value: input_sha256,
+            target_sha256, source_sha256, method, options, checkpoint_sha256, root, feet,
+            clip, frames, joint_map_sha256, formats, pen, star_version.
+        outputs: per output, {"path": relative to the output folder, "sha256", "bytes"}.
+        frames: frames retargeted (None on error).
+        seconds: the item's compute time in its worker, s.
+        finished_at: when its line was written, UTC, ISO 8601.
+        error: why it failed (one line), or None.
+        pen_before_pct: with --pen, Copy's Pen on the target, %.
+        pen_after_pct: with --pen, the result's Pen, %.
+    """
+
+    input: str
+    target: str
+    request: dict[str, object]
+    outputs: list[dict[str, object]] = field(default_factory=list)
+    frames: int | None = None
+    seconds: float = 0.0
+    finished_at: str = ""
+    error: str | None = None
+    pen_before_pct: float | None = None
+    pen_after_pct: float | None = None
+
+    @property
+    def key(self) -> tuple[str, str]:
+        """(input, target): an item; its last line is the one that counts."""
+        return self.input, self.target
+
+    def is_done(self, request: Mapping[str, object], out_dir: Path) -> bool:
+        """True if this line finished ``request`` and every output is still there, of its size."""
+        if self.error is not None or self.request != request:
+            return False
+        for output in self.outputs:
+            path = out_dir / str(output["path"])
+            try:
+                if path.stat().st_size != output["bytes"]:
+                    return False
+            except OSError:
+                return False
+        return True
+
+    def to_line(self) -> bytes:
+        """The record as one JSON line, newline included."""
+        return (json.dumps(dataclasses.asdict(self), sort_keys=True) + "\n").encode()
+
+
+def _parse(line: bytes) -> ManifestRecord | None:
+    try:
+        record = ManifestRecord(**json.loads(line))
+    except (ValueError, TypeError):  # a torn or foreign line
+        return None
+    return record if isinstance(record.request, dict) else None
+
+
+def read_manifest(path: Path) -> tuple[dict[tuple[str, str], ManifestRecord], bool]:
+    """The last record of each item in a manifest, and whether the file is tidy.
+
+    Returns:
+        (key -> record, tidy): tidy is False if a line could not be read, the file does not
+        end in a newline, or an item has more than one line (then ``ManifestWriter`` rewrites
+        it). A missing file is empty and tidy.
+    """
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return {}, True
+    except OSError as err:
+        raise _os_error(path, "read", err) from err
+    records: dict[tuple[str, str], ManifestRecord] = {}
+    tidy = data.endswith(b"\n") or not data
+    lines = data.splitlines()
+    for line in lines:
+        record = _parse(line)
+        if record is None:
+            tidy = False
+            continue
+        records[record.key] = record
+    return records, tidy and len(records) == len(lines)
+
+
+class ManifestWriter:
+    """Appends records to a batch's manifest; only one batch writes a folder at a time.
+
+    Use as a context manager: entering locks the output folder (``flock``, released when the
+    process ends however it ends) and, given an untidy manifest, rewrites it atomically from
+    ``records``; ``append`` adds one line with one ``os.write``.
+    """
+
+    def __init__(
+        self, out_dir: Path, records: Mapping[tuple[str, str], ManifestRecord], tidy: bool
+    ) -> None:
+        self.path = out_dir / MANIFEST_NAME
+        self._out_dir = out_dir
+        self._records = records
+        self._tidy = tidy
+        self._stack = contextlib.ExitStack()
+        self._fd = -1
+
+    def __enter__(self) -> ManifestWriter:
+        with self._stack as stack:
+            self._lock(stack)
+            if not self._tidy:
+                with io.atomic_write(self.path, "wb") as stream:
+                    for record in self._records.values():
+                        stream.write(record.to_line())
+            try:
+                self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+            except OSError as err:
+                raise _os_error(self.path, "write", err) from err
+            stack.callback(os.close, self._fd)
+            self._stack = stack.pop_all()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self._stack.close()
+
+    def _lock(self, stack: contextlib.ExitStack) -> None:
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return
+        fd = os.open(self._out_dir, os.O_RDONLY)
+        stack.callback(os.close, fd)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise StarError(f"{self._out_dir}: another star retarget is writing here") from None
+
+    def append(self, record: ManifestRecord) -> None:
+        """Add one line, in one write (see the module docstring)."""
+        line = memoryview(record.to_line())
+        try:
+            while line:
+                line = line[os.write(self._fd, line) :]
+        except OSError as err:
+            raise _os_error(self.path, "write", err) from err
+
+
+_SUMMARY_COLUMNS = ("input", "target", "status", "frames", "seconds", "pen_before_pct",
+                    "pen_after_pct", "outputs", "error")  # fmt: skip
+
+
+def write_summary(path: Path, rows: Iterable[Mapping[str, object]]) -> None:
+    """``summary.csv``: one row per item of the run (status done / skipped / failed), atomically.
+
+    Args:
+        path: the file.
+        rows: mappings with the keys of ``_SUMMARY_COLUMNS`` (None is written empty;
+            ``outputs`` a sequence, joined with " ").
+    """
+    with io.atomic_write(path, "w") as stream:
+        writer = csv.DictWriter(stream, _SUMMARY_COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            cells = {k: " ".join(v) if k == "outputs" else v for k, v in row.items()}
+            writer.writerow({k: "" if v is None else v for k, v in cells.items()})

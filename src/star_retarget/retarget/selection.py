@@ -1,0 +1,102 @@
+"""Which part of a motion file is retargeted: a clip (``--clip``), frames (``--frames``)
+and a rig naming (``--joint-map``), for one file and for each file of a batch alike.
+
+Frame ranges are half-open, ``A:B`` keeps frames A to B-1 of the clip as loaded (after a
+dropped synthetic T-pose frame); either end may be left out, and ends ending in ``s`` are
+seconds (frame = round(t * fps)).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import io
+from ..core import Motion, Skeleton
+from ..errors import StarError, StarInputError
+from ..io.joint_maps import NameMap
+from ..io.rest_pose import canonicalize_motion
+
+__all__ = ["MotionSelection", "clip_choice", "frame_range", "load_selected_motion"]
+
+_END = re.compile(r"^\s*(?:(\d+)|(\d+(?:\.\d*)?|\.\d+)s)?\s*$")
+
+
+@dataclass(frozen=True)
+class MotionSelection:
+    """What of a motion file is used; the defaults take the whole first clip.
+
+    Attributes:
+        clip: a clip's name or index (as typed, see ``clip_choice``), or None.
+        frames: an ``A:B`` frame range (see ``frame_range``), or None.
+        joint_map: a rig naming read by ``io.read_name_map``, or None (the packaged
+            conventions, then the automatic mapper).
+    """
+
+    clip: str | None = None
+    frames: str | None = None
+    joint_map: NameMap | None = None
+
+
+def clip_choice(path: Path, text: str | None) -> int | str | None:
+    """``--clip``'s value for a file: a clip's name wins over an index of the same spelling."""
+    if text is None:
+        return None
+    if text in io.clip_names(path) or not text.isdigit():
+        return text
+    return int(text)
+
+
+def frame_range(text: str, num_frames: int, fps: float) -> tuple[int, int]:
+    """[start, stop) frames of ``--frames A:B`` on a clip of ``num_frames`` at ``fps``.
+
+    Raises:
+        StarError: for a malformed or empty range, or one past the clip's end.
+    """
+    head, sep, tail = text.partition(":")
+    ends = [_END.match(head), _END.match(tail)]
+    if not sep or None in ends:
+        raise StarError(f"--frames {text!r}: expected A:B in frames (10:200) or seconds (1s:3.5s)")
+
+    def frame(match: re.Match[str], default: int) -> int:
+        whole, seconds = match.groups()
+        if whole is not None:
+            return int(whole)
+        return default if seconds is None else round(float(seconds) * fps)
+
+    start, stop = frame(ends[0], 0), frame(ends[1], num_frames)
+    if stop > num_frames:
+        raise StarError(f"--frames {text!r}: the clip has {num_frames} frames (0:{num_frames})")
+    if start >= stop:
+        raise StarError(f"--frames {text!r}: no frames in [{start}, {stop})")
+    return start, stop
+
+
+def load_selected_motion(
+    path: Path, selection: MotionSelection, *, t_pose: Skeleton | None = None
+) -> tuple[Motion, Motion | None]:
+    """The canonical motion that ``selection`` chooses, and the same frames on the source's
+    full rig where its identity rest is its bind T-pose (Mixamo rigs: their fingers can drive
+    a target's), else None.
+
+    Args:
+        path: the motion file.
+        selection: the clip, frames and rig naming to use.
+        t_pose: the T-pose other rigs are aligned onto (the target's skeleton).
+    Raises:
+        StarInputError: for a file that cannot be read or mapped, or a ``--frames`` range
+            that does not fit its clip.
+    """
+    joint_map = selection.joint_map
+    raw = io.load_motion(path, canonical=False, clip=clip_choice(path, selection.clip))
+    motion = canonicalize_motion(raw, path, joint_map=joint_map, t_pose=t_pose)
+    folds = not io.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
+    full = raw if folds and raw.num_frames == motion.num_frames else None
+    if selection.frames is None:
+        return motion, full
+    try:
+        start, stop = frame_range(selection.frames, motion.num_frames, motion.fps)
+    except StarError as err:  # the range is fine for one file of a batch, not for this one
+        raise StarInputError(path, str(err)) from err
+    return motion.slice(start, stop), None if full is None else full.slice(start, stop)
