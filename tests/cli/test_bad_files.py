@@ -152,6 +152,7 @@ def test_folder_mode_skips_a_corrupt_bvh_gz(
     corrupt_gzip(shared_data, clips / "Broken.bvh.gz")
     out = tmp_path / "out"
     args = ["-q", "retarget", str(clips), "--target", str(shared_data / NPZ), "-o", str(out)]
+    args += ["--jobs", "1"]
     assert main(args) == 1
     assert sorted(p.name for p in out.glob("*.bvh")) == ["Angry.bvh", "Gangnam Style.bvh"]
     err = capsys.readouterr().err

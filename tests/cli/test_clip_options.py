@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -86,8 +87,27 @@ def test_folder_output_that_looks_like_a_file_is_refused(files, tmp_path, capsys
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "looks like a file" in err
     assert not (tmp_path / "bandai.glb").exists()
-    assert main([*argv, "-o", str(tmp_path / "out"), "--frames", "1:3"]) == ExitStatus.ERROR
-    assert "--frames: for one motion file" in capsys.readouterr().err
+    assert main([*argv, "-o", str(tmp_path / "out"), "--metrics"]) == ExitStatus.ERROR
+    assert "--metrics: for one motion file; a folder records --pen" in capsys.readouterr().err
+
+
+def test_a_folder_takes_clip_frames_and_joint_map(files, tmp_path, capsys) -> None:
+    """Each file of a batch is chosen as one file is (issue 15's gap, fixed in issue 18)."""
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    shutil.copy(files["glb"], clips)
+    shutil.copy(files["clip"], clips)
+    out = tmp_path / "out"
+    argv = ["-q", "retarget", str(clips), "--target", str(files["stout"]), "-o", str(out),
+            "--jobs", "1", "--clip", "walk", "--frames", "1:3"]  # fmt: skip
+    assert main(argv) == ExitStatus.OK
+    one = tmp_path / "one.bvh"
+    assert _retarget(files, one, "--clip", "walk", "--frames", "1:3", motion="glb") == 0
+    assert (out / "slim.bvh").read_bytes() == one.read_bytes()  # the same bytes as one file
+    assert load_motion(out / "walk.bvh").num_frames == 2
+    assert main([*argv[:-2], "--frames", "30:40", "--force"]) == ExitStatus.ERROR
+    err = capsys.readouterr().err
+    assert "walk.bvh: --frames '30:40': the clip has 35 frames" in err
 
 
 def _inspect(path: Path, capsys, *extra: str) -> dict:

@@ -110,16 +110,60 @@ def test_a_folder_with_a_progress_bar_and_a_bad_file(files, tmp_path, capsys) ->
     write_clip(SLIM, clips / "one.bvh")
     write_clip(STOUT, clips / "two.bvh")
     out = tmp_path / "out"
-    argv = ["retarget", str(clips), "--target", str(files["stout"]), "-o", str(out)]
+    argv = ["retarget", str(clips), "--target", str(files["stout"]), "-o", str(out), "--jobs", "1"]
     assert main([*argv, "--format", "bvh", "--format", "glb"]) == ExitStatus.OK
-    assert sorted(p.name for p in out.iterdir()) == ["one.bvh", "one.glb", "two.bvh", "two.glb"]
-    assert capsys.readouterr().out == f"retargeted 2 of 2 clips onto Stout into {out}\n"
+    assert sorted(p.name for p in out.iterdir()) == [
+        "manifest.jsonl", "one.bvh", "one.glb", "summary.csv", "two.bvh", "two.glb",
+    ]  # fmt: skip
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"retargeted 2 of 2 clips onto Stout into {out}"
+    assert lines[1].startswith("  2 done, 0 skipped (done before), 0 failed; 70 frames in ")
+    assert lines[1].endswith(" clips/s, local, 1 jobs)")
     assert_glb_matches_bvh(out / "two.glb", out / "two.bvh")
     (clips / "three.bvh").write_text("HIERARCHY\n")
-    assert main(argv) == ExitStatus.ERROR
+    assert main(argv) == ExitStatus.ERROR  # the BVH outputs are done: only three.bvh is tried
     captured = capsys.readouterr()
-    assert f"star: skipped {clips / 'three.bvh'}: " in captured.err
-    assert captured.out == f"retargeted 2 of 3 clips onto Stout into {out}\n"
+    assert f"star: skipped {(clips / 'three.bvh').resolve()}: " in captured.err
+    lines = captured.out.splitlines()
+    assert lines[0] == f"retargeted 2 of 3 clips onto Stout into {out}"
+    assert lines[1].startswith("  0 done, 2 skipped (done before), 1 failed; 0 frames in ")
+
+
+def test_a_library_onto_two_targets_with_pen(files, tmp_path, capsys) -> None:
+    clips = tmp_path / "clips"
+    (clips / "sub").mkdir(parents=True)
+    write_clip(SLIM, clips / "sub" / "one.bvh")
+    out = tmp_path / "out"
+    argv = ["retarget", str(clips), "--target", str(files["stout"]), "--target",
+            str(files["slim"]), "-o", str(out), "--jobs", "1", "--pen",
+            "--frames", "5:25"]  # fmt: skip
+    assert main(argv) == ExitStatus.OK
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"retargeted 2 of 2 clips onto Stout, Slim into {out}"
+    assert lines[1].startswith("  2 done, 0 skipped (done before), 0 failed; 40 frames in ")
+    assert lines[2] == "  worst Pen after retargeting (of 2):"
+    worst = r" +\d+\.\d\d %  sub/one\.bvh -> (Stout|Slim) \(Copy \d+\.\d\d %\)"
+    assert re.fullmatch(worst, lines[3])
+    assert load_motion(out / "Slim" / "sub" / "one.bvh").num_frames == 20
+    assert (out / "Stout" / "sub" / "one.bvh").is_file()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--jobs", "2"], "--jobs: for a folder of motions"),
+        (["--pen", "--force"], "--force, --pen: for a folder of motions"),
+        (["--executor", "ray"], "--executor: for a folder of motions"),
+        (["--target", "other.npz"], "several --target need a folder of motions"),
+    ],
+)
+def test_batch_options_on_one_file(files, tmp_path, capsys, extra, message) -> None:
+    out = tmp_path / "out.bvh"
+    argv = ["retarget", str(files["clip"]), "--target", str(files["stout"]), "-o", str(out)]
+    assert main(argv + extra) == ExitStatus.ERROR
+    err = capsys.readouterr().err
+    assert err.startswith("star: error: ") and message in err and err.count("\n") == 1
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(

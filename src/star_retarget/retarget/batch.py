@@ -161,9 +161,7 @@ def _plan(
     return plan
 
 
-def _request(
-    setup: BatchSetup, formats: Sequence[str], checkpoint_file: Path | None
-) -> dict[str, object]:
+def _request(setup: BatchSetup, checkpoint_file: Path | None) -> dict[str, object]:
     """The settings every item shares, as they go into each manifest line's request."""
     selection = setup.selection
     return {
@@ -177,7 +175,6 @@ def _request(
         "frames": selection.frames,
         "joint_map_sha256": None if selection.joint_map is None
         else name_map_sha256(selection.joint_map),
-        "formats": list(formats),
         "pen": setup.pen,
         "star_version": version("star-retarget"),
     }  # fmt: skip
@@ -250,7 +247,7 @@ def retarget_folder(
         default_model() if method in _MODEL_METHODS else None)  # fmt: skip
     setup = BatchSetup(method, options, checkpoint_file, None, source, targets, root, feet,
                        selection or MotionSelection(), pen)  # fmt: skip
-    shared = _request(setup, formats, checkpoint_file)
+    shared = _request(setup, checkpoint_file)
     target_hashes = [character_sha256(t) for t in targets]
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -268,7 +265,7 @@ def retarget_folder(
                    "target_sha256": target_hashes[item.target_index], **shared}  # fmt: skip
         requests.append(request)
         record = records.get((relative, names[item.target_index]))
-        if not force and record is not None and record.is_done(request, out_dir):
+        if not force and record is not None and record.is_done(request, item.outputs, out_dir):
             done[position] = _skipped(item, record, names, out_dir)
         else:
             todo.append(position)
@@ -350,7 +347,7 @@ def _finish(
     manifest.append(ManifestRecord(
         relative, names[item.target_index], request, outputs,
         None if error is not None else result.frames, round(result.seconds, 6),
-        datetime.now(UTC).isoformat(timespec="seconds"), None if error is None else str(error),
+        datetime.now(UTC).isoformat(timespec="milliseconds"), None if error is None else str(error),
         result.pen_before_pct, result.pen_after_pct,
     ))  # fmt: skip
     return BatchItem(

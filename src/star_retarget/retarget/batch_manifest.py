@@ -95,7 +95,7 @@ class ManifestRecord:
         target: the target's name (its folder under the output folder with several).
         request: every setting that changes the outputs, each a JSON value: input_sha256,
             target_sha256, source_sha256, method, options, checkpoint_sha256, root, feet,
-            clip, frames, joint_map_sha256, formats, pen, star_version.
+            clip, frames, joint_map_sha256, pen, star_version (the formats are the outputs).
         outputs: per output, {"path": relative to the output folder, "sha256", "bytes"}.
         frames: frames retargeted (None on error).
         seconds: the item's compute time in its worker, s.
@@ -121,14 +121,15 @@ class ManifestRecord:
         """(input, target): an item; its last line is the one that counts."""
         return self.input, self.target
 
-    def is_done(self, request: Mapping[str, object], out_dir: Path) -> bool:
-        """True if this line finished ``request`` and every output is still there, of its size."""
+    def is_done(self, request: Mapping[str, object], outputs: Iterable[str], out_dir: Path) -> bool:
+        """True if this line finished ``request`` with ``outputs`` among its outputs (paths
+        relative to ``out_dir``), each still there at its recorded size."""
         if self.error is not None or self.request != request:
             return False
-        for output in self.outputs:
-            path = out_dir / str(output["path"])
+        sizes = {str(o["path"]): o["bytes"] for o in self.outputs}
+        for name in outputs:
             try:
-                if path.stat().st_size != output["bytes"]:
+                if name not in sizes or (out_dir / name).stat().st_size != sizes[name]:
                     return False
             except OSError:
                 return False
