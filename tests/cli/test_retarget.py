@@ -123,7 +123,7 @@ def test_a_folder_with_a_progress_bar_and_a_bad_file(files, tmp_path, capsys) ->
     (clips / "three.bvh").write_text("HIERARCHY\n")
     assert main(argv) == ExitStatus.ERROR  # the BVH outputs are done: only three.bvh is tried
     captured = capsys.readouterr()
-    assert f"star: skipped {(clips / 'three.bvh').resolve()}: " in captured.err
+    assert f"star: skipped {clips / 'three.bvh'}: " in captured.err
     lines = captured.out.splitlines()
     assert lines[0] == f"retargeted 2 of 3 clips onto Stout into {out}"
     assert lines[1].startswith("  0 done, 2 skipped (done before), 1 failed; 0 frames in ")

@@ -157,7 +157,8 @@ def _plan(
             for output in outputs:
                 if (out_dir / output).resolve() in inputs:
                     raise StarError(f"{out_dir}: the output {output} would overwrite an input")
-            plan.append((relative.as_posix(), WorkItem(path.resolve(), index, outputs)))
+            item = WorkItem(Path(os.path.abspath(path)), index, outputs)  # links kept
+            plan.append((relative.as_posix(), item))
     return plan
 
 
@@ -175,7 +176,6 @@ def _request(setup: BatchSetup, checkpoint_file: Path | None) -> dict[str, objec
         "frames": selection.frames,
         "joint_map_sha256": None if selection.joint_map is None
         else name_map_sha256(selection.joint_map),
-        "pen": setup.pen,
         "star_version": version("star-retarget"),
     }  # fmt: skip
 
@@ -265,16 +265,18 @@ def retarget_folder(
                    "target_sha256": target_hashes[item.target_index], **shared}  # fmt: skip
         requests.append(request)
         record = records.get((relative, names[item.target_index]))
-        if not force and record is not None and record.is_done(request, item.outputs, out_dir):
+        if not force and record is not None and record.is_done(request, item.outputs, out_dir, pen):
             done[position] = _skipped(item, record, names, out_dir)
         else:
             todo.append(position)
+    work = [plan[p][1] for p in todo]
     jobs = core_count() if jobs is None and executor == "local" else jobs
-    results = (
-        local_results(setup, [plan[p][1] for p in todo], jobs or 1)
-        if executor == "local"
-        else ray_results(setup, [plan[p][1] for p in todo], jobs, address)
-    )
+    if not work:
+        results: Iterator[tuple[int, ItemResult]] = iter(())
+    elif executor == "local":
+        results = local_results(setup, work, jobs or 1)
+    else:
+        results = ray_results(setup, work, jobs, address)
     with ManifestWriter(out_dir, records, tidy) as manifest:
         for index, result in _progress(results, len(todo), len(done), progress):
             position = todo[index]

@@ -95,7 +95,7 @@ class ManifestRecord:
         target: the target's name (its folder under the output folder with several).
         request: every setting that changes the outputs, each a JSON value: input_sha256,
             target_sha256, source_sha256, method, options, checkpoint_sha256, root, feet,
-            clip, frames, joint_map_sha256, pen, star_version (the formats are the outputs).
+            clip, frames, joint_map_sha256, star_version (the formats are the outputs).
         outputs: per output, {"path": relative to the output folder, "sha256", "bytes"}.
         frames: frames retargeted (None on error).
         seconds: the item's compute time in its worker, s.
