@@ -151,29 +151,15 @@ def test_a_library_onto_two_targets_with_pen(files, tmp_path, capsys) -> None:
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--jobs", "2"], "--jobs: for a folder of motions"),
-        (["--pen", "--force"], "--force, --pen: for a folder of motions"),
-        (["--executor", "ray"], "--executor: for a folder of motions"),
-        (["--target", "other.npz"], "several --target need a folder of motions"),
-    ],
-)
-def test_batch_options_on_one_file(files, tmp_path, capsys, extra, message) -> None:
-    out = tmp_path / "out.bvh"
-    argv = ["retarget", str(files["clip"]), "--target", str(files["stout"]), "-o", str(out)]
-    assert main(argv + extra) == ExitStatus.ERROR
-    err = capsys.readouterr().err
-    assert err.startswith("star: error: ") and message in err and err.count("\n") == 1
-    assert not out.exists()
-
-
-@pytest.mark.parametrize(
-    ("extra", "message"),
-    [
         (["--format", "glb"], "--format is for a folder of motions"),
         (["--method", "star", "--checkpoint", "model.pt"], "model.pt: checkpoint not found"),
         (["--option", "lambda_lp"], "--option: expected KEY=VALUE, got 'lambda_lp'"),
         (["--option", "lambda_lp=30"], "method 'copy' takes no options"),
         (["--method", "optimize", "--option", "step=3"], "did you mean 'steps'?"),
+        (["--jobs", "2"], "--jobs: for a folder of motions"),
+        (["--pen", "--force"], "--force, --pen: for a folder of motions"),
+        (["--executor", "ray"], "--executor: for a folder of motions"),
+        (["--target", "other.npz"], "several --target need a folder of motions"),
     ],
 )
 def test_bad_calls(files, tmp_path, capsys, extra, message) -> None:

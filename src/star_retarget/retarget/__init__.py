@@ -27,6 +27,7 @@ from .methods import (
 )
 from .optimize import OptimizeConfig, optimize_rotations
 from .root import ROOT_POLICIES
+from .selection import MotionSelection
 from .star import build_star
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "ROOT_POLICIES",
     "BatchItem",
     "FootReport",
+    "MotionSelection",
     "OptimizeConfig",
     "RetargetMethod",
     "RetargetRequest",

@@ -193,7 +193,7 @@ def ray_results(
             num_cpus=None if address else (jobs or core_count()),
             include_dashboard=False,
             log_to_driver=False,  # worker log lines would break the progress bar
-            logging_level=logging.WARNING,
+            logging_level=logging.ERROR,
         )
     actors = []
     try:
