@@ -121,10 +121,15 @@ class ManifestRecord:
         """(input, target): an item; its last line is the one that counts."""
         return self.input, self.target
 
-    def is_done(self, request: Mapping[str, object], outputs: Iterable[str], out_dir: Path) -> bool:
+    def is_done(
+        self, request: Mapping[str, object], outputs: Iterable[str], out_dir: Path, pen: bool
+    ) -> bool:
         """True if this line finished ``request`` with ``outputs`` among its outputs (paths
-        relative to ``out_dir``), each still there at its recorded size."""
+        relative to ``out_dir``), each still there at its recorded size, and (``pen``) has
+        its Pen scores."""
         if self.error is not None or self.request != request:
+            return False
+        if pen and self.pen_after_pct is None:
             return False
         sizes = {str(o["path"]): o["bytes"] for o in self.outputs}
         for name in outputs:
