@@ -7,7 +7,10 @@ process writes (one writer: a killed or lost worker never leaves a file, and a R
 needs no access to the output folder).
 
 Determinism: every item runs on one torch thread, in whichever process, so its bytes do
-not depend on ``--jobs``, the executor or what ran before it in that worker. The methods
+not depend on ``--jobs``, the executor or what ran before it in that worker. (Measured: 1
+and 2 threads gave bit-identical Q_B and root paths for copy and for optimize, 20 steps,
+on a 120-frame SAN clip onto Mousey; one thread makes it hold by construction, and with
+``--jobs`` at the cores, more threads per worker would only oversubscribe them.) The methods
 draw their random numbers from generators seeded per call (``optimize``'s vertex draw,
 ``star``'s PCT points), never from the global generator.
 """
