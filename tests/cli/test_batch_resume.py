@@ -54,7 +54,7 @@ def test_kill_9_and_resume(tmp_path: Path, capsys) -> None:
     assert 1 <= len(finished) < NUM_CLIPS, "the run was not killed part-way"
 
     capsys.readouterr()
-    assert main([*argv[1:], "-o", str(out)]) == ExitStatus.OK  # not quiet: the summary
+    assert main([*argv[1:], "-o", str(out), "--jobs", "1"]) == ExitStatus.OK  # with its summary
     summary = capsys.readouterr().out
     assert f"{NUM_CLIPS - len(finished)} done, {len(finished)} skipped (done before)" in summary
     assert _outputs(out) == whole  # byte for byte

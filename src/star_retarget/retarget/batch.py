@@ -180,6 +180,24 @@ def _request(setup: BatchSetup, checkpoint_file: Path | None) -> dict[str, objec
     }  # fmt: skip
 
 
+def _requests(
+    plan: Sequence[tuple[str, WorkItem]], shared: dict[str, object], target_hashes: Sequence[str]
+) -> list[dict[str, object]]:
+    """Each item's request: its input's and target's hashes and the shared settings. An
+    input that cannot be read has no hash (its worker reports why)."""
+    input_hashes: dict[Path, str | None] = {}
+    requests = []
+    for _, item in plan:
+        if item.motion_path not in input_hashes:
+            try:
+                input_hashes[item.motion_path] = file_sha256(item.motion_path)
+            except OSError:
+                input_hashes[item.motion_path] = None
+        requests.append({"input_sha256": input_hashes[item.motion_path],
+                         "target_sha256": target_hashes[item.target_index], **shared})  # fmt: skip
+    return requests
+
+
 def retarget_folder(
     folder: str | os.PathLike,
     target: Character | Sequence[Character],
@@ -256,14 +274,9 @@ def retarget_folder(
     records, tidy = read_manifest(out_dir / MANIFEST_NAME)
     for folder_path in {out_dir, *((out_dir / o).parent for _, i in plan for o in i.outputs)}:
         io.remove_stale_temporaries(folder_path)  # of a batch killed while writing
-    input_hashes: dict[Path, str] = {}
-    requests, todo, done = [], [], {}
-    for position, (relative, item) in enumerate(plan):
-        if item.motion_path not in input_hashes:
-            input_hashes[item.motion_path] = file_sha256(item.motion_path)
-        request = {"input_sha256": input_hashes[item.motion_path],
-                   "target_sha256": target_hashes[item.target_index], **shared}  # fmt: skip
-        requests.append(request)
+    requests = _requests(plan, shared, target_hashes)
+    todo, done = [], {}
+    for position, ((relative, item), request) in enumerate(zip(plan, requests, strict=True)):
         record = records.get((relative, names[item.target_index]))
         if not force and record is not None and record.is_done(request, item.outputs, out_dir, pen):
             done[position] = _skipped(item, record, names, out_dir)
