@@ -11,6 +11,7 @@ import pytest
 from star_retarget.errors import StarError, StarInputError
 from star_retarget.io import load_motion
 from star_retarget.retarget import motion_files, retarget_folder
+from star_retarget.retarget.batch_manifest import ManifestWriter
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.selection import MotionSelection
 
@@ -192,3 +193,13 @@ def test_worker_processes_write_the_same_bytes(tmp_path, stout) -> None:
              for d in _lines(tmp_path / "two")}  # fmt: skip
     assert lines == {(d["input"], d["target"]): {k: v for k, v in d.items() if k not in strip}
                      for d in _lines(tmp_path / "one")}  # fmt: skip
+
+
+def test_one_batch_at_a_time_writes_a_folder(tmp_path, stout) -> None:
+    write_clip(SLIM, tmp_path / "a.bvh")
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = ManifestWriter(out, {}, tidy=True)  # another batch, holding the folder
+    with holder, pytest.raises(StarError, match="another star retarget is writing here"):
+        retarget_folder(tmp_path, stout, out, progress=False)
+    assert not (out / "a.bvh").exists()
