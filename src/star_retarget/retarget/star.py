@@ -11,11 +11,12 @@ attention is quadratic in the window). Global motion is not learned (Decision 12
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
 instead of Copy, with its guard (never above Copy's Pen on any window). It refines the
 network: L_con holds the result near the network's output (``anchor="start"``), and it runs
-at most ``STAR_OPTIMIZE_DEFAULTS["steps"]`` = 50 Adam steps per window, half of optimize's
-budget. Anchored at Copy instead, as optimize is, the fit walks back from the network's
-trade-off to optimize's: on the 10-clip set of ``benchmarks/optimize_clips.py`` the network
-alone has Pen 0.37 x Copy at MSE_lc 1.27 x, 50 steps anchored at Copy end at 0.54 x / 1.07 x
-(optimize: 0.56 x / 1.06 x), anchored at the start at 0.23 x / 1.28 x (README).
+at most ``STAR_OPTIMIZE_DEFAULTS["steps"]`` = 25 Adam steps per window (optimize: up to 100),
+which is under half of optimize's time per clip. Anchored at Copy instead, as optimize is, the
+fit walks back from the network's trade-off to optimize's: on the 10-clip set of
+``benchmarks/optimize_clips.py`` the network alone has Pen 0.37 x Copy at MSE_lc 1.27 x, 50
+steps anchored at Copy end at 0.54 x / 1.07 x (optimize: 0.56 x / 1.06 x), 25 anchored at the
+start at 0.25 x / 1.28 x (README).
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
@@ -52,7 +53,7 @@ __all__ = [
 
 DEFAULT_MODEL = "star_v1.safetensors"
 # star_optimize's own defaults, under any ``--option`` (module docstring).
-STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {"steps": 50, "anchor": "start"}
+STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {"steps": 25, "anchor": "start"}
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
