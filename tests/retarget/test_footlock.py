@@ -87,10 +87,11 @@ def test_a_planted_foot_that_slides_10_cm_is_pinned(slim, geometry) -> None:
     out_rotations, out_root = foot_lock(rotations, root, offsets, geometry, _contacts(True), FPS)
     g, after = _world(out_rotations, out_root, offsets)
     ankle = after[:, LEFT_ANKLE]
-    # Pinned where the contact began, on the floor; the crouch reaches, so the root stays.
-    torch.testing.assert_close(
-        ankle[:, [0, 2]], before[:1, LEFT_ANKLE][:, [0, 2]].expand(FRAMES, 2)
-    )
+    # Pinned at the middle of its slide (the pin nearest the method's foot over the contact),
+    # on the floor; the crouch reaches, so the root stays.
+    middle = before[:, LEFT_ANKLE][:, [0, 2]].mean(dim=0)
+    torch.testing.assert_close(ankle[:, [0, 2]], middle.expand(FRAMES, 2))
+    assert float(middle[1] - before[0, LEFT_ANKLE, 2]) == pytest.approx(5.0)
     torch.testing.assert_close(out_root, root)
     lowest = geometry.lowest_y(g, after)
     assert float(lowest[:, LEFT].abs().max()) < 1e-3
@@ -114,18 +115,18 @@ def test_a_foot_5_cm_under_the_floor_is_lifted(slim, geometry) -> None:
 
 
 def test_a_leg_that_cannot_reach_lowers_the_root(slim, geometry) -> None:
-    # Straight legs (the T-pose) and a root that slides 15 cm: the pinned left foot is out of
-    # the straight leg's reach, so the root has to come down.
+    # Straight legs (the T-pose) and a root that slides 15 cm: the left foot, pinned at the
+    # middle, is out of the straight leg's reach at both ends, so the root has to come down.
     rotations, root, offsets = _clip(slim, geometry, bend_deg=0, sole_cm=0.0, slide_cm=15)
     _, before = _world(rotations, root, offsets)
     out_rotations, out_root = foot_lock(rotations, root, offsets, geometry, _contacts(True), FPS)
     _, after = _world(out_rotations, out_root, offsets)
     drop = root[:, 1] - out_root[:, 1]
-    assert float(drop[-1]) > 0.5
+    assert float(drop[0]) > 0.5 and float(drop[-1]) > 0.5
     assert float(drop.min()) >= 0.0
     torch.testing.assert_close(out_root[:, [0, 2]], root[:, [0, 2]])  # lowered, not moved
     # The foot reaches its pin within the leg's reach.
-    pin = before[0, LEFT_ANKLE, [0, 2]]
+    pin = before[:, LEFT_ANKLE][:, [0, 2]].mean(dim=0)
     assert float((after[:, LEFT_ANKLE, [0, 2]] - pin).abs().max()) < 1e-3
     thigh = CANONICAL_JOINTS.index("LeftUpLeg")
     leg = float(
@@ -152,11 +153,28 @@ def test_contact_blends_in_and_out(slim, geometry) -> None:
     # farther away are untouched, bit for bit.
     assert float(shift[:2].abs().max()) == 0.0
     assert float(shift[28:].abs().max()) == 0.0
-    # Inside the contact the foot holds its pin (1/3 cm a frame against the root's slide).
-    expected = -10.0 / 30.0 * torch.arange(2, 8, dtype=torch.float64)
-    torch.testing.assert_close(shift[12:18], expected, atol=1e-6, rtol=0)
+    # In every contact frame the foot holds its pin, the middle of frames 10-19 (1/3 cm a
+    # frame against the root's slide).
+    expected = 10.0 / 30.0 * (14.5 - torch.arange(10, 20, dtype=torch.float64))
+    torch.testing.assert_close(shift[10:20], expected, atol=1e-6, rtol=0)
     # No pop: the offset changes by less than two frames of slide from frame to frame.
     assert float(shift.diff().abs().max()) < 2 * 10.0 / 30.0
+
+
+def test_a_pin_holds_exactly_under_frame_to_frame_jitter(slim, geometry) -> None:
+    # 120 fps mocap jitters by fractions of a mm a frame; smoothing the pin's offsets would
+    # pass that jitter through (ankle + box(pin - ankle)), a foot skate of several cm/s.
+    rotations, root, offsets = _clip(slim, geometry, bend_deg=20, sole_cm=0.0, slide_cm=0)
+    jitter = torch.Generator().manual_seed(0)
+    root[:, [0, 2]] += 0.05 * torch.randn(FRAMES, 2, generator=jitter, dtype=torch.float64)
+    labels = torch.zeros(FRAMES, 2, dtype=torch.bool)
+    labels[5:26, LEFT] = True
+    out_rotations, out_root = foot_lock(
+        rotations, root, offsets, geometry, FootContacts(labels, labels.clone()), FPS
+    )
+    _, after = _world(out_rotations, out_root, offsets)
+    held = after[5:26, LEFT_ANKLE][:, [0, 2]]
+    assert float((held - held[0]).abs().max()) < 1e-6
 
 
 def test_two_bone_ik_puts_the_ankle_on_a_reachable_target() -> None:

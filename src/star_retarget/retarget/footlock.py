@@ -2,15 +2,20 @@
 
 World space, on the target's skeleton, floor at y = ``floor_cm`` (the source's floor):
 
-1. Ankle targets. In each frame the source has a foot in contact, the foot is pinned where
-   its contact began: by its ankle while the heel is in contact, by its toe while only the
-   toe is (the pin moves from ankle to toe at push-off without a jump), and put down so its
-   lowest vertex is on the floor. Outside contact the ankle keeps its place. The offsets from
-   the method's ankle fade in and out around each contact over up to ``BLEND_S`` (0.2 s; half
-   of a shorter gap) along cubic Hermite curves that start with the offset's slope at the
-   contact's edge (no jump in the foot's velocity), and are then smoothed over ±1 frame
-   (``PIN_SMOOTH_S``). Then every frame's lowest foot vertex is lifted onto the floor if it is
-   below, by a lift smoothed in time that is never less than what a frame needs.
+1. Ankle targets. In each frame the source has a foot in contact, the foot is pinned: by
+   its ankle while the heel is in contact, by its toe while only the toe is (the pin moves
+   from ankle to toe at push-off without a jump), and put down so its lowest vertex is on the
+   floor. A contact's first pin is the mean of where the method has that anchor over its
+   first phase (the pin nearest the method's foot, least squares: half the change of a pin
+   where the contact began, for a foot that slides at a steady speed). Outside contact the
+   ankle keeps its place. The offsets from the method's ankle fade in and out around each
+   contact over up to ``BLEND_S`` (0.2 s; half of a shorter gap) along cubic Hermite curves
+   that start with the offset's slope at the contact's edge (no jump in the foot's velocity);
+   the fades, not the pins, are then smoothed over ±1 frame (``PIN_SMOOTH_S``): a smoothed
+   pin, ankle + box(pin − ankle), passes the method's frame-to-frame jitter through (at
+   120 fps a sub-millimetre jitter is a foot skate of several cm/s). Then every frame's
+   lowest foot vertex is lifted onto the floor if it is below, by a lift smoothed in time
+   that is never less than what a frame needs.
 2. Root. Where a target lies beyond ``REACH`` of the leg's length (thigh + shin), the root is
    lowered just enough, smoothed the same way (no pop).
 3. Analytic two-bone IK per leg (thigh, shin): the knee angle from the law of cosines in the
@@ -45,9 +50,11 @@ __all__ = ["BLEND_S", "FEET_MODES", "REACH", "check_feet_mode", "foot_lock", "tw
 FEET_MODES: tuple[str, ...] = ("lock",)
 BLEND_S = 0.2  # blend in/out around each contact, seconds (12 frames at 60 fps)
 SMOOTH_S = 0.05  # smoothing of the floor lift and of the root lowering, seconds
-# Two running means of the ankle offsets over ±1 frame at 60 fps. Measured on Catwalk Walk and
-# Body Jab Cross onto Big_Vegas (Copy, root height): Curv +19 % / +2 % over Copy's without
-# them, +8 % / 0 % with them, for a foot skate of 0.13x / 0.11x and 0.24x / 0.19x Copy's.
+# Two running means of the fades' offsets over ±1 frame at 60 fps. Measured on the benchmark
+# slice `star evaluate --method copy --feet lock --max-pairs 2 --no-pen` (52 windows, Copy):
+# Curv +4.4 % over Copy's with them and foot skate 0.14x Copy's; smoothing the pins as well
+# gave +2.7 % and 0.20x (and, with pins where a contact began, 0.71x on CMU 02_01 onto Kaya,
+# 120 fps, root legs, against 0.29x now).
 PIN_SMOOTH_S = 0.017
 REACH = 0.995  # the farthest IK extends a leg, as a fraction of thigh + shin
 _FLOOR_TOLERANCE_CM = 1e-3
@@ -126,8 +133,10 @@ def _contact_offsets(
             pin = anchor = None
             continue
         kind = "heel" if heel_contact[t] else "toe"
-        if pin is None:  # a contact begins: pin the anchor where the method has it
-            pin = (ankle[t] if kind == "heel" else toe[t])[[0, 2]]
+        if pin is None:  # a contact begins: pin the anchor where the method has it, on average
+            held = heel_contact if kind == "heel" else toe_contact & ~heel_contact
+            end = t + int(np.argmin(np.append(held[t:], False)))
+            pin = (ankle if kind == "heel" else toe)[t:end][:, [0, 2]].mean(axis=0)
         elif kind != anchor:  # heel to toe or back: pin the new anchor where it is now
             pin = (previous if kind == "heel" else previous + toe[t - 1] - ankle[t - 1])[[0, 2]]
         anchor = kind
@@ -329,8 +338,11 @@ def foot_lock(
             contacts.toe[:, side].numpy(),
             floor_cm,
         )
-        foot = _blend(foot, contacts.foot[:, side].numpy(), frames)
-        foot = _box(_box(foot, pin_smooth), pin_smooth)
+        contact = contacts.foot[:, side].numpy()
+        foot = _blend(foot, contact, frames)
+        # The fades are smoothed; the pins are kept exact (a smoothed pin passes the method's
+        # frame-to-frame jitter through: ankle + box(pin - ankle) = pin + ankle - box(ankle)).
+        foot = np.where(contact[:, None], foot, _box(_box(foot, pin_smooth), pin_smooth))
         below = floor_cm - (lowest[:, side] + foot[:, 1])
         foot[:, 1] += _smooth_above(np.where(np.isfinite(below), below, 0.0).clip(min=0.0), smooth)
         offsets_np[:, side] = foot
