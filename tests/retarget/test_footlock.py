@@ -25,6 +25,7 @@ FRAMES = 31
 LEFT, RIGHT = 0, 1
 LEFT_ANKLE = ANKLES[LEFT]
 HIPS = CANONICAL_JOINTS.index("Hips")
+F64 = {"dtype": torch.float64}
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +112,21 @@ def test_a_foot_5_cm_under_the_floor_is_lifted(slim, geometry) -> None:
     lowest = geometry.lowest_y(g, p)
     assert float(lowest.min()) > -1e-3
     assert float(lowest.max()) < 0.1  # lifted onto the floor, not above it
-    torch.testing.assert_close(out_root, root)  # lifting needs no lowering
+    # Both feet sink alike: the root rises by 5 cm and the pose is the method's.
+    torch.testing.assert_close(out_root[:, 1] - root[:, 1], torch.full((FRAMES,), 5.0, **F64))
+    torch.testing.assert_close(out_root[:, [0, 2]], root[:, [0, 2]])
+    torch.testing.assert_close(out_rotations, rotations)
+
+
+def test_floating_planted_feet_lower_the_root_not_stretch_the_legs(slim, geometry) -> None:
+    rotations, root, offsets = _clip(slim, geometry, bend_deg=20, sole_cm=3.0, slide_cm=0)
+    out_rotations, out_root = foot_lock(
+        rotations, root, offsets, geometry, _contacts(True, True), FPS
+    )
+    g, p = _world(out_rotations, out_root, offsets)
+    assert float(geometry.lowest_y(g, p).abs().max()) < 1e-3  # both feet on the floor
+    torch.testing.assert_close(out_root[:, 1] - root[:, 1], torch.full((FRAMES,), -3.0, **F64))
+    torch.testing.assert_close(out_rotations, rotations)
 
 
 def test_a_leg_that_cannot_reach_lowers_the_root(slim, geometry) -> None:

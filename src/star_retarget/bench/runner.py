@@ -18,9 +18,9 @@ motion), every 120-frame window is an independent sample:
   skate, floor penetration and float of the window decoded into the source's world (the root
   height at the window's start integrated from the clip's start, floor at the source's y = 0).
   The GT row's feet are Mixamo's own clip in its own world. A method named ``NAME+lock``
-  (``LOCK_SUFFIX``) is NAME followed by the foot-lock pass in that world; its root lowering is
-  added to the world positions of MSE, and its leg rotations go into everything. NAME runs once
-  per window for both rows, and the frames the lock leaves alone reuse NAME's Pen.
+  (``LOCK_SUFFIX``) is NAME followed by the foot-lock pass in that world; its root move (up or
+  down) is added to the world positions of MSE, and its leg rotations go into everything. NAME
+  runs once per window for both rows, and the frames the lock leaves alone reuse NAME's Pen.
 
 Speed: each file is read and encoded once per runner (its caches live on the instance);
 vertices are skinned in float32; a frame's penetration is reused when the same target is
@@ -280,24 +280,24 @@ class Runner:
         on the start's x/z or facing).
 
         Returns:
-            the window's rotations Q (the foot lock's leg rotations in), the (T,) root
-            lowering in cm (None without lock), and the foot metrics.
+            the window's rotations Q (the foot lock's leg rotations in), the (T,)
+            vertical move of the root in cm (None without lock), and the foot metrics.
         """
         feet = self._foot_geometry(target_path)
         initial_root = offsets.new_tensor([0.0, root_y_cm, 0.0])
         world_rotations, root = decode(
             rotations, displacement, offsets, initial_root=initial_root, floor_cm=floor_cm
         )
-        lowering = None
+        root_shift = None
         if lock:
             locked, locked_root = foot_lock(world_rotations, root, offsets, feet, contacts, fps)
             rotations = torch.cat((rotations[:, :1], locked[:, 1:]), dim=1)
-            lowering = locked_root[:, 1] - root[:, 1]
+            root_shift = locked_root[:, 1] - root[:, 1]
             world_rotations, root = locked, locked_root
         global_rotations, positions = forward_kinematics(
             world_rotations, offsets, CANONICAL_PARENTS, root
         )
-        return rotations, lowering, foot_report(global_rotations, positions, feet, contacts, fps)
+        return rotations, root_shift, foot_report(global_rotations, positions, feet, contacts, fps)
 
     def _evaluate(
         self,
@@ -308,7 +308,7 @@ class Runner:
         fps: float,
         gt: MotionTensors | None,
         start: int,
-        lowering: Tensor | None,
+        root_shift: Tensor | None,
         feet: FootReport,
     ) -> WindowResult:
         _, local = forward_kinematics(rotations.to(torch.float64), offsets, CANONICAL_PARENTS)
@@ -316,8 +316,8 @@ class Runner:
         if gt is not None:
             h_gt = float(height_cm(gt.offsets))  # get_height of the GT's frame 0: its bones
             world = put_in_world(local, displacement)
-            if lowering is not None:  # the foot lock's root lowering is global motion
-                world = world + lowering[:, None, None] * world.new_tensor([0.0, 1.0, 0.0])
+            if root_shift is not None:  # the foot lock's root move is global motion
+                world = world + root_shift[:, None, None] * world.new_tensor([0.0, 1.0, 0.0])
             world_gt = put_in_world(gt.local_positions, gt.displacement)
             errors = (
                 float(mse(world, world_gt, h_gt)),
@@ -419,7 +419,7 @@ class Runner:
                     rotations = window_b.rotations
                     # Mixamo's own clip in its own world: its root path, its floor.
                     gt_y = float(window_b.offsets[0, 1]) + float(gt.rise[start])
-                    _, lowering, feet = self._feet(
+                    _, root_shift, feet = self._feet(
                         pair.target_character, rotations, window_b.displacement,
                         window_b.offsets, gt_y, gt.tensors.floor_cm, contacts, source.fps,
                         lock=False,
@@ -430,13 +430,13 @@ class Runner:
                         computed[base] = method(
                             RetargetRequest(window_a, source_character, target, offsets)
                         ).detach()
-                    rotations, lowering, feet = self._feet(
+                    rotations, root_shift, feet = self._feet(
                         pair.target_character, computed[base].to(torch.float64), displacement,
                         offsets, root_y, source.tensors.floor_cm, contacts, source.fps, lock,
                     )  # fmt: skip
                 result = self._evaluate(
                     pair, rotations, offsets, displacement, source.fps, window_b, start,
-                    lowering, feet,
+                    root_shift, feet,
                 )  # fmt: skip
                 method_windows[name].append(result)
         return PairResult(pair, source_windows, method_windows)

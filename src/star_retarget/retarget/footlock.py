@@ -2,6 +2,11 @@
 
 World space, on the target's skeleton, floor at y = ``floor_cm`` (the source's floor):
 
+0. Root height. Where the feet on the ground (in contact, or below the floor) float or sink
+   together, the root moves down or up by the height of the higher one above the floor
+   (smoothed over ±``BLEND_S`` twice), which keeps the method's pose: such feet are a root
+   height that does not fit the target's legs, and stretching a leg to put them down drove
+   knees to full extension (Curv, MSE_lc).
 1. Ankle targets. In each frame the source has a foot in contact, the foot is pinned: by
    its ankle while the heel is in contact, by its toe while only the toe is (the pin moves
    from ankle to toe at push-off without a jump), and put down so its lowest vertex is on the
@@ -217,6 +222,36 @@ def _smooth_above(values: np.ndarray, frames: int) -> np.ndarray:
     return peak
 
 
+def _root_shift(
+    lowest: np.ndarray, contact: np.ndarray, floor_cm: float, frames: int
+) -> np.ndarray:
+    """(T,) how far to move the root up (down if negative) to put the feet on the floor, cm.
+
+    A foot is on the ground in a frame when the source has it in contact or its lowest vertex
+    is below the floor. The root moves by the depth of the higher of those feet below the
+    floor (negative: its height above it), so that one is on the floor and the other, if any,
+    on or below it, which the IK then lifts by bending its knee rather than stretching a leg
+    towards straight. Moving the root keeps the method's pose: floating or sunken feet are a
+    root height that does not fit the target's legs. Frames without a foot on the ground take
+    the shift of their neighbours (linear), and the shift is smoothed over ±``frames`` twice.
+
+    Args:
+        lowest: (T, 2) height of each foot's lowest vertex, cm (inf: no vertices).
+        contact: (T, 2) bool, the source's foot contacts.
+        floor_cm: the floor's height.
+        frames: the smoothing's half width.
+    """
+    depth = floor_cm - lowest
+    ground = np.isfinite(depth) & (contact | (depth > 0.0))
+    held = ground.any(axis=1)
+    if not held.any():
+        return np.zeros(len(lowest))
+    need = np.where(ground, depth, np.inf).min(axis=1)
+    t = np.arange(len(lowest))
+    need = np.interp(t, t[held], need[held])
+    return _box(_box(need, frames), frames)
+
+
 def _root_lowering(
     positions: np.ndarray,
     targets: np.ndarray,
@@ -327,6 +362,12 @@ def foot_lock(
         rotations, offsets, CANONICAL_PARENTS, root_positions
     )
     lowest = geometry.lowest_y(global_rotations, positions).numpy()
+    shift = _root_shift(lowest, contacts.foot.numpy(), floor_cm, frames)
+    if shift.any():
+        up = root_positions.new_tensor(_UP)
+        root_positions = root_positions + torch.from_numpy(shift)[:, None] * up
+        positions = positions + torch.from_numpy(shift)[:, None, None] * up
+        lowest = lowest + shift[:, None]
     joints = positions.numpy()
     offsets_np = np.zeros((num_frames, 2, 3))
     for side in range(2):
