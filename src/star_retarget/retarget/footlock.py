@@ -56,10 +56,10 @@ FEET_MODES: tuple[str, ...] = ("lock",)
 BLEND_S = 0.2  # blend in/out around each contact, seconds (12 frames at 60 fps)
 SMOOTH_S = 0.05  # smoothing of the floor lift and of the root lowering, seconds
 # Two running means of the fades' offsets over ±1 frame at 60 fps. Measured on the benchmark
-# slice `star evaluate --method copy --feet lock --max-pairs 2 --no-pen` (52 windows, Copy):
-# Curv +4.4 % over Copy's with them and foot skate 0.14x Copy's; smoothing the pins as well
-# gave +2.7 % and 0.20x (and, with pins where a contact began, 0.71x on CMU 02_01 onto Kaya,
-# 120 fps, root legs, against 0.29x now).
+# slice `star evaluate --method copy --feet lock --max-pairs 2 --no-pen` (52 windows, Copy,
+# before the root moved): Curv +4.4 % over Copy's with them and foot skate 0.14x Copy's;
+# smoothing the pins as well gave +2.7 % and 0.20x (and, with pins where a contact began,
+# 0.71x on CMU 02_01 onto Kaya, 120 fps, root legs, against 0.29x now).
 PIN_SMOOTH_S = 0.017
 REACH = 0.995  # the farthest IK extends a leg, as a fraction of thigh + shin
 _FLOOR_TOLERANCE_CM = 1e-3
