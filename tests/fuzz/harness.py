@@ -6,14 +6,19 @@ exits 1 with at most two stderr lines, the error line naming the file. Anything 
 an internal error (exit 3), another exit code, a hang (``--timeout`` seconds of CPU time, or
 ten times that in wall-clock time), a worker killed by a signal.
 
-Cases run in-process in a worker subprocess (``main([...])``, stdout and stderr captured),
-which the runner watches: a hang or a crash costs one worker, which is restarted. The worker's
-address space is capped (``_MEMORY_LIMIT``), so runaway allocation fails fast instead of
-swapping the machine. The long job (documented in README.md)::
+Cases run in-process in a persistent worker subprocess (``main([...])``, stdout and stderr
+captured), which the runner watches: a hang or a crash costs one worker, which is restarted
+(its whole process group is killed: FBX reads run in children of ufbx's fork server). The
+worker's address space is capped (``_MEMORY_LIMIT``), so runaway allocation fails fast
+instead of swapping the machine. A seeded subset of the cases (every ``cli_every``-th) also
+runs through the real command, ``python -m star_retarget inspect --json FILE`` in a fresh
+process: the same contract, no death by a signal, and the same exit status as in the worker.
+The long job (documented in README.md)::
 
     nice -n 19 python -m tests.fuzz.harness --cases 10000 --format bvh --seed 1
 
-prints a summary per format and every failing case as (format, seed, case, what mutated).
+prints a summary per format (cases, exit 0 / exit 1, cases through the CLI, failures by
+kind, cases per second) and every failing case as (format, seed, case, what mutated).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import logging
 import os
 import resource
 import select
+import signal
 import subprocess
 import sys
 import tempfile
@@ -46,6 +52,7 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 _MEMORY_LIMIT = 6 * 2**30  # bytes of address space per worker
 HANG_S = 30.0
 _START_S = 600.0  # seconds a worker may take to import everything
+CLI_EVERY = 200  # every this many-th case also runs through the real command
 
 
 def _reject_constant(name: str) -> float:
@@ -112,14 +119,14 @@ class Worker:
         self.restart()
 
     def restart(self) -> None:
-        env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), OMP_NUM_THREADS="1")
         self.process = subprocess.Popen(
             [sys.executable, "-m", "tests.fuzz.harness", "--worker"],
             cwd=ROOT,
-            env=env,
+            env=_env(),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
+            start_new_session=True,  # its own process group, killed whole on a hang
         )
         assert self.process.stdout is not None
         # Start-up (imports) can take long on a loaded machine; only cases are timed.
@@ -128,9 +135,9 @@ class Worker:
             raise RuntimeError("the fuzz worker did not start")
 
     def cpu_s(self) -> float:
-        """CPU seconds of the worker and its finished children (FBX's ufbx processes)."""
-        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return sum(int(x) for x in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+        """CPU seconds of the worker and its descendants, running or finished (FBX's ufbx
+        children of the fork server)."""
+        return _tree_cpu_s(self.process.pid)
 
     def run(self, path: Path, timeout_s: float) -> tuple[int, str, str] | str:
         """(rc, stdout, stderr) of one case, or "hang" / "worker died" when the worker is lost.
@@ -146,20 +153,60 @@ class Worker:
         while not select.select([self.process.stdout], [], [], 1.0)[0]:
             cpu_s, wall_s = self.cpu_s() - start_cpu, time.perf_counter() - start_wall
             if cpu_s > timeout_s or wall_s > 10 * timeout_s:
-                self.process.kill()
-                self.process.wait()
+                self.kill()
                 return f"hang ({cpu_s:.0f} s CPU, {wall_s:.0f} s wall)"
         line = self.process.stdout.readline()
         if not line:
-            return f"worker died ({self.process.wait()})"
+            code = self.process.wait()
+            self.kill()
+            return f"worker died ({code})"
         answer = json.loads(line)
         return answer["rc"], answer["out"], answer["err"]
+
+    def kill(self) -> None:
+        """Kill the worker's process group (the worker, the fork server, their children)."""
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait()
 
     def close(self) -> None:
         if self.process.poll() is None:
             assert self.process.stdin is not None
             self.process.stdin.close()
             self.process.wait()
+
+
+def _env() -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=str(ROOT / "src"), OMP_NUM_THREADS="1")
+
+
+def _tree_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid``, its reaped children and its live
+    descendants (0 for a process that is gone)."""
+    total, stack = 0, [pid]
+    while stack:
+        pid = stack.pop()
+        with contextlib.suppress(OSError):
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += sum(int(x) for x in fields[11:15])  # utime stime cutime cstime
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                stack.extend(int(c) for c in (task / "children").read_text().split())
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def run_cli(path: Path, timeout_s: float = HANG_S) -> tuple[int, str, str] | str:
+    """(rc, stdout, stderr) of ``star inspect --json path`` in a fresh process, or "hang"
+    after ten times ``timeout_s`` of wall time (a fresh process first imports torch)."""
+    command = [sys.executable, "-m", "star_retarget", "inspect", "--json", str(path)]
+    try:
+        done = subprocess.run(
+            command, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=10 * timeout_s
+        )
+    except subprocess.TimeoutExpired:
+        return f"hang through the CLI ({10 * timeout_s:.0f} s wall)"
+    if done.returncode < 0:
+        return f"the CLI died by signal {-done.returncode}"
+    return done.returncode, done.stdout, done.stderr
 
 
 # ----------------------------------------------------------------------------- the runner
@@ -175,6 +222,7 @@ class CaseResult:
     what: str
     rc: int | None
     failure: str | None
+    cli: bool = False  # also run through the real command
 
 
 def run_cases(
@@ -187,13 +235,15 @@ def run_cases(
     worker: Worker | None = None,
     progress: bool = False,
     budget_s: float | None = None,
+    cli_every: int | None = CLI_EVERY,
 ) -> list[CaseResult]:
     """Mutate and inspect ``num_cases`` files of format ``fmt``; one result per case.
 
     Failing cases are moved to ``keep`` (as ``FMT_CASE/``) when it is given, for replay.
     A given ``worker`` is used (and left running); else one is started and closed here.
     ``progress`` prints a line every 1000 cases; ``budget_s`` stops after that many seconds
-    (the results say how many cases ran).
+    (the results say how many cases ran). Cases ``0, cli_every, 2 * cli_every, ...`` also
+    run through the real command (``run_cli``; None: none do).
     """
     start = time.perf_counter()
     seeds = load_seeds(SHARED_DATA, fmt)
@@ -219,7 +269,10 @@ def run_cases(
             else:
                 rc, out, err = outcome
                 failure = check(path, rc, out, err)
-                results.append(CaseResult(fmt, seed, case, mutated.what, rc, failure))
+                through_cli = cli_every is not None and case % cli_every == 0
+                if through_cli and failure is None:
+                    failure = _cli_failure(path, rc, timeout_s)
+                results.append(CaseResult(fmt, seed, case, mutated.what, rc, failure, through_cli))
             if keep is not None and results[-1].failure is not None:
                 keep.mkdir(parents=True, exist_ok=True)
                 case_dir.rename(keep / case_dir.name)
@@ -229,11 +282,25 @@ def run_cases(
             case_dir.rmdir()
             if progress and (case + 1) % 1000 == 0:
                 bad = sum(r.failure is not None for r in results)
-                print(f"  {fmt}: {case + 1} cases, {bad} failures", flush=True)
+                rate = (case + 1) / (time.perf_counter() - start)
+                print(f"  {fmt}: {case + 1} cases, {bad} failures, {rate:.2f} cases/s", flush=True)
     finally:
         if own:
             worker.close()
     return results
+
+
+def _cli_failure(path: Path, worker_rc: int, timeout_s: float) -> str | None:
+    """Why the real command fails the contract on ``path`` or disagrees with the worker."""
+    outcome = run_cli(path, timeout_s)
+    if isinstance(outcome, str):
+        return outcome
+    rc, out, err = outcome
+    if (failure := check(path, rc, out, err)) is not None:
+        return f"through the CLI: {failure}"
+    if rc != worker_rc:
+        return f"the CLI exits {rc}, the worker's call {worker_rc}"
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -245,6 +312,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=HANG_S, help="seconds = a hang")
     parser.add_argument("--keep", type=Path, help="move failing cases into this folder")
     parser.add_argument("--minutes", type=float, help="stop each format after this long")
+    parser.add_argument(
+        "--cli-every",
+        type=int,
+        default=CLI_EVERY,
+        help=f"run every N-th case through the real command too (default {CLI_EVERY})",
+    )
     args = parser.parse_args(argv)
     if args.worker:
         _worker()
@@ -262,13 +335,19 @@ def main(argv: list[str] | None = None) -> int:
                 args.keep,
                 progress=True,
                 budget_s=None if args.minutes is None else 60 * args.minutes,
+                cli_every=args.cli_every,
             )
+        elapsed = time.perf_counter() - start
         codes = Counter(r.rc for r in results)
         bad = [r for r in results if r.failure is not None]
+        kinds = Counter(_kind(r.failure) for r in bad)
         failed += len(bad)
         print(
             f"{fmt}: {len(results)} cases, exit 0: {codes[0]}, exit 1: {codes[1]},"
-            f" failures: {len(bad)} ({time.perf_counter() - start:.0f} s)",
+            f" through the CLI: {sum(r.cli for r in results)},"
+            f" failures: {len(bad)} (internal errors {kinds['internal']}, hangs"
+            f" {kinds['hang']}, signals {kinds['signal']}, other {kinds['other']});"
+            f" {elapsed:.0f} s, {len(results) / elapsed:.2f} cases/s",
             flush=True,
         )
         for r in bad:
@@ -276,6 +355,18 @@ def main(argv: list[str] | None = None) -> int:
                 f"  FAIL {r.fmt} seed {r.seed} case {r.case}: {r.failure}  [{r.what}]", flush=True
             )
     return 1 if failed else 0
+
+
+def _kind(failure: str | None) -> str:
+    """A failure's kind for the summary: internal (exit 3), hang, signal or other."""
+    text = failure or ""
+    if "exit 3" in text or "escaped main" in text:
+        return "internal"
+    if "hang" in text:
+        return "hang"
+    if "signal" in text or "worker died" in text or "exit -" in text:
+        return "signal"
+    return "other"
 
 
 if __name__ == "__main__":

@@ -286,14 +286,46 @@ def _reachable(nodes: list[dict[str, Any]], parent_of: dict[int, int]) -> set[in
     return seen
 
 
+# The last document parsed: (source, its bytes, (path, mtime_ns, size) of each external
+# buffer, the document). ``star inspect`` reads a file once per clip and once per use (11
+# parses of Xbot.glb's 7 clips, 0.1-0.2 s each); the same bytes parse once. GltfFile is
+# never modified by its users (JsonObject is read-only), so sharing it is safe.
+_last: tuple[Path, bytes, list[tuple[Path, int, int]], GltfFile] | None = None
+
+
+def _stat(path: Path) -> tuple[Path, int, int]:
+    info = path.stat()
+    return path, info.st_mtime_ns, info.st_size
+
+
+def _unchanged(external: list[tuple[Path, int, int]]) -> bool:
+    try:
+        return all(_stat(stat[0]) == stat for stat in external)
+    except OSError:
+        return False
+
+
 def load_document(stream: BinaryIO, source: Path) -> GltfFile:
     """Parse a .glb or .gltf stream and fetch its buffers (external ones beside ``source``).
+
+    The last document is kept: the same bytes from the same path (and unchanged external
+    buffers) return it again without parsing.
 
     Raises:
         StarInputError: for a broken container or JSON, a version other than 2.x, or a
             buffer that cannot be read.
     """
+    global _last
     data = stream.read()
+    if _last is not None and _last[:2] == (source, data) and _unchanged(_last[2]):
+        return _last[3]
+    file, external = _parse_document(data, source)
+    _last = (source, data, external, file)
+    return file
+
+
+def _parse_document(data: bytes, source: Path) -> tuple[GltfFile, list[tuple[Path, int, int]]]:
+    """``load_document``'s parse: the document and the stat of each external buffer file."""
     binary = None
     try:
         if data[:4] == b"glTF":
@@ -312,7 +344,7 @@ def load_document(stream: BinaryIO, source: Path) -> GltfFile:
         document.setdefault(key, [])
     _validate(document, source)
     gltf = _wrap(document)
-    buffers = []
+    buffers, external = [], []
     for i, buffer in enumerate(gltf.buffers):
         if buffer.uri is None:
             if binary is None:
@@ -328,7 +360,8 @@ def load_document(stream: BinaryIO, source: Path) -> GltfFile:
             if not path.is_file():  # a device (/dev/zero) or a FIFO would never end
                 raise StarInputError(source, f"buffers[{i}].uri: {buffer.uri!r} is not a file")
             try:
+                external.append(_stat(path))
                 buffers.append(path.read_bytes())
             except OSError as err:
                 raise StarInputError(source, f"buffer {i}: cannot read {buffer.uri!r}") from err
-    return GltfFile(gltf, buffers, source)
+    return GltfFile(gltf, buffers, source), external

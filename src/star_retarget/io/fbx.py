@@ -18,8 +18,10 @@ referenced elsewhere when the scene is freed (by a traceback's frames after an e
 example) crashes the process later (seen: ``star inspect`` on an animation-only FBX, exit
 139). So every ufbx call runs in a short-lived child process (``_isolated``) that sends back
 plain arrays and leaves with ``os._exit``, skipping the destructors; nothing of ufbx ever
-reaches the caller's process. The child is spawned (a fresh interpreter, about a second to
-start) and does no torch work: the rig conversion (``rig``) runs in the caller.
+reaches the caller's process. The children are forked from multiprocessing's fork server, a
+fresh single-threaded interpreter started once per process with this module imported, so a
+call costs a fork (about 15 ms), not an interpreter start and the package's imports (seconds);
+a child does no torch work: the rig conversion (``rig``) runs in the caller.
 """
 
 from __future__ import annotations
@@ -324,9 +326,11 @@ def _child(
 def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) -> Any:
     """``parse(data, source, *args)`` in a child process; its result, or its error raised here."""
     _ufbx()  # a missing extra is reported here, before any process starts
-    # spawn, never fork: a child forked from a process with running threads (torch, the k-d
-    # tree pool) can inherit a held lock and hang forever (seen in the test suite).
-    context = multiprocessing.get_context("spawn")
+    # Never a plain fork: a child forked from a process with running threads (torch, the k-d
+    # tree pool) can inherit a held lock and hang forever (seen in the test suite). The fork
+    # server forks from a process that has only imported this module.
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])  # takes effect when the server starts
     receive, send = context.Pipe(duplex=False)
     process = context.Process(target=_child, args=(send, parse, data, source, args), daemon=True)
     process.start()
