@@ -13,6 +13,7 @@ from star_retarget.geometry.posing import motion_fk
 from star_retarget.geometry.representation import (
     _gaussian_filter_nearest,
     decode_motion,
+    encode,
     encode_motion,
     height_cm,
     put_in_world,
@@ -32,6 +33,18 @@ def test_local_positions_are_fk_of_q_on_the_clip_skeleton() -> None:
     assert_close(positions, rep.local_positions, atol=1e-9, rtol=0)  # spec: verified <= 2e-8 cm
     root = rep.local_positions[:, 0]
     assert_close(root, torch.tensor([0.0, float(rep.offsets[0, 1]), 0.0]).expand_as(root).double())
+
+
+def test_encode_in_chunks_gives_the_same_bits() -> None:
+    # Long clips are encoded a few thousand frames at a time (bounded memory); every step is
+    # per frame, so chunks of any size (1, odd, not dividing T) equal one chunk bit for bit.
+    args = synthetic_motion(num_frames=150).to_tensors(torch.float64)
+    whole = encode(*args, chunk_frames=10**9)
+    for chunk_frames in (1, 7, 149):
+        chunked = encode(*args, chunk_frames=chunk_frames)
+        for name in ("rotations", "displacement", "local_positions", "initial_facing"):
+            assert torch.equal(getattr(chunked, name), getattr(whole, name)), name
+        assert (chunked.floor_cm, chunked.height_cm) == (whole.floor_cm, whole.height_cm)
 
 
 def test_decode_is_the_exact_inverse() -> None:

@@ -29,6 +29,7 @@ from .fk import forward_kinematics
 from .quat import axis_angle_to_quat, quat_conjugate, quat_mul, quat_normalize, quat_rotate
 
 __all__ = [
+    "ENCODE_CHUNK_FRAMES",
     "MotionTensors",
     "decode",
     "decode_motion",
@@ -42,6 +43,7 @@ __all__ = [
 _LEFT_SHOULDER, _RIGHT_SHOULDER, _LEFT_UP_LEG, _RIGHT_UP_LEG = 14, 18, 6, 10
 _FACING_SIGMA_FRAMES = 20.0  # [C] direction_filterwidth
 _SOFTMIN_SOFTNESS = 0.5
+ENCODE_CHUNK_FRAMES = 4096  # frames per chunk of encode's per-joint steps
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,13 +121,24 @@ def _yaw_of(q: Tensor) -> Tensor:
     return torch.atan2(d[..., 0], d[..., 2])
 
 
-def encode(rotations: Tensor, root_positions: Tensor, offsets: Tensor) -> MotionTensors:
+def encode(
+    rotations: Tensor,
+    root_positions: Tensor,
+    offsets: Tensor,
+    chunk_frames: int = ENCODE_CHUNK_FRAMES,
+) -> MotionTensors:
     """Decision 2 steps 1-9 on a canonical clip.
+
+    Memory is bounded over frames: forward kinematics and the per-joint steps run on
+    ``chunk_frames`` frames at a time, writing into the one (T + 1, 22, 3) tensor that
+    becomes ``local_positions``; only per-frame quantities ((T, 3), (T, 4)) span the clip.
+    Every step is elementwise per frame, so any chunking gives the same bits.
 
     Args:
         rotations: (T, 22, 4) local rotations, joint 0's in world.
         root_positions: (T, 3) world root positions, cm.
         offsets: (22, 3) the clip's rest offsets, cm (row 0 is ignored).
+        chunk_frames: frames per chunk of the per-joint steps.
     Returns:
         the clip's ``MotionTensors`` (float64).
     """
@@ -136,25 +149,34 @@ def encode(rotations: Tensor, root_positions: Tensor, offsets: Tensor) -> Motion
         t.to(torch.float64) for t in (rotations, root_positions, offsets)
     )
     num_frames = rotations.shape[0]
-    _, positions = forward_kinematics(rotations, offsets, CANONICAL_PARENTS, root_positions)
-    positions = torch.cat((positions, positions[-1:]), dim=0)  # [C] duplicates the last frame
+    chunks = [
+        slice(a, min(a + chunk_frames, num_frames)) for a in range(0, num_frames, chunk_frames)
+    ]
+    positions = rotations.new_empty((num_frames + 1, len(CANONICAL_PARENTS), 3))
+    for c in chunks:
+        positions[c] = forward_kinematics(
+            rotations[c], offsets, CANONICAL_PARENTS, root_positions[c]
+        )[1]
+    positions[-1] = positions[-2]  # [C] duplicates the last frame
 
     # 1. Floor: [C]'s softmin of the per-frame lowest foot joint.
     feet = positions[:, list(FOOT_JOINTS), 1].amin(dim=1)
     lo, hi = feet.min(), feet.max()
     floor = lo - torch.log(_SOFTMIN_SOFTNESS + torch.exp(-(hi - lo)))
-    positions = positions - torch.stack((torch.zeros_like(floor), floor, torch.zeros_like(floor)))
+    floor_shift = torch.stack((torch.zeros_like(floor), floor, torch.zeros_like(floor)))
 
     # 2-4. Root reference, displacement, translation removal (y drift removed after frame 0).
-    root = positions[:, 0].clone()
+    root = positions[:, 0] - floor_shift
     displacement = root[1:] - root[:-1]
     shift = torch.stack((root[:, 0], root[:, 1] - root[0, 1], root[:, 2]), dim=-1)
-    positions = positions - shift[:, None, :]
+
+    def centred(frames: slice | list[int], joints: slice | list[int]) -> Tensor:
+        """Positions after the floor and translation removal (steps 1-4)."""
+        return (positions[frames, joints] - floor_shift) - shift[frames, None, :]
 
     # 5. Facing from shoulders + hips, smoothed in time, as the shortest arc to +Z.
-    across = (positions[:, _LEFT_SHOULDER] - positions[:, _RIGHT_SHOULDER]) + (
-        positions[:, _LEFT_UP_LEG] - positions[:, _RIGHT_UP_LEG]
-    )
+    trunk = centred(slice(None), [_LEFT_SHOULDER, _RIGHT_SHOULDER, _LEFT_UP_LEG, _RIGHT_UP_LEG])
+    across = (trunk[:, 0] - trunk[:, 1]) + (trunk[:, 2] - trunk[:, 3])
     across = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True)
     up = torch.tensor([0.0, 1.0, 0.0], dtype=across.dtype, device=across.device)
     forward = torch.linalg.cross(across, up.expand_as(across))
@@ -170,8 +192,10 @@ def encode(rotations: Tensor, root_positions: Tensor, offsets: Tensor) -> Motion
         )
     )  # (T+1, 4); |v0||v1| = 1 for unit vectors
 
-    # 6-8. Local positions, D, Q with the facing folded into the root.
-    local_positions = quat_rotate(facing[:, None, :], positions)[:num_frames]
+    # 6-8. Local positions (in place, chunk by chunk), D, Q with the facing folded into the root.
+    for c in chunks:
+        positions[c] = quat_rotate(facing[c, None, :], centred(c, slice(None)))
+    local_positions = positions[:num_frames]
     velocity = quat_rotate(facing[1:], displacement)
     yaw_rate = _yaw_of(quat_mul(facing[1:], quat_conjugate(facing[:-1])))
     local_rotations = rotations.clone()
