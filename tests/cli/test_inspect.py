@@ -255,3 +255,42 @@ def test_contacts_of_a_character_is_one_error_line(
 ) -> None:
     path = write_npz(make_humanoid(SLIM), tmp_path / "slim.npz")
     assert_one_line_error(path, "a character file has no foot contacts", capsys, "--contacts")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["inspect", "--help"]])
+def test_help_does_not_import_torch(argv: list[str]) -> None:
+    # torch takes seconds to import; `star --help` and `star inspect --help` do not need it.
+    code = (
+        "import sys\nfrom star_retarget.cli import main\n"
+        f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+        "sys.exit(3 if 'torch' in sys.modules else 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, "torch was imported"
+    assert "usage: star" in done.stdout
+
+
+def _no_constant(name: str) -> None:
+    raise AssertionError(f"{name} in the JSON")
+
+
+def test_folder_json_is_strict(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A report with a non-finite number (none of our readers lets one through) becomes that
+    # file's error line in the folder's JSON, never a bare NaN.
+    from star_retarget.cli import inspect_report
+
+    write_clip(SLIM, tmp_path / "a.bvh")
+    write_clip(SLIM, tmp_path / "b.bvh")
+    real = inspect_report.inspect_file
+
+    def inspect_file(path: Path, args: object) -> dict[str, object]:
+        report = real(path, args)
+        return {**report, "fps": float("nan")} if path.name == "b.bvh" else report
+
+    monkeypatch.setattr(inspect_report, "inspect_file", inspect_file)
+    assert main(["inspect", "--json", str(tmp_path)]) == 0
+    files = json.loads(capsys.readouterr().out, parse_constant=_no_constant)["files"]
+    assert "error" not in files[0]
+    assert files[1]["file"].endswith("b.bvh") and "JSON" in files[1]["error"]

@@ -8,18 +8,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .. import io
-from ..core import Motion, Skeleton
-from ..retarget.selection import MotionSelection, clip_choice, frame_range, load_selected_motion
+if TYPE_CHECKING:  # the readers import torch, which a command's --help does not need
+    from ..core import Motion, Skeleton
+    from ..retarget.selection import MotionSelection
 
-__all__ = [
-    "add_motion_options",
-    "clip_choice",
-    "frame_range",
-    "load_chosen_motion",
-    "motion_selection",
-]
+__all__ = ["add_motion_options", "load_chosen_motion", "motion_selection"]
 
 
 def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) -> None:
@@ -47,6 +42,9 @@ def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) 
 
 def motion_selection(args: argparse.Namespace) -> MotionSelection:
     """The ``MotionSelection`` of ``--clip``, ``--frames`` and ``--joint-map`` (read here)."""
+    from .. import io
+    from ..retarget.selection import MotionSelection
+
     joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
     return MotionSelection(args.clip, getattr(args, "frames", None), joint_map)
 
@@ -56,4 +54,6 @@ def load_chosen_motion(
 ) -> tuple[Motion, Motion | None]:
     """The canonical motion that the options choose, and the same frames on the source's
     full rig where it can drive a target's other joints (``load_selected_motion``)."""
+    from ..retarget.selection import load_selected_motion
+
     return load_selected_motion(path, motion_selection(args), t_pose=t_pose)

@@ -1,0 +1,193 @@
+"""The reports of ``star inspect``: what a motion or character file holds (see inspect_cmd).
+
+Kept apart from the command's parser: the readers import torch, which ``star inspect
+--help`` does not need (``inspect_cmd`` imports this module when it runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .. import io
+from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Skeleton
+from ..errors import StarInputError
+from ..io.rest_pose import canonicalize_motion
+from ..io.rig_mapping import closest_name_map
+from ..retarget.feet import motion_contacts
+from ..retarget.selection import clip_choice
+
+__all__ = ["contacts_report", "folder_reports", "inspect_file"]
+
+
+def _bone_sum_height_cm(mapping: io.RigMapping) -> float | None:
+    """Decision 2's h of the mapped rig's rest skeleton, cm (None with inserted joints)."""
+    joint_map = mapping.joint_map
+    if joint_map.inserted:
+        return None
+    idx = [mapping.skeleton.index(joint_map.joints[n]) for n in CANONICAL_JOINTS]
+    rest = mapping.skeleton.rest_positions_cm[idx] * joint_map.cm_per_unit
+    offsets = rest.copy()
+    offsets[1:] -= rest[list(CANONICAL_PARENTS[1:])]
+    return Skeleton.canonical(offsets).height_cm
+
+
+def _rig_report(skeleton: Skeleton, path: Path, joint_map: io.NameMap | None) -> dict[str, Any]:
+    report: dict[str, Any] = {
+        "source_joints": skeleton.num_joints,
+        "joint_names": [io.strip_namespace(n) for n in skeleton.joint_names],
+    }
+    try:
+        mapping = io.map_rig(skeleton, path, name_map=joint_map)
+    except StarInputError as err:
+        _, missing = closest_name_map(skeleton)
+        report.update(
+            joint_map=None,
+            mapping={},
+            added={},
+            unmapped=[],
+            missing_canonical=[m for m in missing if m in CANONICAL_JOINTS] or ["?"],
+            mapping_error=err.cause,
+        )
+    else:
+        report.update(
+            joint_map=mapping.how,
+            mapping=mapping.source_joints,
+            added=mapping.added,
+            unmapped=list(mapping.unmapped),
+            missing_canonical=[],
+            mapping_error=None,
+            bone_sum_height_cm=_bone_sum_height_cm(mapping),
+        )
+    report["canonical_joints_mapped"] = len(CANONICAL_JOINTS) - len(report["missing_canonical"])
+    report.setdefault("bone_sum_height_cm", None)
+    return report
+
+
+def _clips(path: Path) -> list[dict[str, Any]]:
+    clips = []
+    for k, name in enumerate(io.clip_names(path)):
+        try:
+            raw = io.load_motion(path, canonical=False, clip=k)
+        except StarInputError as err:
+            clips.append({"index": k, "name": name, "error": err.cause})
+            continue
+        clips.append(
+            {"index": k, "name": name, "frames": raw.num_frames, "fps": raw.fps,
+             "duration_s": raw.duration_s}
+        )  # fmt: skip
+    return clips
+
+
+def _segments(labels: Sequence[bool]) -> list[list[int]]:
+    """[start, stop) frame ranges of the runs of True."""
+    segments: list[list[int]] = []
+    for t, label in enumerate(labels):
+        if label and (t == 0 or not labels[t - 1]):
+            segments.append([t, t + 1])
+        elif label:
+            segments[-1][1] = t + 1
+    return segments
+
+
+def contacts_report(
+    path: Path, *, clip: int | str | None = None, joint_map: io.NameMap | None = None
+) -> dict[str, Any]:
+    """``star inspect --contacts``'s ``contacts`` key: per foot (left, right), ``fraction``,
+    ``segments`` ([start, stop) frames) and ``labels`` (one "0"/"1" a frame), of ``clip``
+    (``--clip``) read with ``joint_map`` (``--joint-map``).
+
+    Raises:
+        StarInputError: if the file is not a motion on a rig that folds onto the canonical joints.
+    """
+    motion = io.load_motion(path, clip=clip, joint_map=joint_map)
+    feet = motion_contacts(motion).foot
+    report = {}
+    for side, name in enumerate(("left", "right")):
+        labels = [bool(x) for x in feet[:, side]]
+        report[name] = {
+            "fraction": sum(labels) / len(labels),
+            "segments": _segments(labels),
+            "labels": "".join("1" if x else "0" for x in labels),
+        }
+    return report
+
+
+def _motion_part(path: Path, args: argparse.Namespace, report: dict[str, Any]) -> None:
+    """Clips, the chosen clip's frames as loaded, a dropped frame; h from the canonical clip."""
+    report["clips"] = _clips(path)
+    clip = clip_choice(path, args.clip)
+    raw = io.load_motion(path, canonical=False, clip=clip)
+    report.update(clip=raw.name, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
+    if report["mapping_error"] is not None:
+        return
+    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    canonical = canonicalize_motion(raw, path, joint_map=joint_map)
+    if canonical.num_frames < raw.num_frames:
+        report["dropped_frames"] = [
+            {"frame": 0, "why": "a synthetic T-pose (exactly identity root rotation)"}
+        ]
+    report["frames"] = canonical.num_frames
+    report["bone_sum_height_cm"] = canonical.skeleton.height_cm
+
+
+def _report(path: Path, kind: str, args: argparse.Namespace) -> dict[str, Any]:
+    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    report: dict[str, Any] = {"file": str(path), "kind": kind}
+    if kind == "character":
+        character = io.load_character(path, canonical=False)
+        report.update(_rig_report(character.skeleton, path, joint_map))
+        heights = character.rest_vertices_cm[:, 1]
+        report.update(
+            vertices=character.num_vertices,
+            mesh_height_cm=float(heights.max() - heights.min()),
+            clips=[], clip=None, frames=None, fps=None, dropped_frames=[],
+        )  # fmt: skip
+        if "motion" in io.file_kinds(path) and io.clip_names(path):
+            _motion_part(path, args, report)
+        return report
+    motion = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
+    report.update(_rig_report(motion.skeleton, path, joint_map))
+    report.update(vertices=None, mesh_height_cm=None)
+    _motion_part(path, args, report)
+    return report
+
+
+def inspect_file(path: Path, args: argparse.Namespace | None = None) -> dict[str, Any]:
+    """The report of one file: the keys of ``star inspect --json``.
+
+    Raises:
+        StarInputError: if the file cannot be read as any kind its suffix allows (the
+            first kind's error).
+    """
+    args = args or argparse.Namespace(clip=None, joint_map=None)
+    errors: list[StarInputError] = []
+    for kind in io.file_kinds(path):
+        try:
+            return _report(path, kind, args)
+        except StarInputError as err:
+            # An FBX or glTF file may hold a clip and no mesh: try its next kind.
+            errors.append(err)
+    raise errors[0]
+
+
+def folder_reports(folder: Path, args: argparse.Namespace) -> list[dict[str, Any]]:
+    """``inspect_file``'s report of each motion or character file of ``folder`` (sorted by
+    name), or ``{"file", "error"}`` for a file that cannot be read.
+
+    Raises:
+        StarInputError: if the folder holds no such file.
+    """
+    suffixes = tuple({s for kinds in io.supported_suffixes().values() for s in kinds})
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.name.lower().endswith(suffixes))
+    if not files:
+        raise StarInputError(folder, "no motion or character files in this folder")
+    reports = []
+    for path in files:
+        try:
+            reports.append(inspect_file(path, args))
+        except StarInputError as err:
+            reports.append({"file": str(path), "error": err.cause})
+    return reports
