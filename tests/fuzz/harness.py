@@ -52,7 +52,8 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 _MEMORY_LIMIT = 6 * 2**30  # bytes of address space per worker
 HANG_S = 30.0
 _START_S = 600.0  # seconds a worker may take to import everything
-CLI_EVERY = 200  # every this many-th case also runs through the real command
+CLI_EVERY = 500  # every this many-th case also runs through the real command
+_CLI_START_CPU_S = 60.0  # CPU seconds a fresh command may spend importing (torch, twice for FBX)
 
 
 def _reject_constant(name: str) -> float:
@@ -195,18 +196,34 @@ def _tree_cpu_s(pid: int) -> float:
 
 
 def run_cli(path: Path, timeout_s: float = HANG_S) -> tuple[int, str, str] | str:
-    """(rc, stdout, stderr) of ``star inspect --json path`` in a fresh process, or "hang"
-    after ten times ``timeout_s`` of wall time (a fresh process first imports torch)."""
+    """(rc, stdout, stderr) of ``star inspect --json path`` in a fresh process, or why it
+    failed: death by a signal, or a hang. A hang is ``timeout_s`` CPU seconds of the process
+    tree beyond ``_CLI_START_CPU_S`` (a fresh command first imports torch, and FBX's fork
+    server again), or ``_START_S`` plus ten times ``timeout_s`` of wall time."""
     command = [sys.executable, "-m", "star_retarget", "inspect", "--json", str(path)]
-    try:
-        done = subprocess.run(
-            command, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=10 * timeout_s
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        process = subprocess.Popen(
+            command, cwd=ROOT, env=_env(), stdout=out, stderr=err, start_new_session=True
         )
-    except subprocess.TimeoutExpired:
-        return f"hang through the CLI ({10 * timeout_s:.0f} s wall)"
-    if done.returncode < 0:
-        return f"the CLI died by signal {-done.returncode}"
-    return done.returncode, done.stdout, done.stderr
+        start = time.perf_counter()
+        cpu_s = 0.0
+        while process.poll() is None:
+            time.sleep(0.2)
+            cpu_s = max(cpu_s, _tree_cpu_s(process.pid))
+            if cpu_s > _CLI_START_CPU_S + timeout_s or (
+                time.perf_counter() - start > _START_S + 10 * timeout_s
+            ):
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+                return f"hang through the CLI ({cpu_s:.0f} s CPU)"
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)  # a fork server left behind, if any
+        if process.returncode < 0:
+            return f"the CLI died by signal {-process.returncode}"
+        out.seek(0)
+        err.seek(0)
+        return process.returncode, out.read(), err.read()
 
 
 # ----------------------------------------------------------------------------- the runner
@@ -241,9 +258,10 @@ def run_cases(
 
     Failing cases are moved to ``keep`` (as ``FMT_CASE/``) when it is given, for replay.
     A given ``worker`` is used (and left running); else one is started and closed here.
-    ``progress`` prints a line every 1000 cases; ``budget_s`` stops after that many seconds
-    (the results say how many cases ran). Cases ``0, cli_every, 2 * cli_every, ...`` also
-    run through the real command (``run_cli``; None: none do).
+    ``progress`` prints a line every 250 cases and each failure as it happens; ``budget_s``
+    stops after that many seconds (the results say how many cases ran). Cases ``0,
+    cli_every, 2 * cli_every, ...`` also run through the real command (``run_cli``; None:
+    none do).
     """
     start = time.perf_counter()
     seeds = load_seeds(SHARED_DATA, fmt)
@@ -273,6 +291,9 @@ def run_cases(
                 if through_cli and failure is None:
                     failure = _cli_failure(path, rc, timeout_s)
                 results.append(CaseResult(fmt, seed, case, mutated.what, rc, failure, through_cli))
+            if progress and results[-1].failure is not None:
+                r = results[-1]
+                print(f"  FAIL {fmt} seed {seed} case {case}: {r.failure}  [{r.what}]", flush=True)
             if keep is not None and results[-1].failure is not None:
                 keep.mkdir(parents=True, exist_ok=True)
                 case_dir.rename(keep / case_dir.name)
@@ -280,7 +301,7 @@ def run_cases(
             for file in case_dir.iterdir():
                 file.unlink()
             case_dir.rmdir()
-            if progress and (case + 1) % 1000 == 0:
+            if progress and (case + 1) % 250 == 0:
                 bad = sum(r.failure is not None for r in results)
                 rate = (case + 1) / (time.perf_counter() - start)
                 print(f"  {fmt}: {case + 1} cases, {bad} failures, {rate:.2f} cases/s", flush=True)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import shutil
 import struct
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,8 @@ from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf
 from star_retarget.io._stream import open_binary
 
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+
 
 def _document(path: Path) -> dict:
     data = path.read_bytes()
@@ -28,19 +32,28 @@ def _finger_angles(motion, name: str = "LeftHandIndex2") -> np.ndarray:
     return quat_angle(torch.tensor(motion.rotations[:, motion.skeleton.index(name)])).numpy()
 
 
-@pytest.mark.parametrize("character", ["Xbot", "Soldier"])
-def test_output_glb_is_the_target_file_with_the_new_clip(
-    shared_data: Path, tmp_path: Path, character: str
-) -> None:
-    target = shared_data / "gltf" / f"{character}.glb"
+@pytest.fixture(scope="module", params=["Xbot", "Soldier"])
+def full_rig_outputs(
+    request: pytest.FixtureRequest, shared_data: Path, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, dict[str, tuple[Path, Path]]]:
+    """A GLB target and its results (GLB, BVH) from a Mixamo clip and from CMU 02_01."""
+    target = shared_data / "gltf" / f"{request.param}.glb"
     mixamo = shared_data / "mixamo" / "motions" / "r2et_demo" / "Mousey" / "Angry.bvh.gz"
     cmu = shared_data / "mocap" / "cmu" / "02_01.bvh"
+    folder = tmp_path_factory.mktemp(request.param)
     outputs = {}
     for label, clip in (("mixamo", mixamo), ("cmu", cmu)):
-        glb, bvh = tmp_path / f"{label}.glb", tmp_path / f"{label}.bvh"
+        glb, bvh = folder / f"{label}.glb", folder / f"{label}.bvh"
         argv = ["retarget", str(clip), "--frames", ":40", "--target", str(target)]
         assert main([*argv, "-o", str(glb), "-o", str(bvh), "--quiet"]) == 0
         outputs[label] = (glb, bvh)
+    return target, outputs
+
+
+def test_output_glb_is_the_target_file_with_the_new_clip(
+    full_rig_outputs: tuple[Path, dict[str, tuple[Path, Path]]],
+) -> None:
+    target, outputs = full_rig_outputs
     source_doc = _document(target)
     rig = gltf.read_character(open_binary(target), target, canonical=False).skeleton
     for glb, bvh in outputs.values():
@@ -64,6 +77,42 @@ def test_output_glb_is_the_target_file_with_the_new_clip(
     cmu_fingers = _finger_angles(gltf.read_motion(open_binary(outputs["cmu"][0]), target))
     assert np.ptp(mixamo_fingers) > 0.05
     assert cmu_fingers.max() < 1e-5  # float32 round trip of the bind pose
+
+
+def _glb_checker() -> list[str]:
+    """The command that runs scripts/glb_check.mjs, or skip when node or its packages are
+    missing (``cd scripts && npm ci`` installs them, pinned by scripts/package-lock.json)."""
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node not found (the Khronos validator and three.js run on Node.js)")
+    probe = "await import('gltf-validator'); await import('three');"
+    found = subprocess.run(
+        [node, "--input-type=module", "-e", probe], cwd=SCRIPTS, capture_output=True
+    )
+    if found.returncode != 0:
+        pytest.skip("gltf-validator / three not installed: cd scripts && npm ci")
+    return [node, str(SCRIPTS / "glb_check.mjs")]
+
+
+def test_outputs_pass_the_khronos_validator_and_load_in_three_js(
+    full_rig_outputs: tuple[Path, dict[str, tuple[Path, Path]]],
+) -> None:
+    # What Blender and three.js users get: 0 validator errors, and three.js's GLTFLoader
+    # finds every bone of the target's rig, its skinned meshes, materials and the one clip.
+    target, outputs = full_rig_outputs
+    command = _glb_checker()
+    glbs = [target] + [glb for glb, _ in outputs.values()]
+    done = subprocess.run([*command, *map(str, glbs)], capture_output=True, text=True, timeout=600)
+    reports = [json.loads(line) for line in done.stdout.splitlines()]
+    source, results = reports[0], reports[1:]
+    rig = gltf.read_character(open_binary(target), target, canonical=False).skeleton
+    for report in results:
+        assert report["errors"] == 0, report
+        assert report["bones"] == source["bones"] > 0, report  # the skins' joints
+        assert report["skinnedMeshes"] == source["skinnedMeshes"] > 0
+        assert report["materials"] == source["materials"] and report["materials"]
+        assert len(report["clips"]) == 1, report["clips"]
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_bvh_end_sites_are_not_zero(shared_data: Path, tmp_path: Path) -> None:
