@@ -173,3 +173,16 @@ def test_two_bone_ik_puts_the_ankle_on_a_reachable_target() -> None:
     new_knee = quat_rotate(thigh, knee - hip) + hip
     new_ankle = new_knee + quat_rotate(shin, ankle - knee)
     torch.testing.assert_close(new_ankle, target)
+
+
+def test_lowest_y_in_frame_chunks_equals_one_chunk(slim, geometry) -> None:
+    # Long clips skin the feet a few hundred frames at a time (bounded memory); each frame
+    # is skinned on its own, so chunks of any size give the same heights.
+    rotations, root, offsets = _clip(slim, geometry, bend_deg=30.0, sole_cm=0.0, slide_cm=10.0)
+    rotations = rotations.clone()
+    rotations[:, CANONICAL_JOINTS.index("LeftFoot")] = _about_x(20.0)  # feet differ by frame
+    jitter = torch.randn(FRAMES, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    g, p = _world(rotations, root + jitter, offsets)
+    whole = geometry.lowest_y(g, p, chunk_frames=FRAMES)
+    for chunk_frames in (1, 4, FRAMES - 1):
+        assert torch.equal(geometry.lowest_y(g, p, chunk_frames=chunk_frames), whole)

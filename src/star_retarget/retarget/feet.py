@@ -33,6 +33,7 @@ __all__ = [
 # Per foot (left, right): the ankle ("heel") and toe joints, and the leg above them.
 ANKLES = (CANONICAL_JOINTS.index("LeftFoot"), CANONICAL_JOINTS.index("RightFoot"))
 TOES = (CANONICAL_JOINTS.index("LeftToeBase"), CANONICAL_JOINTS.index("RightToeBase"))
+CHUNK_FRAMES = 512  # frames of foot vertices skinned at once (FootGeometry.lowest_y)
 
 
 def positions_contacts(positions_cm: Tensor, fps: float, size_cm: float) -> FootContacts:
@@ -78,26 +79,33 @@ class FootGeometry:
             torch.tensor(character.skeleton.rest_positions_cm),
         )
 
-    def lowest_y(self, global_rotations: Tensor, positions: Tensor) -> Tensor:
+    def lowest_y(
+        self, global_rotations: Tensor, positions: Tensor, chunk_frames: int = CHUNK_FRAMES
+    ) -> Tensor:
         """(T, 2) height of each foot's lowest vertex, cm (+inf for a foot without vertices).
 
         Args:
             global_rotations: (T, 22, 4) posed world joint rotations.
             positions: (T, 22, 3) posed world joint positions, cm.
+            chunk_frames: frames skinned at once, so that memory does not grow with T.
         """
         lowest = []
         for vertices, weights in zip(self.vertices, self.weights, strict=True):
             if len(vertices) == 0:
                 lowest.append(positions.new_full(positions.shape[:1], math.inf))
                 continue
-            posed, _ = skin(
-                vertices.to(positions.dtype),
-                weights.to(positions.dtype),
-                self.bind_positions.to(positions.dtype),
-                global_rotations,
-                positions,
-            )
-            lowest.append(posed[..., 1].amin(dim=-1))
+            chunks = []
+            for start in range(0, len(positions), chunk_frames):
+                frames = slice(start, start + chunk_frames)
+                posed, _ = skin(
+                    vertices.to(positions.dtype),
+                    weights.to(positions.dtype),
+                    self.bind_positions.to(positions.dtype),
+                    global_rotations[frames],
+                    positions[frames],
+                )
+                chunks.append(posed[..., 1].amin(dim=-1))
+            lowest.append(torch.cat(chunks))
         return torch.stack(lowest, dim=-1)
 
 
