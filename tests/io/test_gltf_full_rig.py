@@ -105,7 +105,6 @@ def test_outputs_pass_the_khronos_validator_and_load_in_three_js(
     done = subprocess.run([*command, *map(str, glbs)], capture_output=True, text=True, timeout=600)
     reports = [json.loads(line) for line in done.stdout.splitlines()]
     source, results = reports[0], reports[1:]
-    rig = gltf.read_character(open_binary(target), target, canonical=False).skeleton
     for report in results:
         assert report["errors"] == 0, report
         assert report["bones"] == source["bones"] > 0, report  # the skins' joints
