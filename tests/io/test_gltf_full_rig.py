@@ -98,12 +98,14 @@ def test_outputs_pass_the_khronos_validator_and_load_in_three_js(
     full_rig_outputs: tuple[Path, dict[str, tuple[Path, Path]]],
 ) -> None:
     # What Blender and three.js users get: 0 validator errors, and three.js's GLTFLoader
-    # finds every bone of the target's rig, its skinned meshes, materials and the one clip.
+    # finds every bone, skinned mesh and material that it finds in the target, and one clip.
+    # (The target itself may have errors: three.js's Soldier.glb has 36, repaired on output.)
     target, outputs = full_rig_outputs
     command = _glb_checker()
     glbs = [target] + [glb for glb, _ in outputs.values()]
     done = subprocess.run([*command, *map(str, glbs)], capture_output=True, text=True, timeout=600)
     reports = [json.loads(line) for line in done.stdout.splitlines()]
+    assert len(reports) == len(glbs), done.stderr
     source, results = reports[0], reports[1:]
     for report in results:
         assert report["errors"] == 0, report
@@ -111,7 +113,6 @@ def test_outputs_pass_the_khronos_validator_and_load_in_three_js(
         assert report["skinnedMeshes"] == source["skinnedMeshes"] > 0
         assert report["materials"] == source["materials"] and report["materials"]
         assert len(report["clips"]) == 1, report["clips"]
-    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_bvh_end_sites_are_not_zero(shared_data: Path, tmp_path: Path) -> None:
