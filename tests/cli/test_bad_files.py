@@ -178,20 +178,36 @@ def test_npz_zero_d_joint_names(
     assert_error(path, "joint_names: expected (22,) strings", capsys)
 
 
-def test_npz_huge_header_is_refused_before_allocating(
-    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def npz_with_skeleton_header(shared_data: Path, tmp_path: Path, header: str) -> Path:
+    """The shared npz with its skeleton.npy header text replaced (padded to its length)."""
     source = zipfile.ZipFile(shared_data / NPZ)
-    path = tmp_path / "huge.npz"
+    path = tmp_path / "header.npz"
     with zipfile.ZipFile(path, "w") as target:
         for name in source.namelist():
             member = source.read(name)
-            if name == "skeleton.npy":  # declare (1e11, 3) float32: 1.2 TB
+            if name == "skeleton.npy":
                 size = struct.unpack_from("<H", member, 8)[0]
-                header = "{'descr': '<f4', 'fortran_order': False, 'shape': (100000000000, 3), }"
                 member = member[:10] + header.ljust(size - 1).encode() + b"\n" + member[10 + size :]
             target.writestr(name, member)
+    return path
+
+
+def test_npz_huge_header_is_refused_before_allocating(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    header = "{'descr': '<f4', 'fortran_order': False, 'shape': (100000000000, 3), }"  # 1.2 TB
+    path = npz_with_skeleton_header(shared_data, tmp_path, header)
     assert_error(path, "skeleton: header declares shape (100000000000, 3)", capsys)
+
+
+def test_npz_header_with_an_unclosed_bracket(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Found by the long fuzz job (npz seed 1 case 5763): numpy's header tokenizer raises
+    # tokenize.TokenError, which is not a ValueError.
+    header = "{'descr': '<f4', 'fortran_order': False, 'shape': (22, 3, }"
+    path = npz_with_skeleton_header(shared_data, tmp_path, header)
+    assert_error(path, "not a readable npz file", capsys)
 
 
 def test_npz_infinite_weights_without_warnings(

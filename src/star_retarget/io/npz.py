@@ -17,6 +17,7 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
+from tokenize import TokenError
 from typing import BinaryIO
 
 import numpy as np
@@ -91,7 +92,8 @@ def read_character(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> 
                 raise StarInputError(source, f"missing npz field {', '.join(map(repr, missing))}")
             fields = {key: _checked_field(data, key, source) for key in _REQUIRED}
             subject = _checked_field(data, "subject", source) if "subject" in data.files else None
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as err:
+    # tokenize.TokenError: numpy's npy header parser on an unclosed bracket (not a ValueError)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, TokenError) as err:
         raise StarInputError(source, f"not a readable npz file ({err})") from err
 
     names = fields["joint_names"]
