@@ -153,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
     io.check_outputs(args.output, (args.motion, args.target[0], args.source))  # all, before any
     started = time.perf_counter()
     motion, source_rig_motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
+    if io.full_rig_file(target) is None:
+        source_rig_motion = None  # used only on a GLB target's own rig; a long clip's is large
     result = retarget(
         motion, source, target, args.method, args.checkpoint, options, args.root, args.feet
     )

@@ -52,6 +52,7 @@ __all__ = [
     "clip_names",
     "file_kind",
     "file_kinds",
+    "full_rig_file",
     "fold_skeleton",
     "from_canonical",
     "load",
@@ -291,6 +292,13 @@ def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None
             writer(motion, stream, rig=rig)
 
 
+def full_rig_file(character: Character | None) -> str | None:
+    """The GLB file onto whose own full rig ``save`` writes a canonical clip of
+    ``character`` (the file it was read from), or None (written on its canonical skeleton)."""
+    rig_file = "" if character is None else character.metadata.get("file", "")
+    return rig_file if rig_file.lower().endswith(".glb") else None
+
+
 def save(
     motion: Motion,
     path: str | os.PathLike,
@@ -357,8 +365,8 @@ def _result_writer(
     if suffix == ".glb" and character is None:
         raise StarInputError(path, "a GLB output needs the character the motion animates")
     writer = _RESULT_WRITERS[suffix]
-    rig_file = "" if character is None else character.metadata.get("file", "")
-    if rig_file.lower().endswith(".glb") and motion.skeleton.is_canonical:
+    rig_file = full_rig_file(character)
+    if rig_file is not None and motion.skeleton.is_canonical:
         rig = gltf_full_rig.glb_rig(rig_file)
         motion = from_canonical(motion, rig, rig_file, others=source_rig_motion)
         if suffix == ".glb":
