@@ -11,8 +11,10 @@ from .harness import Worker, check, run_cases
 from .mutators import FORMATS
 
 # Cases per format in the default suite, a few seconds in all: a glTF case takes about 0.1 s,
-# an FBX one about 2 s (ufbx runs in a spawned child process, twice per inspect).
-SHORT_RUN = {"bvh": 30, "bvh.gz": 30, "glb": 8, "gltf": 8, "npz": 30, "fbx": 1}
+# an FBX one about 0.5 s (ufbx runs in children of a fork server, five per inspect).
+SHORT_RUN = {"bvh": 30, "bvh.gz": 30, "glb": 8, "gltf": 8, "npz": 30, "fbx": 2}
+# Formats whose case 0 also runs through the real command (a fresh process imports torch).
+THROUGH_THE_CLI = {"bvh"}
 
 
 @pytest.fixture(scope="module")
@@ -24,10 +26,14 @@ def worker() -> Iterator[Worker]:
 
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_short_fuzz_run(fmt: str, shared_data: Path, tmp_path: Path, worker: Worker) -> None:
-    results = run_cases(fmt, SHORT_RUN[fmt], seed=0, folder=tmp_path, worker=worker)
+    cli_every = SHORT_RUN[fmt] if fmt in THROUGH_THE_CLI else None
+    results = run_cases(
+        fmt, SHORT_RUN[fmt], seed=0, folder=tmp_path, worker=worker, cli_every=cli_every
+    )
     failures = [f"case {r.case}: {r.failure} [{r.what}]" for r in results if r.failure]
     assert not failures, "\n".join(failures)
     assert len(results) == SHORT_RUN[fmt]
+    assert sum(r.cli for r in results) == (fmt in THROUGH_THE_CLI)
 
 
 def test_check_rejects_what_the_contract_forbids(tmp_path: Path) -> None:
