@@ -217,13 +217,13 @@ def to_canonical(
     source = Path(source)
     skeleton = motion.skeleton
     mapping = _complete_mapping(skeleton, source, joint_map)
-    rotations = torch.tensor(motion.rotations)  # (T, J, 4) float64, a writable copy
+    rotations = motion.rotations  # (T, J, 4) float64; only the joints used are copied
     folded = []
     for name, j in mapping.source_idx.items():
-        q = rotations[:, j]
+        q = torch.from_numpy(rotations[:, j].copy())
         dropped = mapping.intermediates.get(name, ())
         if dropped:
-            chain = rotations[:, list(dropped)]  # (T, D, 4)
+            chain = torch.from_numpy(rotations[:, list(dropped)])  # (T, D, 4), a copy
             worst = float(quat_angle(chain).max())
             if worst >= MAX_INTERMEDIATE_ANGLE_RAD:
                 names = ", ".join(skeleton.joint_names[d] for d in dropped)
