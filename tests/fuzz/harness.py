@@ -253,6 +253,7 @@ def run_cases(
     progress: bool = False,
     budget_s: float | None = None,
     cli_every: int | None = CLI_EVERY,
+    first: int = 0,
 ) -> list[CaseResult]:
     """Mutate and inspect ``num_cases`` files of format ``fmt``; one result per case.
 
@@ -261,7 +262,7 @@ def run_cases(
     ``progress`` prints a line every 250 cases and each failure as it happens; ``budget_s``
     stops after that many seconds (the results say how many cases ran). Cases ``0,
     cli_every, 2 * cli_every, ...`` also run through the real command (``run_cli``; None:
-    none do).
+    none do). ``first`` is the first case number (to continue an interrupted run).
     """
     start = time.perf_counter()
     seeds = load_seeds(SHARED_DATA, fmt)
@@ -269,7 +270,7 @@ def run_cases(
     worker = Worker() if worker is None else worker
     results = []
     try:
-        for case in range(num_cases):
+        for case in range(first, first + num_cases):
             if budget_s is not None and time.perf_counter() - start > budget_s:
                 break
             rng = np.random.default_rng([seed, FORMATS.index(fmt), case])
@@ -303,7 +304,7 @@ def run_cases(
             case_dir.rmdir()
             if progress and (case + 1) % 250 == 0:
                 bad = sum(r.failure is not None for r in results)
-                rate = (case + 1) / (time.perf_counter() - start)
+                rate = (case + 1 - first) / (time.perf_counter() - start)
                 print(f"  {fmt}: {case + 1} cases, {bad} failures, {rate:.2f} cases/s", flush=True)
     finally:
         if own:
@@ -330,6 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--format", dest="formats", action="append", choices=FORMATS)
     parser.add_argument("--cases", type=int, default=100, help="cases per format")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--first", type=int, default=0, help="first case number (default 0)")
     parser.add_argument("--timeout", type=float, default=HANG_S, help="seconds = a hang")
     parser.add_argument("--keep", type=Path, help="move failing cases into this folder")
     parser.add_argument("--minutes", type=float, help="stop each format after this long")
@@ -357,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
                 progress=True,
                 budget_s=None if args.minutes is None else 60 * args.minutes,
                 cli_every=args.cli_every,
+                first=args.first,
             )
         elapsed = time.perf_counter() - start
         codes = Counter(r.rc for r in results)
