@@ -16,6 +16,8 @@ from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import fbx, load_character, load_motion
 from star_retarget.io._stream import open_binary
 
+from ..fuzz.mutators import FORMATS, load_seeds, mutate
+
 pytest.importorskip("ufbx")
 
 ORTIZ_CLIPS = (
@@ -137,6 +139,15 @@ def test_truncated_real_fbx(shared_data: Path) -> None:
     data = (shared_data / "fbx" / "x_bot.fbx").read_bytes()
     with pytest.raises(StarInputError, match="not a readable FBX file"):
         fbx.read_character(io.BytesIO(data[: len(data) // 3]), "cut.fbx")
+
+
+def test_cluster_vertex_index_out_of_range(shared_data: Path) -> None:
+    # Found by the long fuzz job (fbx seed 1 case 504, replayed here by the mutator): nine
+    # random bytes in x_bot.fbx turn a skin cluster's vertex index into 2,667,584,527.
+    rng = np.random.default_rng([1, FORMATS.index("fbx"), 504])
+    case = mutate("fbx", load_seeds(shared_data, "fbx"), rng)
+    with pytest.raises(StarInputError, match="an index outside the mesh's 14232 vertices"):
+        fbx.read_character(io.BytesIO(case.data), "x_bot.fbx")
 
 
 def test_animation_only_file_has_no_character(shared_data: Path) -> None:

@@ -193,11 +193,20 @@ def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
             if len(skins) > 1:
                 raise scene.error(f"mesh {mesh.name!r} has {len(skins)} skin deformers; need one")
             v = np.array(mesh.vertices, dtype=np.float64).reshape(-1, 3)  # (V, 3) geometry
+            if not np.isfinite(v).all():
+                raise scene.error(f"mesh {mesh.name!r}: non-finite vertex positions")
             world = np.zeros_like(v)
             w_full = np.zeros((len(v), len(rig.nodes)))
             for cluster in scene.items(skins[0].clusters):
                 idx = np.array(cluster.vertices, dtype=np.int64)
                 w = np.array(cluster.weights, dtype=np.float64)
+                if len(idx) != len(w) or ((idx < 0) | (idx >= len(v))).any():
+                    raise scene.error(
+                        f"cluster {cluster.name!r}: {len(idx)} vertex indices for {len(w)}"
+                        f" weights, or an index outside the mesh's {len(v)} vertices"
+                    )
+                if not np.isfinite(w).all():
+                    raise scene.error(f"cluster {cluster.name!r}: non-finite weights")
                 bone = ids[cluster.bone_node.element_id]
                 if bone not in rig_index:
                     raise scene.error(f"cluster {cluster.name!r} binds a node outside the rig")
