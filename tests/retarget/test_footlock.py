@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from star_retarget.core import CANONICAL_JOINTS, CANONICAL_PARENTS
+from star_retarget.core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion
 from star_retarget.geometry import (
     axis_angle_to_quat,
     forward_kinematics,
@@ -16,7 +16,8 @@ from star_retarget.geometry import (
     quat_rotate,
 )
 from star_retarget.metrics import FootContacts
-from star_retarget.retarget.feet import ANKLES, FootGeometry
+from star_retarget.retarget import feet
+from star_retarget.retarget.feet import ANKLES, FootGeometry, foot_report
 from star_retarget.retarget.footlock import REACH, foot_lock, two_bone_ik
 from star_retarget.retarget.humanoid import SLIM, make_humanoid
 
@@ -186,3 +187,13 @@ def test_lowest_y_in_frame_chunks_equals_one_chunk(slim, geometry) -> None:
     whole = geometry.lowest_y(g, p, chunk_frames=FRAMES)
     for chunk_frames in (1, 4, FRAMES - 1):
         assert torch.equal(geometry.lowest_y(g, p, chunk_frames=chunk_frames), whole)
+
+
+def test_motion_foot_report_in_chunks_equals_the_whole_clip(slim, geometry, monkeypatch) -> None:
+    # star retarget's summary poses a long clip CHUNK_FRAMES frames at a time.
+    rotations, root, offsets = _clip(slim, geometry, bend_deg=20.0, sole_cm=-2.0, slide_cm=10.0)
+    motion = Motion(slim.skeleton, rotations.numpy(), root.numpy(), FPS, "crouch")
+    contacts = _contacts(left=True)
+    whole = foot_report(*_world(rotations, root, offsets), geometry, contacts, FPS)
+    monkeypatch.setattr(feet, "CHUNK_FRAMES", 7)
+    assert feet.motion_foot_report(motion, slim, contacts) == whole

@@ -9,6 +9,7 @@ y = 0 of the clip's world (the source's floor, where ``retarget`` puts its resul
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
@@ -33,7 +34,13 @@ __all__ = [
 # Per foot (left, right): the ankle ("heel") and toe joints, and the leg above them.
 ANKLES = (CANONICAL_JOINTS.index("LeftFoot"), CANONICAL_JOINTS.index("RightFoot"))
 TOES = (CANONICAL_JOINTS.index("LeftToeBase"), CANONICAL_JOINTS.index("RightToeBase"))
-CHUNK_FRAMES = 512  # frames of foot vertices skinned at once (FootGeometry.lowest_y)
+CHUNK_FRAMES = 512  # frames posed and skinned at once: memory does not grow with a clip
+
+
+def _world_positions(motion: Motion) -> Iterator[tuple[Tensor, Tensor]]:
+    """``motion_fk`` of ``CHUNK_FRAMES`` frames at a time (each frame is posed on its own)."""
+    for start in range(0, motion.num_frames, CHUNK_FRAMES):
+        yield motion_fk(motion.slice(start, min(start + CHUNK_FRAMES, motion.num_frames)))
 
 
 def positions_contacts(positions_cm: Tensor, fps: float, size_cm: float) -> FootContacts:
@@ -50,7 +57,7 @@ def motion_contacts(motion: Motion) -> FootContacts:
         StarInputError: if the rig lacks a canonical joint.
     """
     motion = io.to_canonical(motion, motion.name or "<motion>")
-    _, positions = motion_fk(motion)
+    positions = torch.cat([p for _, p in _world_positions(motion)])
     return positions_contacts(positions, motion.fps, motion.skeleton.height_cm)
 
 
@@ -157,11 +164,17 @@ def foot_report(
         fps: frames per second.
     """
     joints = list(ANKLES) + list(TOES)
-    held = torch.cat((contacts.heel, contacts.toe), dim=1)  # (T, 4), the order of joints
     lowest = geometry.lowest_y(global_rotations, positions)  # (T, 2)
+    return _foot_report(lowest, positions[:, joints], contacts, fps)
+
+
+def _foot_report(lowest: Tensor, feet: Tensor, contacts: FootContacts, fps: float) -> FootReport:
+    """``foot_report`` from each foot's lowest vertex (T, 2) and the ankle and toe joints'
+    positions (T, 4, 3), cm."""
+    held = torch.cat((contacts.heel, contacts.toe), dim=1)  # (T, 4), the order of joints
     pen_mean, pen_max = floor_penetration(lowest.amin(dim=1))
     return FootReport(
-        skate_cm_s=float(foot_skate(positions[:, joints], held, fps)),
+        skate_cm_s=float(foot_skate(feet, held, fps)),
         floor_pen_cm=float(pen_mean),
         floor_pen_max_cm=float(pen_max),
         floor_float_cm=float(floor_float(lowest, contacts.foot)),
@@ -170,8 +183,12 @@ def foot_report(
 
 
 def motion_foot_report(motion: Motion, character: Character, contacts: FootContacts) -> FootReport:
-    """``foot_report`` of a clip on a character's canonical skeleton (``retarget``'s result)."""
-    global_rotations, positions = motion_fk(motion)
-    return foot_report(
-        global_rotations, positions, FootGeometry.of(character), contacts, motion.fps
-    )
+    """``foot_report`` of a clip on a character's canonical skeleton (``retarget``'s result),
+    posed ``CHUNK_FRAMES`` frames at a time."""
+    geometry = FootGeometry.of(character)
+    joints = list(ANKLES) + list(TOES)
+    lowest, feet = [], []
+    for global_rotations, positions in _world_positions(motion):
+        lowest.append(geometry.lowest_y(global_rotations, positions))
+        feet.append(positions[:, joints])
+    return _foot_report(torch.cat(lowest), torch.cat(feet), contacts, motion.fps)
