@@ -18,8 +18,10 @@ referenced elsewhere when the scene is freed (by a traceback's frames after an e
 example) crashes the process later (seen: ``star inspect`` on an animation-only FBX, exit
 139). So every ufbx call runs in a short-lived child process (``_isolated``) that sends back
 plain arrays and leaves with ``os._exit``, skipping the destructors; nothing of ufbx ever
-reaches the caller's process. The child is spawned (a fresh interpreter, about a second to
-start) and does no torch work: the rig conversion (``rig``) runs in the caller.
+reaches the caller's process. The children are forked from multiprocessing's fork server, a
+fresh single-threaded interpreter started once per process with this module imported, so a
+call costs a fork (about 15 ms), not an interpreter start and the package's imports (seconds);
+a child does no torch work: the rig conversion (``rig``) runs in the caller.
 """
 
 from __future__ import annotations
@@ -191,11 +193,20 @@ def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
             if len(skins) > 1:
                 raise scene.error(f"mesh {mesh.name!r} has {len(skins)} skin deformers; need one")
             v = np.array(mesh.vertices, dtype=np.float64).reshape(-1, 3)  # (V, 3) geometry
+            if not np.isfinite(v).all():
+                raise scene.error(f"mesh {mesh.name!r}: non-finite vertex positions")
             world = np.zeros_like(v)
             w_full = np.zeros((len(v), len(rig.nodes)))
             for cluster in scene.items(skins[0].clusters):
                 idx = np.array(cluster.vertices, dtype=np.int64)
                 w = np.array(cluster.weights, dtype=np.float64)
+                if len(idx) != len(w) or ((idx < 0) | (idx >= len(v))).any():
+                    raise scene.error(
+                        f"cluster {cluster.name!r}: {len(idx)} vertex indices for {len(w)}"
+                        f" weights, or an index outside the mesh's {len(v)} vertices"
+                    )
+                if not np.isfinite(w).all():
+                    raise scene.error(f"cluster {cluster.name!r}: non-finite weights")
                 bone = ids[cluster.bone_node.element_id]
                 if bone not in rig_index:
                     raise scene.error(f"cluster {cluster.name!r} binds a node outside the rig")
@@ -324,9 +335,11 @@ def _child(
 def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) -> Any:
     """``parse(data, source, *args)`` in a child process; its result, or its error raised here."""
     _ufbx()  # a missing extra is reported here, before any process starts
-    # spawn, never fork: a child forked from a process with running threads (torch, the k-d
-    # tree pool) can inherit a held lock and hang forever (seen in the test suite).
-    context = multiprocessing.get_context("spawn")
+    # Never a plain fork: a child forked from a process with running threads (torch, the k-d
+    # tree pool) can inherit a held lock and hang forever (seen in the test suite). The fork
+    # server forks from a process that has only imported this module.
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])  # takes effect when the server starts
     receive, send = context.Pipe(duplex=False)
     process = context.Process(target=_child, args=(send, parse, data, source, args), daemon=True)
     process.start()
