@@ -12,7 +12,6 @@ the same pose on the same skeleton.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 from collections.abc import Iterator, Sequence
@@ -30,6 +29,7 @@ from ..errors import StarError, StarInputError
 from ..geometry.posing import motion_fk
 from ..metrics import penetration_mask
 from ..retarget import retarget
+from ..retarget.threads import one_torch_thread
 
 __all__ = ["SOURCE_LABEL", "Panel", "glb_panel", "pose_panel", "retarget_panels"]
 
@@ -86,24 +86,6 @@ def _chunks(num_frames: int) -> Iterator[slice]:
         yield slice(start, min(start + _FRAMES_PER_CHUNK, num_frames))
 
 
-@contextlib.contextmanager
-def _one_torch_thread() -> Iterator[None]:
-    """torch on one thread inside the block, its thread count restored after.
-
-    The Pen test's time is pykdtree's (tree builds, then queries on its own OpenMP threads,
-    a second libgomp beside torch's). torch's OpenMP workers, spinning after each of the
-    small ops between the queries, took the cores from them: marking XBot's vertices took
-    23-48 ms a frame with one torch thread against 47-77 ms with two, alternated in one
-    process on the 2-core machine under load (benchmarks/render_speed.py's pose figures).
-    """
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
 def pose_panel(
     label: str,
     character: Character,
@@ -144,7 +126,11 @@ def pose_panel(
     penetrating = np.empty((num_frames, character.num_vertices), dtype=bool)
     bar = tqdm(total=num_frames, desc=f"pose {label}", unit="frame",
                disable=None if progress else True)  # fmt: skip
-    with _one_torch_thread():
+    # The Pen test's time is pykdtree's (its own OpenMP threads, a second libgomp beside torch's);
+    # torch's workers, spinning after each small op between the queries, took the cores from
+    # them: 23-48 ms a frame for XBot's marking on one torch thread against 47-77 ms on two,
+    # alternated in one process on the 2-core machine under load (render_speed.py's pose).
+    with one_torch_thread():
         for frames in _chunks(num_frames):
             bar.update(frames.stop - frames.start)
             # Skinned about the root at the origin (as the metric is); then moved to the world.

@@ -20,11 +20,9 @@ from __future__ import annotations
 import contextlib
 import tempfile
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-
-import torch
 
 from .. import io
 from ..core import Character, Motion
@@ -34,6 +32,7 @@ from .demo import score_motion
 from .methods import build_method
 from .root import DEFAULT_ROOT
 from .selection import MotionSelection, load_selected_motion
+from .threads import one_torch_thread
 
 __all__ = ["BatchSetup", "BatchWorker", "ItemResult", "WorkItem"]
 
@@ -104,16 +103,6 @@ class ItemResult:
     error: StarInputError | None = None
 
 
-@contextlib.contextmanager
-def _one_torch_thread() -> Iterator[None]:
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
 class BatchWorker:
     """Builds a batch's method once and retargets items with it (module docstring).
 
@@ -143,7 +132,7 @@ class BatchWorker:
         setup = self.setup
         target = setup.targets[item.target_index]
         started = time.perf_counter()
-        with _one_torch_thread():
+        with one_torch_thread():
             try:
                 motion, full_rig = load_selected_motion(
                     item.motion_path, setup.selection, t_pose=target.skeleton
