@@ -188,6 +188,16 @@ def _in_order(chain: Sequence[int], joints: Sequence[int | None]) -> bool:
     )
 
 
+def _last_two(chain: Sequence[int], upper: int | None, lower: int | None) -> tuple[int, int] | None:
+    """The two bones of a limb on ``chain``: the named ``upper`` and ``lower`` where both lie
+    on it in that order, else the chain's last two joints, else None."""
+    if upper is not None and lower is not None and _in_order(chain, (upper, lower)):
+        return upper, lower
+    if len(chain) >= 2:
+        return chain[-2], chain[-1]
+    return None
+
+
 def _fill(tree: _Tree, known: dict[str, int], source: Path) -> dict[str, int]:
     """Every canonical joint's index in ``tree``, adding joints where the chains are short.
 
@@ -242,15 +252,12 @@ def _fill(tree: _Tree, known: dict[str, int], source: Path) -> dict[str, int]:
     for side in _SIDES:
         hand, foot = limbs[side]
         arm = _between(parents, chest, hand)
-        named = [known.get(f"{side}Arm"), known.get(f"{side}ForeArm")]
-        if None not in named and _in_order(arm, named):
-            out[f"{side}Arm"], out[f"{side}ForeArm"] = named
-        elif len(arm) >= 2:
-            out[f"{side}Arm"], out[f"{side}ForeArm"] = arm[-2], arm[-1]
-        else:
+        pair = _last_two(arm, known.get(f"{side}Arm"), known.get(f"{side}ForeArm"))
+        if pair is None:
             raise fail(
                 f"no upper arm and forearm between {tree.names[chest]} and {tree.names[hand]}"
             )
+        out[f"{side}Arm"], out[f"{side}ForeArm"] = pair
         out[f"{side}Hand"] = hand
         clavicle = arm[: arm.index(out[f"{side}Arm"])]
         if known.get(f"{side}Shoulder") in clavicle:
@@ -262,13 +269,10 @@ def _fill(tree: _Tree, known: dict[str, int], source: Path) -> dict[str, int]:
                 f"{side}Shoulder_added", chest, out[f"{side}Arm"], 0.5
             )
         leg = _between(parents, hips, foot)
-        named = [known.get(f"{side}UpLeg"), known.get(f"{side}Leg")]
-        if None not in named and _in_order(leg, named):
-            out[f"{side}UpLeg"], out[f"{side}Leg"] = named
-        elif len(leg) >= 2:
-            out[f"{side}UpLeg"], out[f"{side}Leg"] = leg[-2], leg[-1]
-        else:
+        pair = _last_two(leg, known.get(f"{side}UpLeg"), known.get(f"{side}Leg"))
+        if pair is None:
             raise fail(f"no thigh and shin between {tree.names[hips]} and {tree.names[foot]}")
+        out[f"{side}UpLeg"], out[f"{side}Leg"] = pair
         out[f"{side}Foot"] = foot
     for side in _SIDES:
         out[f"{side}ToeBase"] = _toe(tree, known.get(f"{side}ToeBase"), out, side)
