@@ -41,9 +41,10 @@ def link_clips(folder: Path, num_items: int, num_clips: int) -> None:
     if len(clips) < num_clips:
         raise SystemExit(f"{SAN}: {len(clips)} clips, {num_clips} asked for")
     for i in range(num_items):
-        path = folder / f"copy{i // num_clips:03d}" / clips[i % num_clips].name
+        clip = clips[i % num_clips]
+        path = folder / f"copy{i // num_clips:03d}" / clip.relative_to(SAN)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.symlink_to(clips[i % num_clips])
+        path.symlink_to(clip)
 
 
 def _children(pid: int) -> list[int]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import gzip
 import hashlib
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -203,3 +205,33 @@ def test_one_batch_at_a_time_writes_a_folder(tmp_path, stout) -> None:
     with holder, pytest.raises(StarError, match="another star retarget is writing here"):
         retarget_folder(tmp_path, stout, out, progress=False)
     assert not (out / "a.bvh").exists()
+
+
+_AFTER_OPENMP = """
+import sys, numpy as np, torch
+from pathlib import Path
+from pykdtree.kdtree import KDTree
+from star_retarget.retarget import retarget_folder
+from star_retarget.retarget.humanoid import STOUT, make_humanoid
+torch.set_num_threads(2)
+x = torch.randn(512, 512)
+(x @ x).sum()  # this process's OpenMP pools have run threads: a fork inherits their state
+KDTree(np.random.rand(20000, 3)).query(np.random.rand(20000, 3))
+items = retarget_folder(sys.argv[1], make_humanoid(STOUT), sys.argv[2], jobs=2, pen=True,
+                        progress=False)
+print(",".join(i.status for i in items))
+"""
+
+
+def test_forked_workers_after_this_process_ran_openmp_threads(tmp_path) -> None:
+    """GNU OpenMP hangs in a fork whose parent ran its threads, unless the child stays on one."""
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for name, build in (("a", SLIM), ("b", STOUT)):
+        write_clip(build, clips / f"{name}.bvh")
+    script = tmp_path / "after_openmp.py"
+    script.write_text(_AFTER_OPENMP)
+    run = subprocess.run([sys.executable, str(script), str(clips), str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["done,done"]

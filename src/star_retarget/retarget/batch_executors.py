@@ -4,12 +4,21 @@ Each executor takes a ``BatchSetup`` and the ``WorkItem``s and yields ``(index, 
 as items finish, in any order; the batch writes the outputs and the manifest. Every worker
 builds the method once (``BatchWorker``).
 
-Local workers are spawned processes, one item at a time each over a pipe (not
-``multiprocessing.Pool``, which waits forever for the item of a worker that died): a
-worker that dies (a crash in a native reader, the kernel's OOM killer) fails only the item it
-held, and a fresh worker takes its place. Workers ignore Ctrl-C; the batch ends them. When
-the batch's process is killed outright, each worker sees its pipe close and exits after at
-most the item it is on, writing nothing.
+Local workers are processes forked from the batch's (spawned where fork is not safe, off
+Linux), one item at a time each over a pipe (not ``multiprocessing.Pool``, which waits forever
+for the item of a worker that died): a worker that dies (a crash in a native reader, the
+kernel's OOM killer) fails only the item it held, and a fresh worker takes its place.
+
+Why fork: a spawned worker re-imports torch and the package and unpickles the characters
+before its first item, 1.7 s each here, while the batch's process waits on the pipe; a 100-clip
+Copy batch is 3 s of work. A fork starts in milliseconds with all of that in place. It is safe
+because the child puts every OpenMP and BLAS pool (torch's, pykdtree's, numpy's) on one thread
+before anything else: GNU OpenMP cannot start threads in the child of a process whose OpenMP
+threads ran (measured: a forked child's two-thread matmul hangs; one thread runs).
+
+Workers ignore Ctrl-C; the batch ends them. When the batch's process is killed outright, each
+worker sees its pipe close (a forked worker first closes the batch's ends of the other workers'
+pipes, which it inherits) and exits after at most the item it is on, writing nothing.
 
 Ray: one actor per CPU of the cluster (or ``jobs``), each building the method once from
 the setup put in the object store once (characters, settings and the model file's bytes,
@@ -22,11 +31,14 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
 from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import replace
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
+
+from threadpoolctl import threadpool_limits
 
 from ..errors import StarDependencyError, StarInputError
 from .batch_worker import BatchSetup, BatchWorker, ItemResult, WorkItem
@@ -46,7 +58,7 @@ def core_count() -> int:
 
 
 def local_results(setup: BatchSetup, items: Sequence[WorkItem], jobs: int) -> Results:
-    """Run the items here (``jobs`` 1) or in ``jobs`` spawned worker processes.
+    """Run the items here (``jobs`` 1) or in ``jobs`` worker processes.
 
     Raises:
         StarError: from a worker, for anything but a clip's own fault.
@@ -67,9 +79,16 @@ def _send(conn: Connection, message: object) -> bool:
     return True
 
 
-def _serve(conn: Connection, setup: BatchSetup) -> None:
-    """A worker process: build the method, then run items until told to stop or orphaned."""
+def _serve(conn: Connection, setup: BatchSetup, inherited: Sequence[Connection] = ()) -> None:
+    """A worker process: build the method, then run items until told to stop or orphaned.
+
+    ``inherited``: the batch's ends of the other workers' pipes, which a fork copies.
+    """
+    threadpool_limits(1)  # first of all: a forked child's OpenMP must stay on one thread
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch's process handles Ctrl-C
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the CLI's handler a fork inherits
+    for other in inherited:
+        other.close()
     try:
         worker = BatchWorker(setup)
     except Exception as err:  # a process boundary: sent to the batch, which raises it
@@ -92,26 +111,31 @@ def _serve(conn: Connection, setup: BatchSetup) -> None:
 
 
 class _Workers:
-    """Spawned worker processes, each given one item at a time (module docstring)."""
+    """Worker processes, each given one item at a time (module docstring)."""
 
     def __init__(self, setup: BatchSetup, count: int) -> None:
         self._setup = setup
         self._count = count
-        # Spawned, not forked: a fork of a process whose torch threads run can hang.
-        self._context = multiprocessing.get_context("spawn")
+        self._context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
         self._processes: list[BaseProcess] = []
+        self._ours: list[Connection] = []  # the batch's ends of the workers' pipes
 
     def _start(self) -> tuple[Connection, BaseProcess]:
         ours, theirs = self._context.Pipe()
-        process = self._context.Process(target=_serve, args=(theirs, self._setup), daemon=True)
+        forked = self._context.get_start_method() == "fork"
+        inherited = [c for c in self._ours if not c.closed] if forked else []
+        process = self._context.Process(
+            target=_serve, args=(theirs, self._setup, inherited), daemon=True
+        )
         process.start()
         theirs.close()
         self._processes.append(process)
+        self._ours.append(ours)
         return ours, process
 
     def results(self, items: Sequence[WorkItem]) -> Results:
         pending = deque(enumerate(items))
-        busy: dict[Connection, tuple[BaseProcess, int | None]] = {}
+        busy: dict[Connection, tuple[BaseProcess, int]] = {}
 
         def give(conn: Connection, process: BaseProcess) -> None:
             index, item = pending.popleft()
@@ -135,18 +159,20 @@ class _Workers:
                     process = busy[conn][0]
                     if pending:
                         give(conn, process)
-                    else:
+                    else:  # done with it: not waited on again (its exit takes a while)
                         _send(conn, None)
-                        busy[conn] = (process, None)
+                        del busy[conn]
+                        conn.close()
                 for sentinel in [r for r in ready if r in sentinels]:
                     conn = sentinels[sentinel]
+                    if conn not in busy:  # told to stop just now
+                        continue
                     process, index = busy.pop(conn)
                     process.join()
                     conn.close()
-                    if index is not None:
-                        why = f"the worker process died (exit status {process.exitcode})"
-                        path = items[index].motion_path
-                        yield index, ItemResult(error=StarInputError(path, f"{why} on this clip"))
+                    why = f"the worker process died (exit status {process.exitcode})"
+                    path = items[index].motion_path
+                    yield index, ItemResult(error=StarInputError(path, f"{why} on this clip"))
                     if pending:
                         give(*self._start())
         finally:

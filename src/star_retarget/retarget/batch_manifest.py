@@ -179,6 +179,22 @@ def read_manifest(path: Path) -> tuple[dict[tuple[str, str], ManifestRecord], bo
     return records, tidy and len(records) == len(lines)
 
 
+# The folder locks this process holds. A forked worker would share them (flock locks belong to
+# the open file, which a fork copies) and keep the folder locked after the batch is killed.
+_HELD_LOCKS: set[int] = set()
+
+
+def _drop_locks_in_child() -> None:
+    for fd in _HELD_LOCKS:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD_LOCKS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_drop_locks_in_child)
+
+
 class ManifestWriter:
     """Appends records to a batch's manifest; only one batch writes a folder at a time.
 
@@ -226,6 +242,8 @@ class ManifestWriter:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise StarError(f"{self._out_dir}: another star retarget is writing here") from None
+        _HELD_LOCKS.add(fd)
+        stack.callback(_HELD_LOCKS.discard, fd)
 
     def append(self, record: ManifestRecord) -> None:
         """Add one line, in one write (see the module docstring)."""
