@@ -37,7 +37,8 @@ def test_local_positions_are_fk_of_q_on_the_clip_skeleton() -> None:
 
 def test_encode_in_chunks_gives_the_same_bits() -> None:
     # Long clips are encoded a few thousand frames at a time (bounded memory); every step is
-    # per frame, so chunks of any size (1, odd, not dividing T) equal one chunk bit for bit.
+    # per frame (the facing filter per window of frames), so chunks of any size (1, odd, not
+    # dividing T) equal one chunk bit for bit.
     args = synthetic_motion(num_frames=150).to_tensors(torch.float64)
     whole = encode(*args, chunk_frames=10**9)
     for chunk_frames in (1, 7, 149):

@@ -97,15 +97,24 @@ def height_cm(offsets: Tensor) -> Tensor:
     return torch.linalg.vector_norm(offsets[..., list(HEIGHT_JOINTS), :], dim=-1).sum(-1)
 
 
-def _gaussian_filter_nearest(x: Tensor, sigma: float) -> Tensor:
-    """scipy.ndimage.gaussian_filter1d(x, sigma, axis=0, mode="nearest"), truncate 4."""
+def _gaussian_filter_nearest(
+    x: Tensor, sigma: float, chunk_frames: int = ENCODE_CHUNK_FRAMES
+) -> Tensor:
+    """scipy.ndimage.gaussian_filter1d(x, sigma, axis=0, mode="nearest"), truncate 4.
+
+    (T, C) -> (T, C). The window of K = 8 sigma + 1 frames around each frame is gathered
+    ``chunk_frames`` frames at a time: at once it is (T, K, C), 390 MB for 100k frames.
+    """
     radius = int(4.0 * sigma + 0.5)
     taps = torch.arange(-radius, radius + 1, dtype=x.dtype, device=x.device)
     kernel = torch.exp(-0.5 * (taps / sigma) ** 2)
     kernel = kernel / kernel.sum()
-    t = torch.arange(x.shape[0], device=x.device)
-    idx = (t[:, None] + taps.to(torch.int64)[None, :]).clamp(0, x.shape[0] - 1)  # (T, K)
-    return torch.einsum("tk,tkc->tc", kernel.expand(idx.shape), x[idx])
+    out = torch.empty_like(x)
+    for a in range(0, x.shape[0], chunk_frames):
+        t = torch.arange(a, min(a + chunk_frames, x.shape[0]), device=x.device)
+        idx = (t[:, None] + taps.to(torch.int64)[None, :]).clamp(0, x.shape[0] - 1)  # (t, K)
+        out[t] = torch.einsum("tk,tkc->tc", kernel.expand(idx.shape), x[idx])
+    return out
 
 
 def _yaw_quat(angle_rad: Tensor) -> Tensor:
@@ -132,7 +141,8 @@ def encode(
     Memory is bounded over frames: forward kinematics and the per-joint steps run on
     ``chunk_frames`` frames at a time, writing into the one (T + 1, 22, 3) tensor that
     becomes ``local_positions``; only per-frame quantities ((T, 3), (T, 4)) span the clip.
-    Every step is elementwise per frame, so any chunking gives the same bits.
+    Every step is elementwise per frame (the facing filter per frame's window), so any
+    chunking gives the same bits.
 
     Args:
         rotations: (T, 22, 4) local rotations, joint 0's in world.
@@ -180,7 +190,7 @@ def encode(
     across = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True)
     up = torch.tensor([0.0, 1.0, 0.0], dtype=across.dtype, device=across.device)
     forward = torch.linalg.cross(across, up.expand_as(across))
-    forward = _gaussian_filter_nearest(forward, _FACING_SIGMA_FRAMES)
+    forward = _gaussian_filter_nearest(forward, _FACING_SIGMA_FRAMES, chunk_frames)
     forward = forward / torch.linalg.vector_norm(forward, dim=-1, keepdim=True)
     target = torch.tensor([0.0, 0.0, 1.0], dtype=forward.dtype, device=forward.device).expand_as(
         forward
