@@ -144,8 +144,8 @@ class Worker:
         """(rc, stdout, stderr) of one case, or "hang" / "worker died" when the worker is lost.
 
         A hang is ``timeout_s`` of CPU time (an endless loop computes), or ten times that
-        in wall-clock time (a read that blocks): on a loaded machine a normal case can take
-        minutes of wall time at nice 19.
+        in wall-clock time, "stalled" (a read that blocks): on a loaded machine a normal case
+        can take minutes of wall time at nice 19, so ``run_cases`` tries a stalled case again.
         """
         assert self.process.stdin is not None and self.process.stdout is not None
         self.process.stdin.write(f"{path}\n")
@@ -155,7 +155,8 @@ class Worker:
             cpu_s, wall_s = self.cpu_s() - start_cpu, time.perf_counter() - start_wall
             if cpu_s > timeout_s or wall_s > 10 * timeout_s:
                 self.kill()
-                return f"hang ({cpu_s:.0f} s CPU, {wall_s:.0f} s wall)"
+                kind = "hang" if cpu_s > timeout_s else "stalled"
+                return f"{kind} ({cpu_s:.0f} s CPU, {wall_s:.0f} s wall)"
         line = self.process.stdout.readline()
         if not line:
             code = self.process.wait()
@@ -240,6 +241,7 @@ class CaseResult:
     rc: int | None
     failure: str | None
     cli: bool = False  # also run through the real command
+    retried: bool = False  # stalled once (wall time, little CPU) and run again
 
 
 def run_cases(
@@ -282,8 +284,15 @@ def run_cases(
             if mutated.sidecar is not None:
                 (case_dir / mutated.sidecar[0]).write_bytes(mutated.sidecar[1])
             outcome = worker.run(path, timeout_s)
+            retried = isinstance(outcome, str) and outcome.startswith("stalled")
+            if retried:  # a starved machine, or a read that blocks: the second try tells
+                worker.restart()
+                outcome = worker.run(path, timeout_s)
             if isinstance(outcome, str):
-                results.append(CaseResult(fmt, seed, case, mutated.what, None, outcome))
+                if outcome.startswith("stalled"):  # on both tries: a read that blocks
+                    outcome = f"hang: {outcome}, twice"
+                results.append(CaseResult(fmt, seed, case, mutated.what, None, outcome, False,
+                                          retried))  # fmt: skip
                 worker.restart()
             else:
                 rc, out, err = outcome
@@ -291,7 +300,9 @@ def run_cases(
                 through_cli = cli_every is not None and case % cli_every == 0
                 if through_cli and failure is None:
                     failure = _cli_failure(path, rc, timeout_s)
-                results.append(CaseResult(fmt, seed, case, mutated.what, rc, failure, through_cli))
+                results.append(
+                    CaseResult(fmt, seed, case, mutated.what, rc, failure, through_cli, retried)
+                )
             if progress and results[-1].failure is not None:
                 r = results[-1]
                 print(f"  FAIL {fmt} seed {seed} case {case}: {r.failure}  [{r.what}]", flush=True)
@@ -371,6 +382,7 @@ def main(argv: list[str] | None = None) -> int:
             f" through the CLI: {sum(r.cli for r in results)},"
             f" failures: {len(bad)} (internal errors {kinds['internal']}, hangs"
             f" {kinds['hang']}, signals {kinds['signal']}, other {kinds['other']});"
+            f" stalled once and passed on a second try: {sum(r.retried for r in results)};"
             f" {elapsed:.0f} s, {len(results) / elapsed:.2f} cases/s",
             flush=True,
         )
