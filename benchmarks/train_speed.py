@@ -65,6 +65,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=5, help="timed steps (after 2 warm-up)")
     parser.add_argument("--lp-frames", type=int, default=8, help="0: L_lp on all 60 frames")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument(
+        "--matmul",
+        choices=("float32", "bfloat16"),
+        default="float32",
+        help="precision of the network's linear layers (model.star.Linear)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     losses = loss_preset("code")
@@ -74,6 +80,7 @@ def main() -> None:
     data.resample_limbs(torch.Generator().manual_seed(0))
     net = StarNet(ModelConfig())
     net.set_quat_stats(*data.stats)
+    net.set_matmul_dtype(None if args.matmul == "float32" else torch.bfloat16)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3, betas=(0.5, 0.999))
     generator = torch.Generator().manual_seed(0)
     items = torch.arange(16)
@@ -105,7 +112,8 @@ def main() -> None:
                               ("optimiser", t5 - t4), ("step", t5 - t0)):  # fmt: skip
             SECONDS[name].append(seconds)
     print(f"\none training step, batch 16 x 60, code preset, lp_frames {lp_frames or 'all 60'},"
-          f" {args.threads} threads, mean of {args.steps} steps (s per step):")  # fmt: skip
+          f" {args.threads} threads, {args.matmul} matmuls, mean of {args.steps} steps"
+          " (s per step):")  # fmt: skip
     order = ["data", "network forward", "L_all (all terms)", "FK", "skinning (L_lp)",
              "nearest references", "limb_penetration_loss", "constraint_loss",
              "temporal_consistency_loss", "joint_vector_loss", "twist_loss", "backward",
@@ -113,6 +121,25 @@ def main() -> None:
     for name in order:
         values = SECONDS.get(name, [])
         print(f"  {name:<28} {sum(values) / args.steps:7.3f}")
+
+    # The bfloat16 products: the same weights and batch, L_all in full and in low precision.
+    batch = data.batch(torch.Generator().manual_seed(1), 16, 60, 0.5, lp_frames)
+    groups = data.penetration_groups(batch, items, "cpu")
+    values = {}
+    net.eval()  # no dropout: the two passes differ by the products' precision only
+    for dtype in (None, torch.bfloat16):
+        net.set_matmul_dtype(dtype)
+        with torch.no_grad():
+            q_b = net(batch.source.rotations, batch.shape_a, batch.shape_b, batch.source.mask)
+        values[dtype], _ = retarget_loss(
+            losses, q_b, batch.source.rotations, batch.target_offsets, batch.source.offsets,
+            batch.source.local_positions, groups, batch.source.mask, batch.is_self,
+        )  # fmt: skip
+    net.set_matmul_dtype(None)
+    net.train()
+    full, low = values[None].item(), values[torch.bfloat16].item()
+    print(f"\nL_all on one batch, same weights: float32 matmuls {full:.5f}, bfloat16 {low:.5f}"
+          f" ({100 * (low - full) / full:+.3f} %)")  # fmt: skip
 
     # The frame-sampling approximation: exact L_lp on all frames vs sampled-frame estimates.
     batch = data.batch(torch.Generator().manual_seed(1), 16, 60, 0.0, None)

@@ -168,6 +168,21 @@ def test_gradients_are_finite_and_reach_every_parameter() -> None:
     assert net.decoder.out.weight.grad.abs().sum() > 0
 
 
+def test_bfloat16_products_keep_float32_parameters_and_stay_close() -> None:
+    net = _net()
+    q, sa, sb = _inputs(B=2, T=5, seed=4)
+    full = net(q, sa, sb)
+    net.set_matmul_dtype(torch.bfloat16)
+    low = net(q, sa, sb)
+    assert low.dtype == torch.float32 and not torch.equal(low, full)  # the products changed
+    assert (low - full).abs().max() < 0.05  # unit quaternions; bf16 keeps 8 bits of mantissa
+    low.square().sum().backward()
+    for name, p in net.named_parameters():
+        assert p.dtype == torch.float32 and p.grad is not None and p.grad.dtype == p.dtype, name
+    net.set_matmul_dtype(None)
+    assert torch.equal(net(q, sa, sb), full)  # back to nn.Linear bit for bit
+
+
 def test_identity_decoder_bias_flag_starts_near_copy() -> None:
     net = _net(ModelConfig(identity_decoder_bias=True))
     with torch.no_grad():

@@ -33,6 +33,7 @@ from .config import ModelConfig
 __all__ = [
     "Attn",
     "Dropout",
+    "Linear",
     "MLP",
     "TLayer",
     "TokenEncoder",
@@ -83,6 +84,28 @@ class Dropout(nn.Module):
         return f"p={self.p}"
 
 
+class Linear(nn.Linear):
+    """``nn.Linear`` whose product may run in a lower precision, ``matmul_dtype``.
+
+    With ``matmul_dtype = torch.bfloat16`` the input, weight and bias are rounded to bfloat16
+    for the product and the result comes back in the input's dtype: the parameters, their
+    gradients and the optimiser's state stay float32, as in mixed-precision training. Only the
+    matrix products change precision (not attention, LayerNorm or the losses), which is where a
+    CPU with AMX gains (torch.autocast also casts the many small elementwise ops, which here made
+    the step slower). None (the default): the input's dtype, bit for bit ``nn.Linear``.
+    """
+
+    matmul_dtype: torch.dtype | None = None
+
+    def forward(self, x: Tensor) -> Tensor:
+        """(..., in_features) -> (..., out_features), in x's dtype."""
+        dtype = self.matmul_dtype
+        if dtype is None or dtype == x.dtype:
+            return super().forward(x)
+        bias = None if self.bias is None else self.bias.to(dtype)
+        return functional.linear(x.to(dtype), self.weight.to(dtype), bias).to(x.dtype)
+
+
 class Attn(nn.Module):
     """Multi-head self-attention of [C] ``Attention`` (Decision 3).
 
@@ -95,8 +118,8 @@ class Attn(nn.Module):
         super().__init__()
         self.heads = heads
         self.scale = d_in**-0.5
-        self.qkv = nn.Linear(d_in, 3 * d_in)
-        self.proj = nn.Linear(d_in, d_out)
+        self.qkv = Linear(d_in, 3 * d_in)
+        self.proj = Linear(d_in, d_out)
         self.drop = Dropout(dropout)
 
     def forward(self, x: Tensor, key_valid: Tensor | None = None) -> Tensor:
@@ -116,8 +139,8 @@ class MLP(nn.Module):
 
     def __init__(self, d: int, dropout: float) -> None:
         super().__init__()
-        self.fc1 = nn.Linear(d, 2 * d)
-        self.fc2 = nn.Linear(2 * d, d)
+        self.fc1 = Linear(d, 2 * d)
+        self.fc2 = Linear(2 * d, d)
         self.drop = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -175,7 +198,7 @@ class TokenEncoder(nn.Module):
     ) -> None:
         super().__init__()
         self.sinusoidal_pe = sinusoidal_pe
-        self.token = nn.Linear(d_in, d_token)
+        self.token = Linear(d_in, d_token)
         self.layer = TLayer(d_token, heads, d_out, dropout)
 
     def forward(self, x: Tensor, key_valid: Tensor | None = None) -> Tensor:
@@ -224,10 +247,10 @@ class Decoder(nn.Module):
         super().__init__()
         self.out_channels = 6 if config.use_rot6d else 4
         width = config.fused_channels
-        self.joint = nn.Linear(width, width)
+        self.joint = Linear(width, width)
         self.drop = Dropout(config.dropout)
-        self.per_joint = nn.Linear(width, config.decoder_joint_channels)
-        self.out = nn.Linear(
+        self.per_joint = Linear(width, config.decoder_joint_channels)
+        self.out = Linear(
             NUM_JOINTS * config.decoder_joint_channels, len(LIMB_JOINTS) * self.out_channels
         )
 
@@ -331,6 +354,12 @@ class StarNet(nn.Module):
             mean, std = self.quat_mean[self.limb_index], self.quat_std[self.limb_index]
             identity = (quat_identity(mean.shape[:-1], like=mean) - mean) / std
         self.decoder.out.bias.copy_(identity.reshape(-1))
+
+    def set_matmul_dtype(self, dtype: torch.dtype | None) -> None:
+        """Run every linear layer's product in ``dtype`` (``Linear``); None: full precision."""
+        for module in self.modules():
+            if isinstance(module, Linear):
+                module.matmul_dtype = dtype
 
     @torch.no_grad()
     def set_quat_stats(self, mean: Tensor, std: Tensor) -> None:

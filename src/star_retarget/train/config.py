@@ -49,6 +49,8 @@ class TrainConfig:
     checkpoint_every: int = 100  # steps between resume checkpoints
     max_clips: int | None = None  # use only the first clips (tests, smoke runs)
     device: Literal["auto", "cpu", "cuda"] = "auto"
+    # Precision of the network's linear layers (model.star.Linear); parameters stay float32.
+    matmul: Literal["float32", "bfloat16"] = "float32"
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "shape_draws", "val_every", "checkpoint_every"):

@@ -217,6 +217,7 @@ def train(
 
     net = StarNet(config.model)
     net.set_quat_stats(*data.stats)
+    net.set_matmul_dtype(torch.bfloat16 if config.matmul == "bfloat16" else None)
     net.to(device)
     model: torch.nn.Module = net
     if world > 1:
