@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import multiprocessing
 import sys
 from pathlib import Path
 
@@ -154,6 +155,28 @@ def test_animation_only_file_has_no_character(shared_data: Path) -> None:
     path = shared_data / "mixamo" / "fbx" / "clips" / "Ortiz" / "Situp To Idle.fbx"
     with pytest.raises(StarInputError, match="no skinned mesh"):
         load_character(path)
+
+
+def _vertices_in_child(path: Path, conn) -> None:
+    try:
+        conn.send(load_character(path).num_vertices)
+    except BaseException as err:  # a process boundary: sent to the test, which fails on it
+        conn.send(repr(err))
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="batch workers are forked on Linux only")
+def test_a_forked_process_reads_fbx_after_its_parent_did(shared_data: Path) -> None:
+    # Batch workers are forked after the batch read its FBX target: the fork server that read
+    # started is the parent's child, and the worker's first FBX read must not try to use it.
+    path = shared_data / "fbx" / "x_bot.fbx"
+    vertices = load_character(path).num_vertices  # this process's fork server runs now
+    context = multiprocessing.get_context("fork")
+    ours, theirs = context.Pipe()
+    child = context.Process(target=_vertices_in_child, args=(path, theirs))
+    child.start()
+    assert ours.poll(120), "the forked reader hung"
+    assert ours.recv() == vertices
+    child.join()
 
 
 def test_missing_ufbx_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from star_retarget.errors import StarError, StarInputError
-from star_retarget.io import load_motion
+from star_retarget.io import load_character, load_motion
 from star_retarget.retarget import motion_files, retarget_folder
 from star_retarget.retarget.batch_manifest import ManifestWriter
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
@@ -235,3 +235,20 @@ def test_forked_workers_after_this_process_ran_openmp_threads(tmp_path) -> None:
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert run.returncode == 0, run.stderr
     assert run.stdout.split() == ["done,done"]
+
+
+def test_fbx_clips_onto_an_fbx_target_with_two_jobs(tmp_path, shared_data) -> None:
+    # The FBX reader runs in a child process: a worker must be allowed children, and a forked
+    # worker must start its own fork server (the batch's already read the FBX target).
+    pytest.importorskip("ufbx")
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for name in ("Situp To Idle", "Removing Driver"):
+        (clips / f"{name}.fbx").symlink_to(shared_data / f"mixamo/fbx/clips/Ortiz/{name}.fbx")
+    target = load_character(shared_data / "fbx" / "x_bot.fbx")
+    one = retarget_folder(clips, target, tmp_path / "one", progress=False)
+    two = retarget_folder(clips, target, tmp_path / "two", jobs=2, progress=False)
+    assert [i.status for i in two] == [i.status for i in one] == ["done", "done"]
+    for item in one:
+        name = item.outputs[0].name
+        assert (tmp_path / "two" / name).read_bytes() == item.outputs[0].read_bytes()

@@ -26,7 +26,9 @@ a child does no torch work: the rig conversion (``rig``) runs in the caller.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import traceback
 from collections.abc import Callable
@@ -330,6 +332,26 @@ def _child(
     finally:
         conn.close()
         os._exit(0)  # no destructors: ufbx's wrappers would crash the child on the way out
+
+
+def _own_fork_server_after_fork() -> None:
+    """In a forked child (a batch worker), forget the parent's fork server.
+
+    It is the parent's child, not this process's: multiprocessing would ``waitpid`` it and
+    fail (ChildProcessError) at the child's first FBX read. The child's copy of the server's
+    keep-alive pipe is closed so the server still ends with the parent; the child starts its
+    own server when it first needs one.
+    """
+    server = multiprocessing.forkserver._forkserver
+    if getattr(server, "_forkserver_pid", None) is None:
+        return
+    with contextlib.suppress(OSError, TypeError):
+        os.close(server._forkserver_alive_fd)
+    server._forkserver_alive_fd = server._forkserver_address = server._forkserver_pid = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_own_fork_server_after_fork)
 
 
 def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) -> Any:

@@ -124,9 +124,9 @@ class _Workers:
         ours, theirs = self._context.Pipe()
         forked = self._context.get_start_method() == "fork"
         inherited = [c for c in self._ours if not c.closed] if forked else []
-        process = self._context.Process(
-            target=_serve, args=(theirs, self._setup, inherited), daemon=True
-        )
+        # Not a daemon: a daemonic process may not start children, and the FBX reader runs
+        # in one. ``results`` ends every worker it started, and an orphan ends with its pipe.
+        process = self._context.Process(target=_serve, args=(theirs, self._setup, inherited))
         process.start()
         theirs.close()
         self._processes.append(process)
