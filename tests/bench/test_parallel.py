@@ -77,3 +77,16 @@ def test_a_bad_file_in_a_worker_raises_its_error_here(
 def test_a_bad_runner_configuration_fails_before_any_worker_starts(shared_data: Path) -> None:
     with pytest.raises(StarError, match="unknown method 'nope'"):
         run_pairs(_pairs(shared_data), functools.partial(Runner, ["nope"]), workers=2)
+
+
+def test_workers_read_fbx_clips(shared_data: Path) -> None:
+    # The FBX reader parses in a child process, which a Pool's daemonic worker may not start.
+    pytest.importorskip("ufbx")
+    clips = shared_data / "mixamo/fbx/clips/Ortiz"
+    target = shared_data / "mixamo/characters/Mousey.npz"
+    pairs = [Pair("test", clips / f"{name}.fbx", None, target, None)
+             for name in ("Situp To Idle", "Removing Driver")]  # fmt: skip
+    results = run_pairs(pairs, functools.partial(Runner, ["copy"], pen=False), workers=2,
+                        progress=False)  # fmt: skip
+    assert [r.pair for r in results] == pairs
+    assert all(r.methods["copy"] for r in results)

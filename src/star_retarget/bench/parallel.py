@@ -30,6 +30,9 @@ def _start_worker(make_runner: Callable[[], Runner]) -> None:
     # their OpenMP threads (all cores), which use a core the other worker leaves idle: 1 OpenMP
     # thread per worker took 83 and 96 s against 78 s on a 16-pair slice.
     torch.set_num_threads(1)
+    # A Pool's workers are daemons, and a daemon may not start processes; the FBX reader
+    # parses in a child process. The Pool still ends its workers itself.
+    multiprocessing.current_process().daemon = False
     _worker_runner = make_runner()
 
 
