@@ -151,6 +151,15 @@ def test_cluster_vertex_index_out_of_range(shared_data: Path) -> None:
         fbx.read_character(io.BytesIO(case.data), "x_bot.fbx")
 
 
+def test_non_finite_bind_pose(shared_data: Path) -> None:
+    # Found by the long fuzz job (fbx seed 1 case 7333): eight 0xff bytes in Situp To Idle.fbx
+    # make a bind matrix NaN, which reached the Skeleton's own check as an internal error.
+    rng = np.random.default_rng([1, FORMATS.index("fbx"), 7333])
+    case = mutate("fbx", load_seeds(shared_data, "fbx"), rng)
+    with pytest.raises(StarInputError, match="bind pose: value nan is not within"):
+        fbx.read_motion(io.BytesIO(case.data), "Situp To Idle.fbx")
+
+
 def test_animation_only_file_has_no_character(shared_data: Path) -> None:
     path = shared_data / "mixamo" / "fbx" / "clips" / "Ortiz" / "Situp To Idle.fbx"
     with pytest.raises(StarInputError, match="no skinned mesh"):

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
+from ._limits import check_finite_cm
 from .rig import (
     bind_skeleton,
     clip_index,
@@ -168,6 +169,7 @@ def read_character(
     names, parents, bind_world, vertices, faces, weights, unit_m = _isolated(
         _parse_character, stream.read(), source
     )
+    check_finite_cm(source, "bind pose", bind_world)
     skeleton, _ = bind_skeleton(names, parents, bind_world, 1.0)
     character = Character(
         source.name.split(".")[0],
@@ -282,6 +284,8 @@ def read_motion(
     """
     source = Path(source)
     names, parents, bind_world, world, fps = _isolated(_parse_motion, stream.read(), source, clip)
+    check_finite_cm(source, "bind pose", bind_world)
+    check_finite_cm(source, "animation", world)
     skeleton, bind_rotations = bind_skeleton(names, parents, bind_world, 1.0)
     return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
 
