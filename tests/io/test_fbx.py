@@ -160,6 +160,16 @@ def test_non_finite_bind_pose(shared_data: Path) -> None:
         fbx.read_motion(io.BytesIO(case.data), "Situp To Idle.fbx")
 
 
+def test_overflowing_skin_bind_matrix(shared_data: Path) -> None:
+    # Found by the long fuzz job (fbx seed 1 case 5040): ten random bytes in x_bot.fbx make a
+    # skin cluster's bind matrix overflow (RuntimeWarnings, then NaN vertices that reached the
+    # Character's own check as an internal error).
+    rng = np.random.default_rng([1, FORMATS.index("fbx"), 5040])
+    case = mutate("fbx", load_seeds(shared_data, "fbx"), rng)
+    with pytest.raises(StarInputError, match="bind matrices put vertices beyond"):
+        fbx.read_character(io.BytesIO(case.data), "x_bot.fbx")
+
+
 def test_animation_only_file_has_no_character(shared_data: Path) -> None:
     path = shared_data / "mixamo" / "fbx" / "clips" / "Ortiz" / "Situp To Idle.fbx"
     with pytest.raises(StarInputError, match="no skinned mesh"):

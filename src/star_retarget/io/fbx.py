@@ -39,7 +39,7 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
-from ._limits import check_finite_cm
+from ._limits import MAX_ABS_CM, check_finite_cm
 from .rig import (
     bind_skeleton,
     clip_index,
@@ -214,15 +214,23 @@ def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
                 bone = ids[cluster.bone_node.element_id]
                 if bone not in rig_index:
                     raise scene.error(f"cluster {cluster.name!r} binds a node outside the rig")
-                m = _matrix(cluster.bind_to_world) @ _matrix(cluster.geometry_to_bone)
-                np.add.at(world, idx, w[:, None] * (v[idx] @ m[:3, :3].T + m[:3, 3]))
+                with np.errstate(all="ignore"):  # a broken bind matrix: refused below
+                    m = _matrix(cluster.bind_to_world) @ _matrix(cluster.geometry_to_bone)
+                    np.add.at(world, idx, w[:, None] * (v[idx] @ m[:3, :3].T + m[:3, 3]))
                 np.add.at(w_full[:, rig_index[bone]], idx, w)
             sums = w_full.sum(axis=1, keepdims=True)
             if (sums <= 0).any():
                 raise scene.error(
                     f"mesh {mesh.name!r}: {int((sums <= 0).sum())} unweighted vertices"
                 )
-            vertices.append(world / sums)
+            with np.errstate(all="ignore"):
+                bound = world / sums
+            if not (np.abs(bound) <= MAX_ABS_CM).all():  # NaN compares False: refused too
+                raise scene.error(
+                    f"mesh {mesh.name!r}: its skin's bind matrices put vertices beyond"
+                    f" ±{MAX_ABS_CM:g} cm or at non-finite positions"
+                )
+            vertices.append(bound)
             weights.append(w_full / sums)
             faces.append(_triangles(scene, mesh) + count)
             count += len(v)
