@@ -41,9 +41,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from .mutators import FORMATS, load_seeds, mutate
+from .mutators import FORMATS, fuzz_case, load_seeds
 
 __all__ = ["CaseResult", "Worker", "check", "run_cases"]
 
@@ -275,8 +273,7 @@ def run_cases(
         for case in range(first, first + num_cases):
             if budget_s is not None and time.perf_counter() - start > budget_s:
                 break
-            rng = np.random.default_rng([seed, FORMATS.index(fmt), case])
-            mutated = mutate(fmt, seeds, rng)
+            mutated = fuzz_case(fmt, seeds, seed, case)
             case_dir = folder / f"{fmt.replace('.', '_')}_{case}"
             case_dir.mkdir()
             path = case_dir / f"fuzz{mutated.suffix}"

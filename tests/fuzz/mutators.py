@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FORMATS", "Case", "build_glb", "load_seeds", "mutate", "split_glb"]
+__all__ = ["FORMATS", "Case", "build_glb", "fuzz_case", "load_seeds", "mutate", "split_glb"]
 
 FORMATS = ("bvh", "bvh.gz", "glb", "gltf", "npz", "fbx")
 
@@ -419,3 +419,9 @@ def mutate(fmt: str, seeds: list[tuple[str, bytes]], rng: np.random.Generator) -
         return Case(case.suffix, case.data, f"{label}: {case.what}", case.sidecar)
     data, whats = _BYTE_MUTATORS[fmt](seed, rng)
     return Case(f".{fmt}", data, f"{label}: {'; '.join(whats)}")
+
+
+def fuzz_case(fmt: str, seeds: list[tuple[str, bytes]], seed: int, case: int) -> Case:
+    """Case number ``case`` of a run of format ``fmt`` with ``seed``: what the harness runs and
+    a regression test replays."""
+    return mutate(fmt, seeds, np.random.default_rng([seed, FORMATS.index(fmt), case]))

@@ -17,7 +17,7 @@ from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import fbx, load_character, load_motion
 from star_retarget.io._stream import open_binary
 
-from ..fuzz.mutators import FORMATS, load_seeds, mutate
+from ..fuzz.mutators import fuzz_case, load_seeds
 
 pytest.importorskip("ufbx")
 
@@ -145,8 +145,7 @@ def test_truncated_real_fbx(shared_data: Path) -> None:
 def test_cluster_vertex_index_out_of_range(shared_data: Path) -> None:
     # Found by the long fuzz job (fbx seed 1 case 504, replayed here by the mutator): nine
     # random bytes in x_bot.fbx turn a skin cluster's vertex index into 2,667,584,527.
-    rng = np.random.default_rng([1, FORMATS.index("fbx"), 504])
-    case = mutate("fbx", load_seeds(shared_data, "fbx"), rng)
+    case = fuzz_case("fbx", load_seeds(shared_data, "fbx"), 1, 504)
     with pytest.raises(StarInputError, match="an index outside the mesh's 14232 vertices"):
         fbx.read_character(io.BytesIO(case.data), "x_bot.fbx")
 
@@ -154,8 +153,7 @@ def test_cluster_vertex_index_out_of_range(shared_data: Path) -> None:
 def test_non_finite_bind_pose(shared_data: Path) -> None:
     # Found by the long fuzz job (fbx seed 1 case 7333): eight 0xff bytes in Situp To Idle.fbx
     # make a bind matrix NaN, which reached the Skeleton's own check as an internal error.
-    rng = np.random.default_rng([1, FORMATS.index("fbx"), 7333])
-    case = mutate("fbx", load_seeds(shared_data, "fbx"), rng)
+    case = fuzz_case("fbx", load_seeds(shared_data, "fbx"), 1, 7333)
     with pytest.raises(StarInputError, match="bind pose: value nan is not within"):
         fbx.read_motion(io.BytesIO(case.data), "Situp To Idle.fbx")
 
@@ -164,8 +162,7 @@ def test_overflowing_skin_bind_matrix(shared_data: Path) -> None:
     # Found by the long fuzz job (fbx seed 1 case 5040): ten random bytes in x_bot.fbx make a
     # skin cluster's bind matrix overflow (RuntimeWarnings, then NaN vertices that reached the
     # Character's own check as an internal error).
-    rng = np.random.default_rng([1, FORMATS.index("fbx"), 5040])
-    case = mutate("fbx", load_seeds(shared_data, "fbx"), rng)
+    case = fuzz_case("fbx", load_seeds(shared_data, "fbx"), 1, 5040)
     with pytest.raises(StarInputError, match="bind matrices put vertices beyond"):
         fbx.read_character(io.BytesIO(case.data), "x_bot.fbx")
 
