@@ -63,11 +63,15 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
+def atomic_write(
+    path: str | os.PathLike, mode: str = "wb", *, remove_stale: bool = True
+) -> Iterator[IO]:
     """Open a temporary file beside ``path``; on a clean exit rename it to ``path``.
 
     On any exception (KeyboardInterrupt included) the temporary file is removed and
-    ``path`` is left as it was, so no reader ever sees half a file.
+    ``path`` is left as it was, so no reader ever sees half a file. ``remove_stale`` first
+    removes the folder's stale temporaries (``remove_stale_temporaries``, a scan of the
+    folder); a writer of many files that did that once for each folder passes False.
 
     Raises:
         StarInputError: if the folder cannot be made or written, or ``path`` is a folder
@@ -78,7 +82,8 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
         raise StarInputError(path, "cannot write: it is a folder")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        remove_stale_temporaries(path.parent)
+        if remove_stale:
+            remove_stale_temporaries(path.parent)
         fd, tmp = tempfile.mkstemp(
             dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp"
         )

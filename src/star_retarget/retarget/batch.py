@@ -350,7 +350,9 @@ def _finish(
     if error is None:
         try:
             for name, data in zip(item.outputs, result.data, strict=True):
-                with io.atomic_write(out_dir / name, "wb") as stream:
+                # Stale temporaries were removed from every output folder before the run:
+                # a scan per write would cost a batch time quadratic in a folder's clips.
+                with io.atomic_write(out_dir / name, "wb", remove_stale=False) as stream:
                     stream.write(data)
                 digest = hashlib.sha256(data).hexdigest()
                 outputs.append({"path": name, "sha256": digest, "bytes": len(data)})
