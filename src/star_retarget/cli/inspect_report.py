@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import io
-from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Skeleton
+from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion, Skeleton
 from ..errors import StarInputError
 from ..io.rest_pose import canonicalize_motion
 from ..io.rig_mapping import closest_name_map
@@ -66,11 +66,13 @@ def _rig_report(skeleton: Skeleton, path: Path, joint_map: io.NameMap | None) ->
     return report
 
 
-def _clips(path: Path) -> list[dict[str, Any]]:
+def _clips(path: Path, chosen: Motion) -> list[dict[str, Any]]:
+    """Every clip's frames and rate; ``chosen`` (already read) is a one-clip file's clip."""
+    names = io.clip_names(path)
     clips = []
-    for k, name in enumerate(io.clip_names(path)):
+    for k, name in enumerate(names):
         try:
-            raw = io.load_motion(path, canonical=False, clip=k)
+            raw = chosen if len(names) == 1 else io.load_motion(path, canonical=False, clip=k)
         except StarInputError as err:
             clips.append({"index": k, "name": name, "error": err.cause})
             continue
@@ -115,11 +117,16 @@ def contacts_report(
     return report
 
 
-def _motion_part(path: Path, args: argparse.Namespace, report: dict[str, Any]) -> None:
-    """Clips, the chosen clip's frames as loaded, a dropped frame; h from the canonical clip."""
-    report["clips"] = _clips(path)
-    clip = clip_choice(path, args.clip)
-    raw = io.load_motion(path, canonical=False, clip=clip)
+def _motion_part(
+    path: Path, args: argparse.Namespace, report: dict[str, Any], raw: Motion | None = None
+) -> None:
+    """Clips, the chosen clip's frames as loaded, a dropped frame; h from the canonical clip.
+
+    ``raw``: the chosen clip on the file's own rig, when the caller has read it already.
+    """
+    if raw is None:
+        raw = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
+    report["clips"] = _clips(path, raw)
     report.update(clip=raw.name, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
     if report["mapping_error"] is not None:
         return
@@ -151,7 +158,7 @@ def _report(path: Path, kind: str, args: argparse.Namespace) -> dict[str, Any]:
     motion = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
     report.update(_rig_report(motion.skeleton, path, joint_map))
     report.update(vertices=None, mesh_height_cm=None)
-    _motion_part(path, args, report)
+    _motion_part(path, args, report, motion)
     return report
 
 
