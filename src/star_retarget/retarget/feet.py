@@ -34,6 +34,7 @@ __all__ = [
 # Per foot (left, right): the ankle ("heel") and toe joints, and the leg above them.
 ANKLES = (CANONICAL_JOINTS.index("LeftFoot"), CANONICAL_JOINTS.index("RightFoot"))
 TOES = (CANONICAL_JOINTS.index("LeftToeBase"), CANONICAL_JOINTS.index("RightToeBase"))
+_SKATE_JOINTS = [*ANKLES, *TOES]  # the order of FootContacts' (heel, toe) columns
 CHUNK_FRAMES = 512  # frames posed and skinned at once: memory does not grow with a clip
 
 
@@ -163,9 +164,8 @@ def foot_report(
         contacts: the source's contacts, T frames.
         fps: frames per second.
     """
-    joints = list(ANKLES) + list(TOES)
     lowest = geometry.lowest_y(global_rotations, positions)  # (T, 2)
-    return _foot_report(lowest, positions[:, joints], contacts, fps)
+    return _foot_report(lowest, positions[:, _SKATE_JOINTS], contacts, fps)
 
 
 def _foot_report(lowest: Tensor, feet: Tensor, contacts: FootContacts, fps: float) -> FootReport:
@@ -186,9 +186,8 @@ def motion_foot_report(motion: Motion, character: Character, contacts: FootConta
     """``foot_report`` of a clip on a character's canonical skeleton (``retarget``'s result),
     posed ``CHUNK_FRAMES`` frames at a time."""
     geometry = FootGeometry.of(character)
-    joints = list(ANKLES) + list(TOES)
     lowest, feet = [], []
     for global_rotations, positions in _world_positions(motion):
         lowest.append(geometry.lowest_y(global_rotations, positions))
-        feet.append(positions[:, joints])
+        feet.append(positions[:, _SKATE_JOINTS])
     return _foot_report(torch.cat(lowest), torch.cat(feet), contacts, motion.fps)
