@@ -23,8 +23,8 @@ from star_retarget.errors import StarInputError
 from star_retarget.losses import loss_preset, retarget_loss
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
-from star_retarget.model.star import StarNet
-from star_retarget.train import TrainConfig, load_model, save_model, train
+from star_retarget.model.star import Dropout, StarNet
+from star_retarget.train import TrainConfig, load_model, loop, save_model, train
 from star_retarget.train.data import TrainingData
 
 
@@ -153,6 +153,37 @@ def test_resume_continues_the_same_loss_curve(tmp_path: Path, shared_data: Path)
     assert _log(tmp_path / "cut" / "log.csv") == _log(tmp_path / "whole" / "log.csv")
     with pytest.raises(StarInputError, match="config differs"):
         train(replace(config, lr=0.5), tmp_path / "cut", resume=True)
+
+
+def test_each_ddp_rank_draws_its_own_dropout_masks(
+    tmp_path: Path, shared_data: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Rank 0 and rank 1 of 2, one after the other in this process: the same global batches,
+    # each rank its own half. One seed on both would drop out the same elements of the halves.
+    config = _config(shared_data, epochs=1, model=ModelConfig())
+    monkeypatch.setattr(torch.nn.parallel, "DistributedDataParallel", lambda net: net)
+    monkeypatch.setattr(loop.dist, "barrier", lambda: None)
+    dropout_forward = Dropout.forward
+    masks: dict[int, list[torch.Tensor]] = {0: [], 1: []}
+    for rank in (0, 1):
+
+        def record(self: Dropout, x: torch.Tensor, rank: int = rank) -> torch.Tensor:
+            before = torch.get_rng_state()
+            out = dropout_forward(self, x)
+            if self.training and self.p > 0:  # the same draw again, on ones: the mask itself
+                after = torch.get_rng_state()
+                torch.set_rng_state(before)
+                masks[rank].append(dropout_forward(self, torch.ones_like(x)) != 0)
+                torch.set_rng_state(after)
+            return out
+
+        monkeypatch.setattr(Dropout, "forward", record)
+        monkeypatch.setattr(loop, "_world", lambda rank=rank: (rank, 2))
+        train(config, tmp_path / f"rank{rank}")
+    assert len(masks[0]) == len(masks[1]) > 0
+    same = [bool(torch.equal(a, b)) for a, b in zip(masks[0], masks[1], strict=True)]
+    assert not any(same)
+    assert 0.75 < float(torch.cat([m.flatten() for m in masks[1]]).float().mean()) < 0.85
 
 
 @pytest.mark.slow

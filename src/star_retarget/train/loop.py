@@ -94,6 +94,18 @@ def _world() -> tuple[int, int]:
     return dist.get_rank(), dist.get_world_size()
 
 
+def _dropout_seed(seed: int, rank: int, step: int) -> int:
+    """The seed of rank > 0's dropout masks at ``step``.
+
+    Each rank drops out its own slice of the batch; with one seed on every rank, items i and
+    i + B / world would get the same masks. Rank 0 keeps ``config.seed``'s stream, so a
+    1-process run is unchanged and resumes from the checkpoint's RNG state; the other ranks
+    reseed every step from (seed, rank, step), so a resumed run draws their masks again
+    without every rank's RNG state in the checkpoint.
+    """
+    return ((seed * 1_000_003 + rank) * 1_000_003 + step) % 2**63
+
+
 def _slices(batch_size: int, rank: int, world: int) -> Tensor:
     if batch_size % world:
         raise StarError(f"batch_size {batch_size} does not split over {world} processes")
@@ -273,6 +285,8 @@ def train(
     with logging_redirect_tqdm():
         for step, batch in batches():
             started = time.perf_counter()
+            if rank:
+                torch.manual_seed(_dropout_seed(config.seed, rank, step))
             batch = batch.to(device)
             source = batch.source
             q_a = source.rotations[mine]
