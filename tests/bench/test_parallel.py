@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import multiprocessing.pool
 from pathlib import Path
 
 import numpy as np
@@ -90,3 +91,22 @@ def test_workers_read_fbx_clips(shared_data: Path) -> None:
                         progress=False)  # fmt: skip
     assert [r.pair for r in results] == pairs
     assert all(r.methods["copy"] for r in results)
+
+
+def test_workers_exit_on_their_own_before_the_pool_ends(
+    shared_data: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A worker terminated at the end (a Pool's with-block) leaves its semaphores registered:
+    # tqdm's lock, made by the optimize method's progress bar. Python's resource tracker then
+    # warned of "leaked semaphore objects" at exit, in about 2 of 3 runs.
+    exit_codes = []
+    terminate = multiprocessing.pool.Pool.terminate
+
+    def record(self: multiprocessing.pool.Pool) -> None:
+        exit_codes.extend(process.exitcode for process in self._pool)
+        terminate(self)
+
+    monkeypatch.setattr(multiprocessing.pool.Pool, "terminate", record)
+    make_runner = functools.partial(Runner, ["copy"], pen=False)
+    run_pairs(_pairs(shared_data)[:2], make_runner, workers=2, progress=False)
+    assert exit_codes == [0, 0]

@@ -95,13 +95,19 @@ def run_pairs(
     results_by_index: dict[int, PairResult] = {}
     jobs = [(task, [pairs[i] for i in task]) for task in tasks]
     context = multiprocessing.get_context("spawn")
+    pool = context.Pool(min(workers, len(tasks)), _start_worker, (make_runner,))
     try:
-        # Leaving the block terminates the workers: on an error or Ctrl-C nothing waits for
-        # the running tasks (concurrent.futures' executor would finish them first).
-        with context.Pool(min(workers, len(tasks)), _start_worker, (make_runner,)) as pool:
-            for indices, results in pool.imap_unordered(_run_task, jobs):
-                results_by_index.update(zip(indices, results, strict=True))
-                bar.update(len(indices))
+        for indices, results in pool.imap_unordered(_run_task, jobs):
+            results_by_index.update(zip(indices, results, strict=True))
+            bar.update(len(indices))
+        # Done: the workers exit on their own and run their finalizers. A terminated worker
+        # leaves its semaphores (tqdm's lock, made by the optimize method's progress bar)
+        # registered, and the resource tracker warned of them at exit.
+        pool.close()
+        pool.join()
     finally:
+        # On an error or Ctrl-C nothing waits for the running tasks (concurrent.futures'
+        # executor would finish them first).
+        pool.terminate()
         bar.close()
     return [results_by_index[i] for i in range(len(pairs))]
