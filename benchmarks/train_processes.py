@@ -1,10 +1,11 @@
 """Seconds per training step of the real ``star train`` loop: one process, or N under torchrun.
 
-On a CPU, one process runs each of the network's many small operations on all cores, and the
-cores wait on each other at every one. N processes of one thread each (DDP, ``torchrun
---nproc_per_node N``) split the batch instead: each runs half of it alone, and only the
-gradients (376,224 numbers) are averaged. The two compute the same step (the DDP test in
-``tests/train`` compares them), so the faster is the one to use.
+One process splits each of the network's many small operations over all cores, which wait
+for each other at the end of every one; N processes of one thread each (DDP, ``torchrun
+--nproc_per_node N``) split the batch instead, each running its share alone, and average only
+the gradients (376,224 numbers). That is our reading of why N processes can be faster; on this
+2-core CPU they took 0.76-1.06 x one process's time, run to run (README). The two compute the
+same step (the DDP test in ``tests/train`` compares them), so the faster is the one to use.
 
 Runs the command below for one epoch (the `code` preset: batch 16 x 60 frames, Decision 4's
 sample counts, 34 steps on the shared data) in each setting, and prints the median of the
@@ -41,6 +42,7 @@ def _seconds_per_step(processes: int, matmul: str, out: Path) -> tuple[float, fl
     env = dict(os.environ)
     if processes == 1:
         command = [sys.executable, *train]
+        env["OMP_NUM_THREADS"] = str(os.cpu_count() or 1)  # the "1 x cores" of the table
     else:
         launch = ["-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={processes}"]
         command = [sys.executable, *launch, *train]
