@@ -28,6 +28,20 @@ def _manifest(out: Path) -> list[bytes]:
     return path.read_bytes().splitlines(keepends=True) if path.exists() else []
 
 
+def _processes_naming(path: Path) -> list[int]:
+    """Live processes whose command line holds ``path`` (Linux /proc; none elsewhere)."""
+    pids = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            arguments = cmdline.read_bytes().split(b"\0")
+            status = (cmdline.parent / "stat").read_text().split(") ")[-1]
+        except OSError:  # exited meanwhile
+            continue
+        if str(path).encode() in arguments and not status.startswith("Z"):
+            pids.append(int(cmdline.parent.name))
+    return pids
+
+
 def test_kill_9_and_resume(tmp_path: Path, capsys) -> None:
     clips = tmp_path / "clips"
     for i in range(NUM_CLIPS):
@@ -50,6 +64,12 @@ def test_kill_9_and_resume(tmp_path: Path, capsys) -> None:
         time.sleep(0.005)
     killed.send_signal(signal.SIGKILL)
     killed.wait()
+    # Its orphaned workers see their pipes close and exit after the item they are on.
+    orphans = _processes_naming(out)
+    while orphans and time.monotonic() < deadline:
+        time.sleep(0.05)
+        orphans = _processes_naming(out)
+    assert not orphans, f"worker processes {orphans} outlived the killed batch"
     finished = _manifest(out)
     assert 1 <= len(finished) < NUM_CLIPS, "the run was not killed part-way"
 

@@ -17,8 +17,9 @@ before anything else: GNU OpenMP cannot start threads in the child of a process 
 threads ran (measured: a forked child's two-thread matmul hangs; one thread runs).
 
 Workers ignore Ctrl-C; the batch ends them. When the batch's process is killed outright, each
-worker sees its pipe close (a forked worker first closes the batch's ends of the other workers'
-pipes, which it inherits) and exits after at most the item it is on, writing nothing.
+worker sees its pipe close (a forked worker first closes the batch's ends of its own and the
+other workers' pipes, which it inherits) and exits after at most the item it is on, writing
+nothing.
 
 Ray: one actor per CPU of the cluster (or ``jobs``), each building the method once from
 the setup put in the object store once (characters, settings and the model file's bytes,
@@ -82,7 +83,8 @@ def _send(conn: Connection, message: object) -> bool:
 def _serve(conn: Connection, setup: BatchSetup, inherited: Sequence[Connection] = ()) -> None:
     """A worker process: build the method, then run items until told to stop or orphaned.
 
-    ``inherited``: the batch's ends of the other workers' pipes, which a fork copies.
+    ``inherited``: the batch's ends of the workers' pipes (this one's included), which a fork
+    copies.
     """
     threadpool_limits(1)  # first of all: a forked child's OpenMP must stay on one thread
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the batch's process handles Ctrl-C
@@ -123,7 +125,10 @@ class _Workers:
     def _start(self) -> tuple[Connection, BaseProcess]:
         ours, theirs = self._context.Pipe()
         forked = self._context.get_start_method() == "fork"
-        inherited = [c for c in self._ours if not c.closed] if forked else []
+        # A fork copies the batch's end of this worker's own pipe too: open in the worker, it
+        # would keep the worker's end from ever reading end-of-file, so an orphan would wait
+        # forever instead of exiting when the batch's process is killed.
+        inherited = [c for c in (*self._ours, ours) if not c.closed] if forked else []
         # Not a daemon: a daemonic process may not start children, and the FBX reader runs
         # in one. ``results`` ends every worker it started, and an orphan ends with its pipe.
         process = self._context.Process(target=_serve, args=(theirs, self._setup, inherited))
