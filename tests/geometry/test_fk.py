@@ -18,6 +18,7 @@ from star_retarget.geometry import (
     quat_mul,
     quat_normalize,
     quat_rotate,
+    rest_positions,
 )
 
 from ._synthetic import synthetic_offsets
@@ -31,6 +32,14 @@ def test_rest_pose_gives_cumulative_offsets() -> None:
     expected = Skeleton.canonical(offsets.numpy()).rest_positions_cm
     assert_close(positions, torch.from_numpy(np.array(expected)))
     assert_close(rotations, quat_identity((22,), like=offsets))
+
+
+def test_rest_positions_are_the_rest_pose_fk_bit_for_bit() -> None:
+    offsets = torch.stack([synthetic_offsets() * scale for scale in (0.7, 1.0, 1.3)])  # (3, 22, 3)
+    _, expected = forward_kinematics(
+        quat_identity((3, 22), like=offsets), offsets, CANONICAL_PARENTS
+    )
+    assert torch.equal(rest_positions(offsets, CANONICAL_PARENTS), expected)
 
 
 def test_two_bone_chain_bent_at_elbow() -> None:

@@ -96,6 +96,40 @@ def test_penetration_groups_split_a_batch_without_changing_l_lp(kaya) -> None:
     assert 0 < partial.item() < one.item()
 
 
+def test_groups_on_two_meshes_give_each_mesh_its_own_l_lp_bit_for_bit(kaya, shared_data) -> None:
+    # retarget_loss poses every group's items in one FK call; per group it must be the loss of
+    # that group's items alone on its own mesh and skeleton, to the last bit.
+    q_b, q_a, offsets, x_a, samples = _batch(kaya, batch=3)
+    vegas = load_character(shared_data / "mixamo" / "characters" / "Big_Vegas.npz")
+    vegas_offsets = torch.tensor(vegas.skeleton.offsets_cm, dtype=torch.float32)
+    vegas_samples = sample_limb_vertices(
+        vegas.rest_vertices_cm,
+        vegas.rest_vertex_normals,
+        vegas.skinning_weights,
+        vegas.limb_vertex_idx,
+        torch.Generator().manual_seed(1),
+        50,
+        400,
+    )
+    frames = torch.tensor([[0, 3, 5], [1, 2, 7], [4, 5, 6]])
+    meshes = [
+        (torch.tensor([0, 2]), offsets, samples),
+        (torch.tensor([1]), vegas_offsets, vegas_samples),
+    ]
+    groups = [PenetrationGroup(i, o, s, frames=frames[i]) for i, o, s in meshes]
+    config = LossConfig(lambda_con=0, lambda_tc=0, lambda_j=0, lambda_twist=0)
+    _, terms = retarget_loss(config, q_b, q_a, offsets, offsets, x_a, groups)
+    expected = q_b.new_zeros(())
+    for items, mesh_offsets, mesh_samples in meshes:
+        posed = q_b[items].gather(1, frames[items][..., None, None].expand(-1, -1, 22, 4))
+        loss = limb_penetration_loss(
+            posed, mesh_offsets, CANONICAL_PARENTS, mesh_samples, mask=torch.ones(posed.shape[:2])
+        )
+        expected = expected + loss * (len(items) * 8 / 24)
+    assert torch.equal(terms["lp"], expected)
+    assert terms["lp"].item() > 0
+
+
 def test_a_reused_assignment_is_the_exact_loss_at_its_own_pose(kaya) -> None:
     q_b, _, offsets, _, samples = _batch(kaya)
     idx = nearest_references(q_b, offsets, CANONICAL_PARENTS, samples)

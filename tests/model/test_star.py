@@ -183,6 +183,26 @@ def test_bfloat16_products_keep_float32_parameters_and_stay_close() -> None:
     assert torch.equal(net(q, sa, sb), full)  # back to nn.Linear bit for bit
 
 
+def test_bfloat16_products_keep_the_mlp_hidden_layer_in_bfloat16() -> None:
+    # Between two products the activations stay bfloat16 (no cast out and back in); what
+    # reaches the residual stream, the attention and the decoder's output is float32.
+    net = _net()
+    net.set_matmul_dtype(torch.bfloat16)
+    expected = {
+        "spatial_encoder.layer.mlp.fc1": torch.bfloat16,
+        "spatial_encoder.layer.mlp.fc2": torch.float32,
+        "spatial_encoder.layer.attn.qkv": torch.float32,
+        "decoder.joint": torch.bfloat16,
+        "decoder.per_joint": torch.float32,
+    }
+    seen = {}
+    for name in expected:
+        module = net.get_submodule(name)
+        module.register_forward_hook(lambda m, i, o, name=name: seen.update({name: o.dtype}))
+    net(*_inputs(B=1, T=3, seed=2))
+    assert seen == expected
+
+
 def test_identity_decoder_bias_flag_starts_near_copy() -> None:
     net = _net(ModelConfig(identity_decoder_bias=True))
     with torch.no_grad():

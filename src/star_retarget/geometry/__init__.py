@@ -1,6 +1,6 @@
 """Pure torch kinematics: quaternions, forward kinematics, skinning."""
 
-from .fk import forward_kinematics, joint_vectors
+from .fk import forward_kinematics, joint_vectors, rest_positions
 from .nearest import DEFAULT_NN_CHUNK_SIZE, nearest_neighbor, penetration_depth
 from .posing import motion_fk, skin_character
 from .quat import (
@@ -34,6 +34,7 @@ __all__ = [
     "euler_to_quat",
     "forward_kinematics",
     "joint_vectors",
+    "rest_positions",
     "matrix_to_quat",
     "motion_fk",
     "nearest_neighbor",

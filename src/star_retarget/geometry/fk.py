@@ -23,7 +23,7 @@ from torch import Tensor
 from ._checks import check_last_dims
 from .quat import quat_mul, quat_rotate
 
-__all__ = ["forward_kinematics", "joint_vectors"]
+__all__ = ["forward_kinematics", "joint_vectors", "rest_positions"]
 
 
 @lru_cache(maxsize=64)
@@ -96,6 +96,30 @@ def forward_kinematics(
         torch.cat(rotations, dim=-2).index_select(-2, inverse),
         torch.cat(positions, dim=-2).index_select(-2, inverse),
     )
+
+
+def rest_positions(offsets: Tensor, parents: Sequence[int]) -> Tensor:
+    """Joint positions of the rest pose (identity local rotations): the cumulative offsets.
+
+    Bit-identical to ``forward_kinematics(identity, offsets, parents)[1]``: rotating by the
+    identity quaternion returns each offset exactly, so this only skips the quaternion
+    products (the losses pose a rest skeleton per mesh, every step).
+
+    Args:
+        offsets: (..., J, 3) rest offsets from the parent, cm; row 0 is the root position.
+        parents: J parent indices, as ``forward_kinematics``.
+    Returns:
+        (..., J, 3) rest positions.
+    """
+    check_last_dims("offsets", offsets, (len(parents), 3))
+    parents = tuple(parents)
+    positions = [offsets[..., :1, :]]
+    for joints, parent_slots in _levels(parents):
+        index = torch.tensor(joints, device=offsets.device)
+        slots = torch.tensor(parent_slots, device=offsets.device)
+        positions.append(positions[-1].index_select(-2, slots) + offsets.index_select(-2, index))
+    inverse = torch.tensor(_inverse_order(parents), device=offsets.device)
+    return torch.cat(positions, dim=-2).index_select(-2, inverse)
 
 
 def joint_vectors(

@@ -49,6 +49,7 @@ from ..geometry import (
     quat_identity,
     quat_mul,
     quat_rotate,
+    rest_positions,
 )
 from ..geometry.posing import motion_fk
 from .canonical import MAX_INTERMEDIATE_ANGLE_RAD, to_canonical
@@ -256,7 +257,7 @@ def align_to_canonical(
     parents = list(CANONICAL_PARENTS[1:])
     offsets = torch.zeros_like(ref_positions)
     offsets[1:] = quat_rotate(swings[parents], ref_positions[1:] - ref_positions[parents])  # Eq. 2
-    _, rest = forward_kinematics(quat_identity((22,), like=offsets), offsets, CANONICAL_PARENTS)
+    rest = rest_positions(offsets, CANONICAL_PARENTS)
     offsets[0, 1] = -rest[:, 1].min()
 
     local = world.clone()

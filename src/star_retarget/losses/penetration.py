@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ..geometry import forward_kinematics, quat_identity, skin
+from ..geometry import forward_kinematics, rest_positions, skin
 from ..geometry.nearest import DEFAULT_NN_CHUNK_SIZE, Search, nearest_neighbor
 
 __all__ = [
@@ -220,18 +220,44 @@ def sample_limb_vertices(
     )
 
 
+GlobalPose = tuple[Tensor, Tensor]
+"""(global rotations (..., J, 4), global positions (..., J, 3)) of ``forward_kinematics``."""
+
+
 def _pose(
-    local_rotations: Tensor, offsets: Tensor, parents: Sequence[int]
+    local_rotations: Tensor,
+    offsets: Tensor,
+    parents: Sequence[int],
+    global_pose: GlobalPose | None = None,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Bind joint positions (J, 3) and posed global rotations / positions of the mesh skeleton.
 
     The bind pose has identity rotations (spec §0.1): its joints are the cumulative offsets.
     """
-    _, bind_positions = forward_kinematics(
-        quat_identity(tuple(offsets.shape[:-1]), like=offsets), offsets, parents
-    )
-    global_rotations, global_positions = forward_kinematics(local_rotations, offsets, parents)
-    return bind_positions, global_rotations, global_positions
+    if global_pose is None:
+        global_pose = forward_kinematics(local_rotations, offsets, parents)
+    return rest_positions(offsets, parents), *global_pose
+
+
+@torch.no_grad()
+def _search(
+    pose: tuple[Tensor, Tensor, Tensor], samples: LimbSamples, chunk_size: int, search: Search
+) -> Tensor:
+    """``nearest_references`` of the pose ``_pose`` returned: (..., Nq) int64."""
+    vertices, weights, _, query_pos, _ = samples.distinct
+    posed, _ = skin(vertices, weights, *pose)  # (..., U, 3)
+    idx = []
+    first_reference = 0
+    query_parts = query_pos.split(samples.query_counts)
+    for query_idx, (unique, slot), count in zip(
+        query_parts, samples.reference_slots, samples.reference_counts, strict=True
+    ):
+        found, _ = nearest_neighbor(
+            posed[..., query_idx, :], posed[..., unique, :], chunk_size, search
+        )
+        idx.append(slot[found] + first_reference)
+        first_reference += count
+    return torch.cat(idx, dim=-1)
 
 
 @torch.no_grad()
@@ -259,21 +285,7 @@ def nearest_references(
         (..., Nq) int64 index into the concatenated references (``samples.reference_*``)
         of each query's nearest one of its own limb.
     """
-    bind, rotations, positions = _pose(local_rotations, offsets, parents)
-    vertices, weights, _, query_pos, _ = samples.distinct
-    posed, _ = skin(vertices, weights, bind, rotations, positions)  # (..., U, 3)
-    idx = []
-    first_reference = 0
-    query_parts = query_pos.split(samples.query_counts)
-    for query_idx, (unique, slot), count in zip(
-        query_parts, samples.reference_slots, samples.reference_counts, strict=True
-    ):
-        found, _ = nearest_neighbor(
-            posed[..., query_idx, :], posed[..., unique, :], chunk_size, search
-        )
-        idx.append(slot[found] + first_reference)
-        first_reference += count
-    return torch.cat(idx, dim=-1)
+    return _search(_pose(local_rotations, offsets, parents), samples, chunk_size, search)
 
 
 def _first_slots(positions: Tensor) -> tuple[Tensor, Tensor]:
@@ -294,6 +306,8 @@ def limb_penetration_depths(
     reference_idx: Tensor | None = None,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
     search: Search = "auto",
+    *,
+    global_pose: GlobalPose | None = None,
 ) -> list[Tensor]:
     """Signed depth phi of every limb query (Decision 4), posed by ``local_rotations``.
 
@@ -309,14 +323,15 @@ def limb_penetration_depths(
         reference_idx: (..., Nq) assignment from ``nearest_references`` (possibly of an
             earlier pose); None searches the exact nearest references of this pose.
         chunk_size, search: of the search when ``reference_idx`` is None.
+        global_pose: optional ``forward_kinematics(local_rotations, offsets, parents)``,
+            computed by the caller (``retarget_loss`` poses every mesh's items in one call).
     Returns:
         One (..., N_l) tensor of phi per limb, cm; phi > 0 inside.
     """
-    if reference_idx is None:
-        reference_idx = nearest_references(
-            local_rotations, offsets, parents, samples, chunk_size, search
-        )
-    bind, rotations, positions = _pose(local_rotations, offsets, parents)
+    bind, rotations, positions = _pose(local_rotations, offsets, parents, global_pose)
+    if reference_idx is None:  # the search poses the same skeleton: reuse it, detached
+        pose = (bind, rotations.detach(), positions.detach())
+        reference_idx = _search(pose, samples, chunk_size, search)
     vertices, weights, normals, query_pos, reference_pos = samples.distinct
     queries, _ = skin(
         vertices[query_pos], weights[query_pos], bind, rotations, positions
@@ -340,6 +355,8 @@ def limb_penetration_loss(
     max_depth_cm: float | None = None,
     chunk_size: int = DEFAULT_NN_CHUNK_SIZE,
     search: Search = "auto",
+    *,
+    global_pose: GlobalPose | None = None,
 ) -> Tensor:
     """L_lp = Σ_l Σ_{frames, e ∈ E_l} ReLU(phi(e)) / (N_frames · Σ_l N_l), cm (Eq. 7).
 
@@ -358,11 +375,19 @@ def limb_penetration_loss(
             than the cap adds the cap and no gradient. Not in [C] (None, the default, is
             Eq. 7); the test-time optimisation uses it (``retarget/optimize.py``).
         chunk_size, search: of the nearest-reference search when ``reference_idx`` is None.
+        global_pose: optional precomputed FK of the rotations (``limb_penetration_depths``).
     Returns:
         () loss, cm.
     """
     depths = limb_penetration_depths(
-        local_rotations, offsets, parents, samples, reference_idx, chunk_size, search
+        local_rotations,
+        offsets,
+        parents,
+        samples,
+        reference_idx,
+        chunk_size,
+        search,
+        global_pose=global_pose,
     )
     depth = torch.cat(depths, dim=-1).relu()
     if max_depth_cm is not None:

@@ -19,7 +19,7 @@ from scipy.spatial import ConvexHull, QhullError
 from torch import Tensor
 from torch.nn.functional import grid_sample
 
-from ..geometry import forward_kinematics, quat_identity, skin
+from ..geometry import forward_kinematics, rest_positions, skin
 
 __all__ = ["SDF_LIMBS", "SDF_LIMB_THRESHOLDS", "SDF_SEGMENTS", "sdf_loss"]
 
@@ -123,9 +123,7 @@ def sdf_loss(
     if len(limb_query_idx) != len(SDF_LIMBS):
         raise ValueError(f"need {len(SDF_LIMBS)} limb index tensors, got {len(limb_query_idx)}")
     batch, num_frames = local_rotations.shape[:2]
-    _, bind_positions = forward_kinematics(
-        quat_identity(tuple(offsets.shape[:-1]), like=offsets), offsets, parents
-    )
+    bind_positions = rest_positions(offsets, parents)
     global_rotations, global_positions = forward_kinematics(local_rotations, offsets, parents)
     vertices, _ = skin(
         rest_vertices, skinning_weights, bind_positions, global_rotations, global_positions

@@ -66,6 +66,44 @@ def _batched(offsets: Tensor, like: Tensor) -> Tensor:
     return offsets.expand(like.shape[:1] + offsets.shape[-2:]).unsqueeze(1)
 
 
+def _penetration_term(
+    config: LossConfig, q_b: Tensor, mask: Tensor, groups: Sequence[PenetrationGroup]
+) -> Tensor:
+    """L_lp over the groups, each weighted by its share of the batch's valid frames."""
+    posed, masks = [], []
+    for group in groups:
+        rotations, group_mask = q_b[group.items], mask[group.items]
+        if group.frames is not None:
+            rotations = rotations.gather(1, group.frames[..., None, None].expand(-1, -1, 22, 4))
+            group_mask = group_mask.gather(1, group.frames)
+        posed.append(rotations)
+        masks.append(group_mask)
+    # One FK for every group's items on its own mesh skeleton: per item the same products as
+    # one call per group (bit for bit), in a few large ops instead of many small ones.
+    poses: list[tuple[Tensor, Tensor] | None] = [None] * len(groups)
+    if len({p.shape[1] for p in posed}) == 1:
+        offsets = torch.cat([g.mesh_offsets.expand(len(g.items), -1, -1) for g in groups])
+        rotations, positions = forward_kinematics(
+            torch.cat(posed), offsets[:, None], CANONICAL_PARENTS
+        )
+        sizes = [len(g.items) for g in groups]
+        poses = list(zip(rotations.split(sizes), positions.split(sizes), strict=True))
+    total_frames = mask.sum().clamp_min(1.0)
+    lp = q_b.new_zeros(())
+    for group, rotations, frames_mask, pose in zip(groups, posed, masks, poses, strict=True):
+        lp = lp + limb_penetration_loss(
+            rotations,
+            group.mesh_offsets,
+            CANONICAL_PARENTS,
+            group.samples,
+            group.reference_idx,
+            frames_mask,
+            config.lp_max_depth_cm,
+            global_pose=pose,
+        ) * (mask[group.items].sum() / total_frames)
+    return lp
+
+
 def retarget_loss(
     config: LossConfig,
     q_b: Tensor,
@@ -125,23 +163,6 @@ def retarget_loss(
     if config.lambda_twist:
         terms["twist"] = twist_loss(q_b, math.radians(config.twist_limit_deg), mask)
     if config.lambda_lp and penetration:
-        total_frames = mask.sum().clamp_min(1.0)
-        lp = q_b.new_zeros(())
-        for group in penetration:
-            group_mask, posed = mask[group.items], q_b[group.items]
-            frames_mask = group_mask
-            if group.frames is not None:
-                posed = posed.gather(1, group.frames[..., None, None].expand(-1, -1, 22, 4))
-                frames_mask = group_mask.gather(1, group.frames)
-            lp = lp + limb_penetration_loss(
-                posed,
-                group.mesh_offsets,
-                CANONICAL_PARENTS,
-                group.samples,
-                group.reference_idx,
-                frames_mask,
-                config.lp_max_depth_cm,
-            ) * (group_mask.sum() / total_frames)
-        terms["lp"] = lp
+        terms["lp"] = _penetration_term(config, q_b, mask, penetration)
     total = sum((config.weight(name) * value for name, value in terms.items()), q_b.new_zeros(()))
     return total, terms

@@ -88,22 +88,33 @@ class Linear(nn.Linear):
     """``nn.Linear`` whose product may run in a lower precision, ``matmul_dtype``.
 
     With ``matmul_dtype = torch.bfloat16`` the input, weight and bias are rounded to bfloat16
-    for the product and the result comes back in the input's dtype: the parameters, their
+    for the product and the result comes back in the parameters' dtype: the parameters, their
     gradients and the optimiser's state stay float32, as in mixed-precision training. Only the
     matrix products change precision (not attention, LayerNorm or the losses), which is where a
     CPU with AMX gains (torch.autocast also casts the many small elementwise ops, which here made
-    the step slower). None (the default): the input's dtype, bit for bit ``nn.Linear``.
+    the step slower). ``low_precision_output`` keeps the result in ``matmul_dtype`` for a layer
+    whose output only feeds another ``Linear`` through ReLU and dropout (the MLP's first layer,
+    the decoder's joint layer): the casts there, out and back in, cost as much as the product.
+    None (the default ``matmul_dtype``): the input's dtype, bit for bit ``nn.Linear``.
     """
 
     matmul_dtype: torch.dtype | None = None
 
+    def __init__(
+        self, in_features: int, out_features: int, low_precision_output: bool = False
+    ) -> None:
+        super().__init__(in_features, out_features)
+        self.low_precision_output = low_precision_output
+
     def forward(self, x: Tensor) -> Tensor:
-        """(..., in_features) -> (..., out_features), in x's dtype."""
+        """(..., in_features) -> (..., out_features): in x's dtype without ``matmul_dtype``,
+        else in the parameters' dtype (or ``matmul_dtype`` with ``low_precision_output``)."""
         dtype = self.matmul_dtype
-        if dtype is None or dtype == x.dtype:
+        if dtype is None:
             return super().forward(x)
         bias = None if self.bias is None else self.bias.to(dtype)
-        return functional.linear(x.to(dtype), self.weight.to(dtype), bias).to(x.dtype)
+        out = functional.linear(x.to(dtype), self.weight.to(dtype), bias)
+        return out if self.low_precision_output else out.to(self.weight.dtype)
 
 
 class Attn(nn.Module):
@@ -139,7 +150,7 @@ class MLP(nn.Module):
 
     def __init__(self, d: int, dropout: float) -> None:
         super().__init__()
-        self.fc1 = Linear(d, 2 * d)
+        self.fc1 = Linear(d, 2 * d, low_precision_output=True)
         self.fc2 = Linear(2 * d, d)
         self.drop = Dropout(dropout)
 
@@ -247,7 +258,7 @@ class Decoder(nn.Module):
         super().__init__()
         self.out_channels = 6 if config.use_rot6d else 4
         width = config.fused_channels
-        self.joint = Linear(width, width)
+        self.joint = Linear(width, width, low_precision_output=True)
         self.drop = Dropout(config.dropout)
         self.per_joint = Linear(width, config.decoder_joint_channels)
         self.out = Linear(
