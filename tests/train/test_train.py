@@ -155,6 +155,19 @@ def test_resume_continues_the_same_loss_curve(tmp_path: Path, shared_data: Path)
         train(replace(config, lr=0.5), tmp_path / "cut", resume=True)
 
 
+@pytest.mark.parametrize("world", [2, 4])
+def test_ddp_processes_share_the_l_lp_items_evenly(world: int) -> None:
+    generator = torch.Generator().manual_seed(3)
+    for _ in range(20):
+        mesh = torch.randint(-3, 5, (16,), generator=generator).clamp_min(-1)  # ~1/2 without
+        shares = [loop._share(mesh, rank, world) for rank in range(world)]
+        assert torch.equal(torch.cat(shares).sort().values, torch.arange(16))  # a partition
+        assert {len(share) for share in shares} == {16 // world}
+        with_mesh = [int((mesh[share] >= 0).sum()) for share in shares]
+        assert max(with_mesh) - min(with_mesh) <= 1
+    assert torch.equal(loop._share(mesh, 0, 1), torch.arange(16))  # one process: in order
+
+
 def test_each_ddp_rank_draws_its_own_dropout_masks(
     tmp_path: Path, shared_data: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -106,11 +106,17 @@ def _dropout_seed(seed: int, rank: int, step: int) -> int:
     return ((seed * 1_000_003 + rank) * 1_000_003 + step) % 2**63
 
 
-def _slices(batch_size: int, rank: int, world: int) -> Tensor:
-    if batch_size % world:
-        raise StarError(f"batch_size {batch_size} does not split over {world} processes")
-    share = batch_size // world
-    return torch.arange(rank * share, (rank + 1) * share)
+def _share(mesh: Tensor, rank: int, world: int) -> Tensor:
+    """This process's items of a batch whose items have L_lp meshes ``mesh`` (-1: none).
+
+    Every process gets batch / world items, and as even a share of the items with a mesh as
+    the batch allows: L_lp is most of the per-item cost beside the network, and each step
+    waits for the slowest process. One process takes the batch in order.
+    """
+    if world == 1:
+        return torch.arange(len(mesh))
+    dealt = torch.argsort((mesh < 0).to(torch.int8), stable=True)  # mesh items first
+    return dealt[rank::world].sort().values
 
 
 class _Validation:
@@ -258,7 +264,8 @@ def train(
         _truncate_log(out / "val.csv", state["step"])
     board = _tensorboard(out) if rank == 0 else None
     validate = _Validation(data, config)
-    mine = _slices(config.batch_size, rank, world)
+    if config.batch_size % world:
+        raise StarError(f"batch_size {config.batch_size} does not split over {world} processes")
     info = f"{len(data.train_clips)} clips, {steps_per_epoch} steps per epoch, {total_steps} steps"
     log.info("training on %s, %d process(es): %s", device, world, info)
 
@@ -287,6 +294,7 @@ def train(
             started = time.perf_counter()
             if rank:
                 torch.manual_seed(_dropout_seed(config.seed, rank, step))
+            mine = _share(batch.mesh, rank, world)
             batch = batch.to(device)
             source = batch.source
             q_a = source.rotations[mine]
