@@ -36,6 +36,18 @@ def kaya(shared_data: Path):
     return load_character(shared_data / "mixamo" / "characters" / "Kaya.npz")
 
 
+def _samples(character, generator: torch.Generator):
+    return sample_limb_vertices(
+        character.rest_vertices_cm,
+        character.rest_vertex_normals,
+        character.skinning_weights,
+        character.limb_vertex_idx,
+        generator,
+        50,
+        400,
+    )
+
+
 def _batch(kaya, batch: int = 2, frames: int = 8, seed: int = 0, device: str = "cpu"):
     gen = torch.Generator().manual_seed(seed)
     offsets = torch.tensor(kaya.skeleton.offsets_cm, dtype=torch.float32)
@@ -47,15 +59,7 @@ def _batch(kaya, batch: int = 2, frames: int = 8, seed: int = 0, device: str = "
         q_b[..., list(LIMB_JOINTS), :] + 0.2 * torch.randn(batch, frames, 10, 4, generator=gen)
     )
     _, x_a = forward_kinematics(q_a, offsets, CANONICAL_PARENTS)
-    samples = sample_limb_vertices(
-        kaya.rest_vertices_cm,
-        kaya.rest_vertex_normals,
-        kaya.skinning_weights,
-        kaya.limb_vertex_idx,
-        gen,
-        50,
-        400,
-    )
+    samples = _samples(kaya, gen)
     return (q_b.to(device), q_a.to(device), offsets.to(device), x_a.to(device),
             samples.to(device))  # fmt: skip
 
@@ -102,15 +106,7 @@ def test_groups_on_two_meshes_give_each_mesh_its_own_l_lp_bit_for_bit(kaya, shar
     q_b, q_a, offsets, x_a, samples = _batch(kaya, batch=3)
     vegas = load_character(shared_data / "mixamo" / "characters" / "Big_Vegas.npz")
     vegas_offsets = torch.tensor(vegas.skeleton.offsets_cm, dtype=torch.float32)
-    vegas_samples = sample_limb_vertices(
-        vegas.rest_vertices_cm,
-        vegas.rest_vertex_normals,
-        vegas.skinning_weights,
-        vegas.limb_vertex_idx,
-        torch.Generator().manual_seed(1),
-        50,
-        400,
-    )
+    vegas_samples = _samples(vegas, torch.Generator().manual_seed(1))
     frames = torch.tensor([[0, 3, 5], [1, 2, 7], [4, 5, 6]])
     meshes = [
         (torch.tensor([0, 2]), offsets, samples),
