@@ -7,7 +7,7 @@ a validation every ``val_every`` steps (Pen + curvature, Decision 7's selection 
 resume checkpoint every ``checkpoint_every`` steps.
 
 Several processes: run under ``torchrun`` (DDP, gloo on the CPU, NCCL on CUDA). Every process
-draws the same global batch from the same generator and takes its own slice; the shape
+draws the same global batch from the same generator and takes its own share (``_share``); the shape
 encoder runs on the whole batch (``StarNet``'s ``shape_index``), so BatchNorm sees what one
 process would see, and DDP's mean of the gradients equals one process's gradient of the
 global batch. Rank 0 alone logs and writes files.
@@ -97,8 +97,8 @@ def _world() -> tuple[int, int]:
 def _dropout_seed(seed: int, rank: int, step: int) -> int:
     """The seed of rank > 0's dropout masks at ``step``.
 
-    Each rank drops out its own slice of the batch; with one seed on every rank, items i and
-    i + B / world would get the same masks. Rank 0 keeps ``config.seed``'s stream, so a
+    Each rank drops out its own share of the batch; with one seed on every rank, the k-th
+    items of two shares would get the same masks. Rank 0 keeps ``config.seed``'s stream, so a
     1-process run is unchanged and resumes from the checkpoint's RNG state; the other ranks
     reseed every step from (seed, rank, step), so a resumed run draws their masks again
     without every rank's RNG state in the checkpoint.
