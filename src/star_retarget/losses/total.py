@@ -28,7 +28,7 @@ from .kinematic import (
     reconstruction_loss,
     twist_loss,
 )
-from .penetration import LimbSamples, limb_penetration_loss
+from .penetration import GlobalPose, LimbSamples, limb_penetration_loss
 from .temporal import smoothness_loss, temporal_consistency_loss
 
 __all__ = ["PenetrationGroup", "TERMS", "retarget_loss"]
@@ -70,9 +70,11 @@ def _penetration_term(
     config: LossConfig, q_b: Tensor, mask: Tensor, groups: Sequence[PenetrationGroup]
 ) -> Tensor:
     """L_lp over the groups, each weighted by its share of the batch's valid frames."""
-    posed, masks = [], []
+    total_frames = mask.sum().clamp_min(1.0)
+    posed, masks, shares = [], [], []
     for group in groups:
         rotations, group_mask = q_b[group.items], mask[group.items]
+        shares.append(group_mask.sum() / total_frames)
         if group.frames is not None:
             rotations = rotations.gather(1, group.frames[..., None, None].expand(-1, -1, 22, 4))
             group_mask = group_mask.gather(1, group.frames)
@@ -80,7 +82,7 @@ def _penetration_term(
         masks.append(group_mask)
     # One FK for every group's items on its own mesh skeleton: per item the same products as
     # one call per group (bit for bit), in a few large ops instead of many small ones.
-    poses: list[tuple[Tensor, Tensor] | None] = [None] * len(groups)
+    poses: list[GlobalPose | None] = [None] * len(groups)
     if len({p.shape[1] for p in posed}) == 1:
         offsets = torch.cat([g.mesh_offsets.expand(len(g.items), -1, -1) for g in groups])
         rotations, positions = forward_kinematics(
@@ -88,10 +90,11 @@ def _penetration_term(
         )
         sizes = [len(g.items) for g in groups]
         poses = list(zip(rotations.split(sizes), positions.split(sizes), strict=True))
-    total_frames = mask.sum().clamp_min(1.0)
     lp = q_b.new_zeros(())
-    for group, rotations, frames_mask, pose in zip(groups, posed, masks, poses, strict=True):
-        lp = lp + limb_penetration_loss(
+    for group, rotations, frames_mask, pose, share in zip(
+        groups, posed, masks, poses, shares, strict=True
+    ):
+        loss = limb_penetration_loss(
             rotations,
             group.mesh_offsets,
             CANONICAL_PARENTS,
@@ -100,7 +103,8 @@ def _penetration_term(
             frames_mask,
             config.lp_max_depth_cm,
             global_pose=pose,
-        ) * (mask[group.items].sum() / total_frames)
+        )
+        lp = lp + loss * share
     return lp
 
 
