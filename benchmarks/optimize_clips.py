@@ -6,7 +6,9 @@ clip on the target is the ground truth: r2et_demo Ortiz -> Mousey, SAN Aj / Kaya
 Selection (deterministic): every Ortiz -> Mousey clip in all its 120-frame windows, and every
 SAN motion of Aj and Kaya -> Big_Vegas in its first window, are scored by Copy's Pen; the 5
 most penetrating windows of each family (at most one per motion) are the 10 clips. The list is
-written to OUT/clips.json and reused with --clips.
+written to OUT/clips.json and reused with --clips. ``--skip 5`` passes over each family's 5
+most penetrating motions and takes the next 5: a held-out set of other motions, for settings
+chosen on the first one.
 
 Prints one row per clip (Copy, GT, optimize: Pen %, MSE_lc, Curv; seconds of the
 optimisation) and the acceptance ratios, and with --sweep the Pen / MSE_lc / Curv means over a
@@ -14,6 +16,7 @@ grid of penetration weights (the trade-off curve), also saved as OUT/sweep.png.
 
     python benchmarks/optimize_clips.py --out runs/optimize [--clips runs/optimize/clips.json]
         [--sweep 3,10,30,100] [--set lambda_lp=30 --set steps=100] [--method star_optimize]
+        [--skip 5]
 """
 
 from __future__ import annotations
@@ -60,7 +63,9 @@ def _candidates() -> dict[str, list[tuple[Pair, list[int] | None]]]:
     return {"Ortiz->Mousey": ortiz, "Aj/Kaya->Big_Vegas": big_vegas}
 
 
-def select_clips() -> list[dict]:
+def select_clips(skip: int = 0) -> list[dict]:
+    """The clips: per family, the most penetrating window of each of the PER_FAMILY most
+    penetrating motions after the ``skip`` most penetrating ones."""
     scorer = Runner(["copy"], fps=60.0)
     chosen = []
     for family, candidates in _candidates().items():
@@ -76,9 +81,11 @@ def select_clips() -> list[dict]:
         scored.sort(key=lambda item: -item[0])
         motions: set[str] = set()
         for pen, pair, start in scored:
-            if pair.source_motion.name in motions or len(motions) == PER_FAMILY:
+            if pair.source_motion.name in motions or len(motions) == skip + PER_FAMILY:
                 continue
             motions.add(pair.source_motion.name)
+            if len(motions) <= skip:
+                continue
             chosen.append(
                 {
                     "family": family,
@@ -185,13 +192,16 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--sweep", help="comma-separated lambda_lp values for the trade-off curve")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument(
+        "--skip", type=int, default=0, help="pass over each family's N most penetrating motions"
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.clips:
         clips = json.loads(args.clips.read_text())
     else:
-        clips = select_clips()
+        clips = select_clips(args.skip)
         (args.out / "clips.json").write_text(json.dumps(clips, indent=1))
     options = parse_overrides(args.set)
     weights = [float(w) for w in args.sweep.split(",")] if args.sweep else [None]
