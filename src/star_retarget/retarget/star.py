@@ -9,14 +9,14 @@ it runs on any length; a long clip goes through in overlapping windows of
 attention is quadratic in the window). Global motion is not learned (Decision 12).
 
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
-instead of Copy, with its guard (never above Copy's Pen on any window). It refines the
-network: L_con holds the result near the network's output (``anchor="start"``), and it runs
-at most ``STAR_OPTIMIZE_DEFAULTS["steps"]`` = 25 Adam steps per window (optimize: up to 100),
-which is under half of optimize's time per clip. Anchored at Copy instead, as optimize is, the
-fit walks back from the network's trade-off to optimize's: on the 10-clip set of
-``benchmarks/optimize_clips.py`` the network alone has Pen 0.37 x Copy at MSE_lc 1.27 x, 50
-steps anchored at Copy end at 0.54 x / 1.07 x (optimize: 0.56 x / 1.06 x), 25 anchored at the
-start at 0.25 x / 1.28 x (README).
+instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
+near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and keeps most of
+its penetration fixes. From that start 35 Adam steps of 0.05 per window (optimize: up to 100
+of 0.01) end near optimize's trade-off in under half its time per clip, and λ_lp 15 (optimize:
+10) keeps the pooled Pen of ordinary clips at half of Copy's. On the 10 clips of
+``benchmarks/optimize_clips.py``: Pen 0.38 x Copy, MSE_lc 1.07 x, in 0.46 x optimize's time
+(optimize: 0.56 x / 1.06 x). The earlier default, L_con holding the network's output
+(``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x there (README).
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
@@ -53,7 +53,7 @@ __all__ = [
 
 DEFAULT_MODEL = "star_v1.safetensors"
 # star_optimize's own defaults, under any ``--option`` (module docstring).
-STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {"steps": 25, "anchor": "start"}
+STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {"steps": 35, "lr": 0.05, "lambda_lp": 15.0}
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
