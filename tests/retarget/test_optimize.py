@@ -193,3 +193,29 @@ def test_optimize_never_adds_penetration_on_a_thin_unseen_character(thin_target_
     assert result["optimize"][0].pen < result["copy"][0].pen
     uncapped = Runner(["optimize"], options={"optimize": {"lp_max_depth_cm": 1000}})
     assert uncapped.run(pair, starts=[120]).methods["optimize"][0].pen <= result["copy"][0].pen
+
+
+def test_a_window_the_guard_sends_back_to_copy_is_copy_exactly(stout_clap) -> None:
+    """The full benchmark once had a window 1 vertex above Copy: the guard had picked Copy,
+    and Q_S ⊗ (Q_S⁻¹ ⊗ Q_A) rebuilt from a network-like start is not Q_A to the last bit."""
+    motion, slim, stout = stout_clap
+    config = OptimizeConfig(steps=2, min_steps=2, refresh_every=1)
+    seen: dict[str, torch.Tensor] = {}
+
+    def everything_above_copy(rotations: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+        is_copy = torch.equal(rotations, seen["copy"])
+        return torch.full((rotations.shape[0],), 0.0 if is_copy else 1.0, dtype=torch.float64)
+
+    def method(request):
+        q_copy = request.source.rotations
+        turn = axis_angle_to_quat(torch.tensor([0.3, 0.2, 0.1], dtype=q_copy.dtype),
+                                  torch.tensor(0.7, dtype=q_copy.dtype))  # fmt: skip
+        start = q_copy.clone()
+        start[:, list(LIMB_JOINTS)] = quat_mul(q_copy[:, list(LIMB_JOINTS)], turn)
+        seen["copy"] = q_copy
+        seen["result"] = optimize_rotations(request, config, start, everything_above_copy)
+        return seen["result"]
+
+    retarget(motion, slim, stout, method)
+    assert torch.equal(seen["result"], seen["copy"])
+    assert seen["result"].data_ptr() != seen["copy"].data_ptr()  # a copy, not the caller's tensor

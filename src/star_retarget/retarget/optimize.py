@@ -29,7 +29,9 @@ The guard. The loss counts depths of sampled vertices; the metric counts all ver
 inside. After the fit, each window's Pen (the metric exactly, ``PenetrationScorer``) is
 compared with Copy's: the result is the last iterate (of the snapshots kept at every
 reference refresh) whose Pen is not above Copy's on that window, else the warm start if it
-is not, else Copy. So the returned clip never has a window with Pen above Copy's.
+is not, else Copy. A clip of one window (every benchmark window) is returned exactly as the
+guard scored it, so its Pen is never above Copy's. A long clip's windows are guarded before
+they are cross-faded, and the blend of two windows' residuals in an overlap is not scored.
 
 Long clips are fitted window by window (``window_frames``, overlapping by ``overlap_frames``,
 residuals cross-faded in the overlap): cost and memory are linear in the clip's length.
@@ -238,13 +240,11 @@ def optimize_rotations(
     spans = window_spans(q_a.shape[0], config.window_frames, config.overlap_frames)
     if config.guard and scorer is None:
         scorer = PenetrationScorer(request.target_character)
-    deltas = []
+    fitted = []
     began = time.perf_counter()
     bar = tqdm(total=len(spans) * config.steps, desc="optimize", unit="step", disable=None)
     for i, (first, stop) in enumerate(spans):
-        deltas.append(limb_residual(q_start[first:stop], _fit_window(
-            request, config, q_start, first, stop, scorer, bar
-        )))  # fmt: skip
+        fitted.append(_fit_window(request, config, q_start, first, stop, scorer, bar))
         if len(spans) > 1:
             elapsed = time.perf_counter() - began
             log.info(
@@ -253,6 +253,9 @@ def optimize_rotations(
                 elapsed / (i + 1) * (len(spans) - i - 1),
             )  # fmt: skip
     bar.close()
+    if len(spans) == 1:  # the guarded window itself: a residual round trip can flip a vertex
+        return fitted[0]
+    deltas = [limb_residual(q_start[a:b], q_b) for (a, b), q_b in zip(spans, fitted, strict=True)]
     return cross_fade(q_start, spans, deltas).detach()
 
 
@@ -332,11 +335,16 @@ def _fit_window(
                 bar.update(config.steps - step - 1)
                 break
     snapshots.append(knots.detach().clone())
+    q_copy = source.rotations[frames]
+    candidates = []
     with torch.no_grad():
-        candidates = [pose(k).to(source.rotations.dtype) for k in reversed(snapshots)]
+        for k in reversed(snapshots):  # Q_A exactly off the limbs, the fit's limbs on them
+            q_b = q_copy.clone()
+            q_b[:, limbs] = pose(k)[:, limbs].to(q_b)
+            candidates.append(q_b)
     if scorer is None:
         return candidates[0]
-    return _guard(candidates, source.rotations[frames], request.target_offsets, scorer)
+    return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
 
 
 @torch.no_grad()
