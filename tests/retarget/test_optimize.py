@@ -208,7 +208,7 @@ def test_a_window_the_guard_sends_back_to_copy_is_copy_exactly(stout_clap) -> No
 
     def method(request):
         q_copy = request.source.rotations
-        turn = axis_angle_to_quat(torch.tensor([0.3, 0.2, 0.1], dtype=q_copy.dtype),
+        turn = axis_angle_to_quat(torch.tensor([0.0, 0, 1], dtype=q_copy.dtype),
                                   torch.tensor(0.7, dtype=q_copy.dtype))  # fmt: skip
         start = q_copy.clone()
         start[:, list(LIMB_JOINTS)] = quat_mul(q_copy[:, list(LIMB_JOINTS)], turn)

@@ -14,7 +14,7 @@ near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and
 its penetration fixes. From that start 35 Adam steps of 0.05 per window (optimize: up to 100
 of 0.01) end near optimize's trade-off in under half its time per clip, and λ_lp 15 (optimize:
 10) keeps the pooled Pen of ordinary clips at half of Copy's. On the 10 clips of
-``benchmarks/optimize_clips.py``: Pen 0.38 x Copy, MSE_lc 1.07 x, in 0.39-0.46 x optimize's
+``benchmarks/optimize_clips.py``: Pen 0.38 x Copy, MSE_lc 1.07 x, in 0.39-0.48 x optimize's
 time (optimize: 0.56 x / 1.06 x). The earlier default, L_con holding the network's output
 (``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x there (README).
 
