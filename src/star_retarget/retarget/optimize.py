@@ -66,6 +66,7 @@ from .methods import RetargetMethod, RetargetRequest, register_method
 __all__ = [
     "OptimizeConfig",
     "cross_fade",
+    "join_windows",
     "limb_residual",
     "optimize_rotations",
     "spline_basis",
@@ -213,6 +214,16 @@ def cross_fade(q_start: Tensor, spans: list[tuple[int, int]], deltas: list[Tenso
     return q_b
 
 
+def join_windows(q_start: Tensor, spans: list[tuple[int, int]], windows: list[Tensor]) -> Tensor:
+    """(T, 22, 4) Q_B of a clip from each span's (W, 22, 4) Q_B: a clip of one window is that
+    window bit for bit (a residual round trip can flip a penetrating vertex); longer clips
+    cross-fade the windows' limb residuals over Q_S (``cross_fade``)."""
+    if len(spans) == 1:
+        return windows[0]
+    deltas = [limb_residual(q_start[a:b], q_b) for (a, b), q_b in zip(spans, windows, strict=True)]
+    return cross_fade(q_start, spans, deltas)
+
+
 def optimize_rotations(
     request: RetargetRequest,
     config: OptimizeConfig | None = None,
@@ -253,10 +264,7 @@ def optimize_rotations(
                 elapsed / (i + 1) * (len(spans) - i - 1),
             )  # fmt: skip
     bar.close()
-    if len(spans) == 1:  # the guarded window itself: a residual round trip can flip a vertex
-        return fitted[0]
-    deltas = [limb_residual(q_start[a:b], q_b) for (a, b), q_b in zip(spans, fitted, strict=True)]
-    return cross_fade(q_start, spans, deltas).detach()
+    return join_windows(q_start, spans, fitted).detach()
 
 
 def _fit_window(

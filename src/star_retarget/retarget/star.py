@@ -40,7 +40,7 @@ from ..errors import StarInputError
 from ..model.pct import encode_shape, shape_points
 from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
-from .optimize import OptimizeConfig, cross_fade, limb_residual, optimize_rotations, window_spans
+from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
 
 __all__ = [
     "DEFAULT_MODEL",
@@ -111,10 +111,7 @@ class _Network:
             ].to(q_a)
             for start, stop in spans
         ]
-        if len(spans) == 1:  # the network's own output, bit for bit
-            return outputs[0]
-        deltas = [limb_residual(q_a[a:b], q_b) for (a, b), q_b in zip(spans, outputs, strict=True)]
-        return cross_fade(q_a, spans, deltas)
+        return join_windows(q_a, spans, outputs)
 
 
 @register_method("star")
