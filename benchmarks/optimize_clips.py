@@ -16,7 +16,7 @@ grid of penetration weights (the trade-off curve), also saved as OUT/sweep.png.
 
     python benchmarks/optimize_clips.py --out runs/optimize [--clips runs/optimize/clips.json]
         [--sweep 3,10,30,100] [--set lambda_lp=30 --set steps=100] [--method star_optimize]
-        [--skip 5]
+        [--skip 5] [--checkpoint MODEL.safetensors]
 """
 
 from __future__ import annotations
@@ -110,10 +110,12 @@ def _pair(clip: dict) -> Pair:
     )
 
 
-def evaluate(clips: list[dict], method: str, options: dict[str, object]) -> list[dict]:
+def evaluate(
+    clips: list[dict], method: str, options: dict[str, object], checkpoint: Path | None = None
+) -> list[dict]:
     """Copy, GT and the method's metrics (and its seconds per clip) on each clip."""
     timings: list[float] = []
-    run = build_method(method, options=options)
+    run = build_method(method, checkpoint=checkpoint, options=options)
 
     def timed(request: RetargetRequest) -> torch.Tensor:
         t0 = time.perf_counter()
@@ -191,6 +193,9 @@ def main() -> None:
     parser.add_argument("--method", default="optimize", help="optimize or star_optimize")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--sweep", help="comma-separated lambda_lp values for the trade-off curve")
+    parser.add_argument(
+        "--checkpoint", type=Path, help="star_optimize's model file (default: the packaged one)"
+    )
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument(
         "--skip", type=int, default=0, help="pass over each family's N most penetrating motions"
@@ -208,7 +213,7 @@ def main() -> None:
     curve = []
     for lambda_lp in weights:
         run_options = options if lambda_lp is None else {**options, "lambda_lp": lambda_lp}
-        rows = evaluate(clips, args.method, run_options)
+        rows = evaluate(clips, args.method, run_options, args.checkpoint)
         defaults = STAR_OPTIMIZE_DEFAULTS if args.method == "star_optimize" else {}
         label = f"{args.method} {OptimizeConfig.from_options({**defaults, **run_options}, '--set')}"
         curve.append({"lambda_lp": lambda_lp, **_print_table(rows, label), "rows": rows})

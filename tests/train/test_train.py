@@ -168,6 +168,19 @@ def test_ddp_processes_share_the_l_lp_items_evenly(world: int) -> None:
     assert torch.equal(loop._share(mesh, 0, 1), torch.arange(16))  # one process: in order
 
 
+@pytest.mark.parametrize("native", [False, True])
+def test_bfloat16_products_warn_only_where_the_cpu_emulates_them(
+    native: bool, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: native)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False)
+    cpu = torch.device("cpu")
+    loop._warn_if_bfloat16_is_emulated(TrainConfig(matmul="bfloat16"), cpu)
+    loop._warn_if_bfloat16_is_emulated(TrainConfig(), cpu)  # float32: never
+    warned = [r for r in caplog.records if "emulated" in r.getMessage()]
+    assert len(warned) == (0 if native else 1)
+
+
 def test_each_ddp_rank_draws_its_own_dropout_masks(
     tmp_path: Path, shared_data: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -76,6 +76,17 @@ def _device(config: TrainConfig) -> torch.device:
     return torch.device(config.device)
 
 
+def _warn_if_bfloat16_is_emulated(config: TrainConfig, device: torch.device) -> None:
+    # Measured on a 2-core AVX2-only CPU (AMD EPYC), 2 torchrun processes: 5.3 s per step
+    # with bfloat16 products against 1.1 s in float32; on a CPU with AMX, 0.83 x float32.
+    native = torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()
+    if config.matmul == "bfloat16" and device.type == "cpu" and not native:
+        log.warning(
+            "matmul=bfloat16 on a CPU without bfloat16 units (AVX512-BF16 or AMX): the "
+            "products are emulated, several times slower than float32 here"
+        )
+
+
 def _pct(config: TrainConfig) -> tuple[PCT, dict[str, str]]:
     if config.pct == "random":
         return random_pct(config.seed), {"weights": "random", "seed": str(config.seed)}
@@ -215,6 +226,7 @@ def train(
     out = Path(out)
     rank, world = _world()
     device = _device(config)
+    _warn_if_bfloat16_is_emulated(config, device)
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)  # the global batches: every rank
 
