@@ -15,8 +15,10 @@ its penetration fixes. From that start 35 Adam steps of 0.05 per window (optimiz
 of 0.01) end near optimize's trade-off in under half its time per clip, and λ_lp 15 (optimize:
 10) keeps the pooled Pen of ordinary clips at half of Copy's. On the 10 clips of
 ``benchmarks/optimize_clips.py``: Pen 0.38 x Copy, MSE_lc 1.07 x, in 0.39-0.48 x optimize's
-time (optimize: 0.56 x / 1.06 x). The earlier default, L_con holding the network's output
-(``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x there (README).
+time on an Intel Xeon and 0.55 x on an AVX2 AMD EPYC (optimize: 0.56 x / 1.06 x). The step
+size does most of that: optimize from Copy with these 35 steps of 0.05 ends at 0.38 x / 1.07 x
+too; the warm start pays at smaller budgets (README). The earlier default, L_con holding the
+network's output (``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
