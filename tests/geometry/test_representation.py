@@ -35,16 +35,18 @@ def test_local_positions_are_fk_of_q_on_the_clip_skeleton() -> None:
     assert_close(root, torch.tensor([0.0, float(rep.offsets[0, 1]), 0.0]).expand_as(root).double())
 
 
-def test_encode_in_chunks_gives_the_same_bits() -> None:
+def test_encode_in_chunks_gives_the_same_numbers() -> None:
     # Long clips are encoded a few thousand frames at a time (bounded memory); every step is
     # per frame (the facing filter per window of frames), so chunks of any size (1, odd, not
-    # dividing T) equal one chunk bit for bit.
+    # dividing T) equal one chunk: bit for bit on AVX-512, within float64 rounding on AVX2
+    # (vector loops and scalar tails round differently; measured <= 9e-14 cm). A step that
+    # mixed frames across a chunk border would differ by far more.
     args = synthetic_motion(num_frames=150).to_tensors(torch.float64)
     whole = encode(*args, chunk_frames=10**9)
     for chunk_frames in (1, 7, 149):
         chunked = encode(*args, chunk_frames=chunk_frames)
         for name in ("rotations", "displacement", "local_positions", "initial_facing"):
-            assert torch.equal(getattr(chunked, name), getattr(whole, name)), name
+            assert_close(getattr(chunked, name), getattr(whole, name), atol=1e-12, rtol=0)
         assert (chunked.floor_cm, chunked.height_cm) == (whole.floor_cm, whole.height_cm)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import statistics
 import subprocess
 import sys
 from dataclasses import asdict, replace
@@ -94,8 +95,11 @@ def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
         batch.source.offsets, batch.source.local_positions,
         data.penetration_groups(batch, torch.arange(4), "cpu"), batch.source.mask, batch.is_self,
     )  # fmt: skip
-    # Measured: 69.8 at the start, 10.2 after 150 steps, below Copy's 13.1 on this batch.
-    assert history[-1] < 0.2 * history[0] and history[-1] < copy.item()
+    # Measured: 69.8 at the start and Copy's 13.1 on this batch. L_lp's nearest references
+    # make single steps spike (to 18.1 at step 150 on an AVX2 CPU, 10.2 on AVX-512), so the
+    # test reads the median of the last 20 steps: 10.8 there.
+    settled = statistics.median(history[-20:])
+    assert settled < 0.2 * history[0] and settled < copy.item()
 
 
 def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path: Path) -> None:

@@ -226,7 +226,8 @@ def train(
     out = Path(out)
     rank, world = _world()
     device = _device(config)
-    _warn_if_bfloat16_is_emulated(config, device)
+    if rank == 0:
+        _warn_if_bfloat16_is_emulated(config, device)
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)  # the global batches: every rank
 
