@@ -79,8 +79,9 @@ def _device(config: TrainConfig) -> torch.device:
 def _warn_if_bfloat16_is_emulated(config: TrainConfig, device: torch.device) -> None:
     # Measured on a 2-core AVX2-only CPU (AMD EPYC), 2 torchrun processes: 5.3 s per step
     # with bfloat16 products against 1.1 s in float32; on a CPU with AMX, 0.83 x float32.
-    native = torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()
-    if config.matmul == "bfloat16" and device.type == "cpu" and not native:
+    if config.matmul != "bfloat16" or device.type != "cpu":
+        return
+    if not (torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()):
         log.warning(
             "matmul=bfloat16 on a CPU without bfloat16 units (AVX512-BF16 or AMX): the "
             "products are emulated, several times slower than float32 here"
