@@ -4,6 +4,10 @@ Prints one table (median of repeats), no threshold:
 - StarNet forward + backward in training mode at the training batch (16 x 60 frames), and
   forward alone; inference on one 120-frame clip (eval, no grad).
 - PCT: one character's 1024 points drawn and encoded (the packaged weights when present).
+- The floor of a training step on this CPU: the floating-point operations of the network's
+  matrix products in one forward + backward (counted by ``torch.profiler``), the seconds the
+  step spends in them, and the least they could take at this CPU's rate on one large product
+  of the network's own width (the rate MKL reaches when a product is not small).
 - With ``--float16``: the largest feature difference between the packaged float16 weights
   and the float32 copy ``FILE`` of the same run, over the characters in ../shared/data.
 
@@ -19,6 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from torch.profiler import ProfilerActivity, profile
 
 from star_retarget.io import load_character
 from star_retarget.model import ModelConfig, StarNet
@@ -43,6 +48,27 @@ def _vertices(name: str) -> tuple[str, torch.Tensor]:
     if path.is_file():
         return path.name, torch.tensor(load_character(path).rest_vertices_cm, dtype=torch.float32)
     return "synthetic 6,000 vertices", torch.rand(6000, 3) * 180.0
+
+
+def _product_floor(step: Callable[[], None], repeats: int) -> str:
+    """GFLOP of the matrix products in one ``step``, the seconds spent in them, and the
+    seconds they would take at the rate of one large product (21,120 x 128 by 128 x 384:
+    the training batch's tokens through the fused width's qkv layer)."""
+    products = ("aten::mm", "aten::addmm", "aten::bmm")
+    with profile(activities=[ProfilerActivity.CPU], with_flops=True) as prof:
+        for _ in range(repeats):
+            step()
+    events = [e for e in prof.key_averages() if e.key in products]
+    flops = sum(e.flops for e in events) / repeats
+    spent = sum(e.self_cpu_time_total for e in events) / repeats / 1e6
+    a, w = torch.randn(21120, 128), torch.randn(384, 128)
+    seconds = _median_s(lambda: torch.nn.functional.linear(a, w), 3 * repeats)
+    rate = 2 * a.shape[0] * a.shape[1] * w.shape[0] / seconds
+    return (
+        f"matrix products of one forward + backward, 16 x 60: {flops / 1e9:.1f} GFLOP, "
+        f"{spent:.3f} s in them ({flops / spent / 1e9:.0f} GFLOP/s, profiled); "
+        f"at one large product's {rate / 1e9:.0f} GFLOP/s they would take {flops / rate:.3f} s"
+    )
 
 
 def main() -> None:
@@ -72,6 +98,7 @@ def main() -> None:
         net(q, shape, shape).square().sum().backward()
 
     rows.append(("StarNet forward + backward, 16 x 60", _median_s(step, args.repeats)))
+    floor = _product_floor(step, args.repeats)
     net.eval()
     q1, s1 = q[:1].repeat(1, 2, 1, 1), shape[:1]
     with torch.no_grad():
@@ -95,6 +122,7 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     for label, seconds in rows:
         print(f"{label:<60} {seconds * 1000:9.1f} ms")
+    print(floor)
 
     if args.float16 is not None:
         pct32, _ = load_pct(args.float16)
