@@ -12,10 +12,10 @@ attention is quadratic in the window). Global motion is not learned (Decision 12
 instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
 near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and keeps most of
 its penetration fixes. From that start 35 Adam steps of 0.05 per window (optimize: up to 100
-of 0.01) end near optimize's trade-off in under half its time per clip, and λ_lp 15 (optimize:
+of 0.01) end near optimize's trade-off in about half its time per clip, and λ_lp 15 (optimize:
 10) keeps the pooled Pen of ordinary clips at half of Copy's. On the 10 clips of
 ``benchmarks/optimize_clips.py``: Pen 0.38 x Copy, MSE_lc 1.07 x, in 0.39-0.48 x optimize's
-time on an Intel Xeon and 0.55 x on an AVX2 AMD EPYC (optimize: 0.56 x / 1.06 x). The step
+time on an Intel Xeon and 0.50-0.55 x on an AVX2 AMD EPYC (optimize: 0.56 x / 1.06 x). The step
 size does most of that: optimize from Copy with these 35 steps of 0.05 ends at 0.38 x / 1.07 x
 too; the warm start pays at smaller budgets (README). The earlier default, L_con holding the
 network's output (``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
