@@ -138,6 +138,24 @@ def test_l_con_holds_the_result_near_its_anchor(stout_clap, anchor: str) -> None
         assert (result - copy).abs().sum() < 0.9 * (start - copy).abs().sum() and moved > 1e-3
 
 
+def test_l_lp_on_sampled_frames_is_seeded_and_every_frame_at_the_window_length(stout_clap) -> None:
+    """``lp_frames`` draws L_lp's frames anew each step from the seed: the same fit twice, not
+    the fit on every frame; a window's length or more is every frame, bit for bit."""
+    motion, slim, stout = stout_clap
+
+    def fit(**options: object) -> torch.Tensor:
+        options = {"steps": 4, "min_steps": 4, "lambda_lp": 30, "guard": False, **options}
+        return torch.tensor(retarget(motion, slim, stout, "optimize", options=options).rotations)
+
+    every = fit()
+    assert torch.equal(fit(lp_frames=motion.num_frames), every)
+    sampled = fit(lp_frames=10)
+    assert torch.equal(fit(lp_frames=10), sampled)
+    assert not torch.equal(sampled, every)
+    with pytest.raises(StarInputError, match="lp_frames must be >= 0"):
+        OptimizeConfig.from_options({"lp_frames": -1})
+
+
 def test_anchor_is_checked() -> None:
     with pytest.raises(StarInputError, match="anchor must be 'copy' or 'start'"):
         OptimizeConfig.from_options({"anchor": "gt"})

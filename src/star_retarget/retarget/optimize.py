@@ -11,7 +11,10 @@ The objective is L_all of the training losses on this one clip (``losses.retarge
 Decisions 4, 7, 8, 11): λ_lp L_lp + λ_tc L_tc + λ_con L_con + λ_j L_j, minimised by Adam until
 the relative improvement over ``patience`` steps falls below ``tolerance`` or ``steps`` run
 out. The nearest reference of every limb query is searched exactly every ``refresh_every``
-steps (``losses.nearest_references``) and kept in between.
+steps (``losses.nearest_references``) and kept in between. With ``lp_frames``, each step
+measures L_lp on that many frames of the window drawn anew (``PenetrationGroup.frames``, as in
+training): an unbiased estimate of the per-frame mean for a fraction of its cost, so more
+steps fit in the same time (``star_optimize``'s default).
 
 Why the depth cap (``lp_max_depth_cm``, not in [C]). With Eq. 7's plain ReLU(phi), optimize
 made penetration *worse* on ordinary clips of thin characters (issue 13: Kaya "Baseball
@@ -93,6 +96,10 @@ class OptimizeConfig:
     lp_max_depth_cm: float = 3.0  # depth cap of L_lp (module docstring)
     num_query: int = 300  # N_l limb query vertices per limb (Decision 4, code preset)
     num_reference: int = 4000  # N_l^r reference vertices per limb
+    # L_lp on this many frames of the window per step, drawn anew each step (0: every frame):
+    # an unbiased estimate of its per-frame mean at a fraction of its cost, as in training.
+    # The early stop then reads a noisy loss; star_optimize runs a fixed number of steps.
+    lp_frames: int = 0
     refresh_every: int = 10  # steps between exact nearest-reference searches (and snapshots)
     window_frames: int = 120  # fitted at once; also the L_tc window (Decision 12 windowing)
     overlap_frames: int = 20  # shared by consecutive windows of a long clip, cross-faded
@@ -106,6 +113,8 @@ class OptimizeConfig:
         for name in ("steps", "knots_per_120_frames", "num_query", "num_reference"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.lp_frames < 0:
+            raise ValueError(f"lp_frames must be >= 0 (0: every frame), got {self.lp_frames}")
         if self.refresh_every < 1 or self.patience < 1 or self.window_frames < 3:
             raise ValueError("refresh_every, patience must be >= 1 and window_frames >= 3")
         if not 0 <= self.overlap_frames < self.window_frames // 2:
@@ -314,6 +323,8 @@ def _fit_window(
         return q_b
 
     reference_idx = None
+    frame_draw = torch.Generator().manual_seed(config.seed)  # of the L_lp frames, per step
+    items = torch.zeros(1, dtype=torch.int64)
     snapshots: list[Tensor] = []
     history: list[float] = []
     for step in range(config.steps):
@@ -323,8 +334,13 @@ def _fit_window(
             reference_idx = nearest_references(
                 q_b.detach(), mesh_offsets, request.target_character.skeleton.parents, samples
             )[None]  # (1, W, Nq)
-        group = PenetrationGroup(torch.zeros(1, dtype=torch.int64), mesh_offsets, samples,
-                                 reference_idx)  # fmt: skip
+        if 0 < config.lp_frames < num_frames:
+            drawn = torch.randperm(num_frames, generator=frame_draw)[: config.lp_frames]
+            group = PenetrationGroup(
+                items, mesh_offsets, samples, reference_idx[:, drawn], drawn[None]
+            )
+        else:
+            group = PenetrationGroup(items, mesh_offsets, samples, reference_idx)
         loss, terms = retarget_loss(
             losses, q_b[None], q_anchor[None], gamma_b, source_offsets, source_positions, [group]
         )
