@@ -11,16 +11,16 @@ attention is quadratic in the window). Global motion is not learned (Decision 12
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
 instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
 near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and keeps most of
-its penetration fixes. From that start 50 Adam steps of 0.05 per window (optimize: up to 100
-of 0.01), each measuring L_lp on 40 of the window's frames drawn anew (an unbiased estimate at
-about a third of its cost), end near optimize's trade-off in about half its time per clip, and λ_lp
-15 (optimize: 10) keeps the pooled Pen of ordinary clips at half of Copy's. On the 10 clips of
-``benchmarks/optimize_clips.py``: Pen 0.35 x Copy, MSE_lc 1.07 x (optimize: 0.56 x / 1.06 x),
-in 0.38-0.62 x optimize's time on a noisy AVX2 AMD EPYC (median of five pairs 0.46 x). The
-step size does most of that: optimize from Copy with 35 steps of 0.05 ends at 0.38 x / 1.07 x,
-as the previous default (35 steps on every frame) did; the warm start pays at smaller budgets
-(README). The earlier default, L_con holding the network's output (``anchor="start"``, 25
-steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
+its penetration fixes. From that start 50 Adam steps of 0.05 per window (optimize: up to 100 of
+0.01), each measuring L_lp on 40 of the window's frames drawn anew (an unbiased estimate at
+about a third of its cost), end near optimize's trade-off in about half its time per clip, and
+λ_lp 15 (optimize: 10) keeps the pooled Pen of ordinary clips at half of Copy's. On the 10
+clips of ``benchmarks/optimize_clips.py``: Pen 0.35 x Copy, MSE_lc 1.07 x (optimize: 0.56 x /
+1.06 x), in 0.38-0.62 x optimize's time on a noisy AVX2 AMD EPYC (median of five pairs 0.46 x).
+The step size does most of that: optimize from Copy with 35 steps of 0.05 ends at 0.38 x / 1.07
+x, as the previous default (35 steps on every frame) did; the warm start pays at smaller
+budgets (README). The earlier default, L_con holding the network's output (``anchor="start"``,
+25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
