@@ -152,8 +152,9 @@ def test_l_lp_on_sampled_frames_is_seeded_and_every_frame_at_the_window_length(s
     sampled = fit(lp_frames=10)
     assert torch.equal(fit(lp_frames=10), sampled)
     assert not torch.equal(sampled, every)
-    with pytest.raises(StarInputError, match="lp_frames must be >= 0"):
-        OptimizeConfig.from_options({"lp_frames": -1})
+    assert OptimizeConfig.from_options({"lp_frames": "null"}).lp_frames is None
+    with pytest.raises(StarInputError, match="lp_frames must be >= 1 or null"):
+        OptimizeConfig.from_options({"lp_frames": 0})
 
 
 def test_anchor_is_checked() -> None:

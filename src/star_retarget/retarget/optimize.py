@@ -96,10 +96,11 @@ class OptimizeConfig:
     lp_max_depth_cm: float = 3.0  # depth cap of L_lp (module docstring)
     num_query: int = 300  # N_l limb query vertices per limb (Decision 4, code preset)
     num_reference: int = 4000  # N_l^r reference vertices per limb
-    # L_lp on this many frames of the window per step, drawn anew each step (0: every frame):
-    # an unbiased estimate of its per-frame mean at a fraction of its cost, as in training.
-    # The early stop then reads a noisy loss; star_optimize runs a fixed number of steps.
-    lp_frames: int = 0
+    # L_lp on this many frames of the window per step, drawn anew each step (None: every
+    # frame; training's ``lp_frames``): an unbiased estimate of its per-frame mean at a
+    # fraction of its cost. The early stop then reads a noisy loss; star_optimize runs a fixed
+    # number of steps.
+    lp_frames: int | None = None
     refresh_every: int = 10  # steps between exact nearest-reference searches (and snapshots)
     window_frames: int = 120  # fitted at once; also the L_tc window (Decision 12 windowing)
     overlap_frames: int = 20  # shared by consecutive windows of a long clip, cross-faded
@@ -113,8 +114,8 @@ class OptimizeConfig:
         for name in ("steps", "knots_per_120_frames", "num_query", "num_reference"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.lp_frames < 0:
-            raise ValueError(f"lp_frames must be >= 0 (0: every frame), got {self.lp_frames}")
+        if self.lp_frames is not None and self.lp_frames < 1:
+            raise ValueError(f"lp_frames must be >= 1 or null (every frame), got {self.lp_frames}")
         if self.refresh_every < 1 or self.patience < 1 or self.window_frames < 3:
             raise ValueError("refresh_every, patience must be >= 1 and window_frames >= 3")
         if not 0 <= self.overlap_frames < self.window_frames // 2:
@@ -334,7 +335,7 @@ def _fit_window(
             reference_idx = nearest_references(
                 q_b.detach(), mesh_offsets, request.target_character.skeleton.parents, samples
             )[None]  # (1, W, Nq)
-        if 0 < config.lp_frames < num_frames:
+        if config.lp_frames is not None and config.lp_frames < num_frames:
             drawn = torch.randperm(num_frames, generator=frame_draw)[: config.lp_frames]
             group = PenetrationGroup(
                 items, mesh_offsets, samples, reference_idx[:, drawn], drawn[None]
