@@ -119,12 +119,14 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.text(low_x + 0.001, low_y + 0.005, "both lines hold", color="tab:green", fontsize=8)
     for row, xi, yi in zip(rows, x, y, strict=True):
         ax.plot(xi, yi, "s" if row["method"] == "optimize" else "o", color="k")
-        ax.annotate(row["setting"], (xi, yi), fontsize=7, xytext=(4, 3), textcoords="offset points")
+        label = f"{row['setting']} ({row['clips_seconds']:.1f} s per clip)"
+        ax.annotate(label, (xi, yi), fontsize=7, xytext=(4, 3), textcoords="offset points")
+    ax.set_xlim(low_x, max(x) + 0.35 * (max(x) - low_x))  # room for the labels
     ax.axvline(bound, ls="--", c="tab:green", lw=0.8)
     ax.axhline(0.5, ls="--", c="tab:green", lw=0.8)
     ax.set_xlabel("10 clips: MSE_lc / Copy (left is better)")
     ax.set_ylabel("slice of every subset: Pen / Copy (lower is better)")
-    ax.set_title("star_optimize: the 10-clip MSE_lc line against the slice's Pen line")
+    ax.set_title("The 10-clip MSE_lc line against the slice's Pen line (squares: optimize)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
