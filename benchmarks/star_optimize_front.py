@@ -79,8 +79,9 @@ def slice_windows(setting: Setting, out: Path) -> dict[str, float]:
     """Pooled Pen / Copy, MSE_lc / Copy and windows above Copy's Pen on the slice."""
     if not (out / "windows.csv").is_file():
         options = [a for o in setting.options for a in ("--option", o)]
-        command = ["star", "evaluate", "--method", setting.method, *options, "--baseline", "copy"]
-        command += ["--max-pairs", str(SLICE_PAIRS), "--no-plots", "--views", "0"]
+        command = [sys.executable, "-m", "star_retarget", "evaluate", "--method", setting.method]
+        command += [*options, "--baseline", "copy", "--max-pairs", str(SLICE_PAIRS)]
+        command += ["--no-plots", "--views", "0"]
         out.mkdir(parents=True, exist_ok=True)
         _run([*command, "--out", str(out)], out.parent / "slice_log.txt")
     pen: dict[str, dict[tuple[str, ...], float]] = {setting.method: {}, "copy": {}}
