@@ -76,7 +76,8 @@ def ten_clips(setting: Setting, clips: Path, out: Path) -> dict[str, float]:
 
 
 def slice_windows(setting: Setting, out: Path) -> dict[str, float]:
-    """Pooled Pen / Copy, MSE_lc / Copy and windows above Copy's Pen on the slice."""
+    """Pooled Pen / Copy, MSE_lc / Copy (the reports' own pooling) and the windows above Copy's
+    Pen on the slice."""
     if not (out / "windows.csv").is_file():
         options = [a for o in setting.options for a in ("--option", o)]
         command = [sys.executable, "-m", "star_retarget", "evaluate", "--method", setting.method]
@@ -84,22 +85,18 @@ def slice_windows(setting: Setting, out: Path) -> dict[str, float]:
         command += ["--no-plots", "--views", "0"]
         out.mkdir(parents=True, exist_ok=True)
         _run([*command, "--out", str(out)], out.parent / "slice_log.txt")
+    pooled = json.loads((out / "report.json").read_text())["average"]
+    copy_pooled = json.loads((out / "report_copy.json").read_text())["average"]
     pen: dict[str, dict[tuple[str, ...], float]] = {setting.method: {}, "copy": {}}
-    mse: dict[str, dict[tuple[str, ...], float]] = {setting.method: {}, "copy": {}}
     with (out / "windows.csv").open() as f:
         for row in csv.DictReader(f):
-            if row["method"] not in pen:
-                continue
-            key = (row["source_motion"], row["target_character"], row["start"])
-            if row["pen"]:
+            if row["method"] in pen and row["pen"]:
+                key = (row["source_motion"], row["target_character"], row["start"])
                 pen[row["method"]][key] = float(row["pen"])
-            if row["mse_lc"]:
-                mse[row["method"]][key] = float(row["mse_lc"])
     method, copy = pen[setting.method], pen["copy"]
     return {
-        "slice_pen": sum(method.values()) / sum(copy[k] for k in method),
-        "slice_mse_lc": sum(mse[setting.method].values())
-        / sum(mse["copy"][k] for k in mse[setting.method]),
+        "slice_pen": pooled["Pen"] / copy_pooled["Pen"],
+        "slice_mse_lc": pooled["MSE_lc"] / copy_pooled["MSE_lc"],
         "slice_windows": len(method),
         "slice_above_copy": sum(method[k] > copy[k] for k in method),
     }

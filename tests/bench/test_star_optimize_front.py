@@ -1,9 +1,10 @@
-"""benchmarks/star_optimize_front.py: its settings and the slice figures it pools."""
+"""benchmarks/star_optimize_front.py: its settings, its slice figures and its plot."""
 
 from __future__ import annotations
 
 import csv
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -40,7 +41,7 @@ def _windows_csv(folder: Path, rows: list[tuple[str, str, str, str]]) -> None:
             writer.writerow([method, "a.bvh.gz", "B.npz", start, pen, mse_lc])
 
 
-def test_slice_pools_windows_and_counts_those_above_copy(front, tmp_path: Path) -> None:
+def test_slice_reads_the_reports_and_counts_windows_above_copy(front, tmp_path: Path) -> None:
     _windows_csv(
         tmp_path / "slice",
         [
@@ -53,6 +54,10 @@ def test_slice_pools_windows_and_counts_those_above_copy(front, tmp_path: Path) 
             ("star_optimize", "240", "0.03", ""),
         ],
     )
+    # The pooled figures are the reports' own (Pen over all windows, MSE_lc over those with GT).
+    for name, pen, mse_lc in (("report", 0.20 / 3, 0.042 / 2), ("report_copy", 0.35 / 3, 0.02)):
+        average = {"Pen": 100 * pen, "MSE_lc": mse_lc}
+        (tmp_path / "slice" / f"{name}.json").write_text(json.dumps({"average": average}))
     setting = front.Setting.parse("star_optimize")
     got = front.slice_windows(setting, tmp_path / "slice")  # present: reused, not run
     assert got["slice_pen"] == pytest.approx(0.20 / 0.35)
