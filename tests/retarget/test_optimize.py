@@ -157,6 +157,31 @@ def test_l_lp_on_sampled_frames_is_seeded_and_every_frame_at_the_window_length(s
         OptimizeConfig.from_options({"lp_frames": 0})
 
 
+def test_relative_lp_weight_follows_the_start_and_is_bounded() -> None:
+    relative = OptimizeConfig(lambda_lp=10, lp_relative_power=1, lp_reference_cm=0.1)
+    assert relative.lp_weight(0.1) == 10 and relative.lp_weight(0.2) == 5
+    assert OptimizeConfig(lambda_lp=10, lp_relative_power=0.5).lp_weight(0.4) == 5
+    assert relative.lp_weight(0.0) == 80 and relative.lp_weight(100.0) == 1.25  # ×8, ×1/8
+    assert OptimizeConfig(lambda_lp=10).lp_weight(0.2) == 10  # power 0: λ_lp as given
+    with pytest.raises(StarInputError, match="lp_relative_power must be >= 0"):
+        OptimizeConfig.from_options({"lp_reference_cm": 0})
+
+
+def test_relative_lp_weight_is_the_fit_s_lambda(stout_clap) -> None:
+    """At the factor's bounds the relative fit is the plain fit at 8 x or 1/8 x λ_lp, bit for
+    bit: the weight reaches the objective, and nothing else changes."""
+    motion, slim, stout = stout_clap
+
+    def fit(**options: object) -> torch.Tensor:
+        options = {"steps": 4, "min_steps": 4, "lambda_lp": 30, "guard": False, **options}
+        return torch.tensor(retarget(motion, slim, stout, "optimize", options=options).rotations)
+
+    high = fit(lp_relative_power=1, lp_reference_cm=1e6)
+    assert torch.equal(high, fit(lambda_lp=240))
+    assert torch.equal(fit(lp_relative_power=1, lp_reference_cm=1e-9), fit(lambda_lp=3.75))
+    assert not torch.equal(high, fit())
+
+
 def test_anchor_is_checked() -> None:
     with pytest.raises(StarInputError, match="anchor must be 'copy' or 'start'"):
         OptimizeConfig.from_options({"anchor": "gt"})

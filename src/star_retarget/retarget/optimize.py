@@ -28,6 +28,17 @@ which holds the joints near Copy, makes it worse, so it was the first suspect). 
 vertex deeper than the cap as the cap (no gradient) leaves such crossings to the guard
 below and fixes what can be fixed locally: 3 cm gives 1,603 there, and Pen 1.94 %.
 
+Why a relative L_lp weight (``lp_relative_power``, not in [C]; ``star_optimize``'s default).
+Pen is judged as a ratio to Copy's, window by window and pooled, but one λ_lp weighs a
+centimetre of depth the same in every window. A window that starts deep in the body then
+spends the most MSE_lc on Pen it can spare, while an ordinary window with a little
+penetration hardly moves: on the 10 most penetrating clips of ``optimize_clips.py`` the
+network's start has L_lp 0.09-0.39 cm, on the ordinary windows of ``star evaluate
+--max-pairs 2`` 0.007-0.35 (median 0.07). With the power p, a window's λ_lp is λ_lp ·
+(lp_reference_cm / L0)^p, L0 the start's L_lp on every frame: at p = 1 the objective weighs
+L_lp / L0, the fraction of the start's penetration that is left. README: what it buys on
+both sets and on a held-out one.
+
 The guard. The loss counts depths of sampled vertices; the metric counts all vertices
 inside. After the fit, each window's Pen (the metric exactly, ``PenetrationScorer``) is
 compared with Copy's: the result is the last iterate (of the snapshots kept at every
@@ -42,6 +53,7 @@ residuals cross-faded in the overlap): cost and memory are linear in the clip's 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -78,6 +90,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+# Bounds of the relative L_lp weight's factor: a window with next to no penetration at the
+# start would otherwise get an unbounded λ_lp from a loss of a few vertices.
+LP_WEIGHT_RANGE = (0.125, 8.0)
+
 
 @dataclass(frozen=True)
 class OptimizeConfig:
@@ -107,6 +123,10 @@ class OptimizeConfig:
     tolerance: float = 1e-3  # stop when the loss improves less than this fraction ...
     patience: int = 10  # ... over this many steps
     min_steps: int = 30  # never stop before (the first steps move slowly from the start)
+    # λ_lp of each window times (lp_reference_cm / L0)^lp_relative_power, L0 the warm start's
+    # L_lp on every frame, the factor clamped to LP_WEIGHT_RANGE (module docstring); 0: λ_lp.
+    lp_relative_power: float = 0.0
+    lp_reference_cm: float = 0.1
     guard: bool = True  # never return a window whose Pen is above Copy's (module docstring)
     seed: int = 0  # of the vertex draw
 
@@ -126,6 +146,8 @@ class OptimizeConfig:
             raise ValueError(f"anchor must be 'copy' or 'start', got {self.anchor!r}")
         if not self.lp_max_depth_cm > 0:
             raise ValueError(f"lp_max_depth_cm must be > 0, got {self.lp_max_depth_cm}")
+        if self.lp_relative_power < 0 or not self.lp_reference_cm > 0:
+            raise ValueError("lp_relative_power must be >= 0 and lp_reference_cm > 0")
 
     @classmethod
     def from_options(
@@ -138,6 +160,14 @@ class OptimizeConfig:
                 type, a non-finite number or a value out of range, naming ``source``.
         """
         return config_from_dict(cls, options, source)
+
+    def lp_weight(self, start_lp: float) -> float:
+        """λ_lp of a window whose warm start has L_lp ``start_lp`` (cm, every frame)."""
+        if not self.lp_relative_power:
+            return self.lambda_lp
+        low, high = LP_WEIGHT_RANGE
+        factor = (self.lp_reference_cm / max(start_lp, 1e-6)) ** self.lp_relative_power
+        return self.lambda_lp * min(max(factor, low), high)
 
     def loss_config(self) -> LossConfig:
         """The ``LossConfig`` of the objective: these λ, no twist, reconstruction or SDF."""
@@ -335,6 +365,11 @@ def _fit_window(
             reference_idx = nearest_references(
                 q_b.detach(), mesh_offsets, request.target_character.skeleton.parents, samples
             )[None]  # (1, W, Nq)
+            if step == 0 and config.lp_relative_power:
+                every_frame = PenetrationGroup(items, mesh_offsets, samples, reference_idx)
+                start_lp = _penetration(losses, q_b.detach(), gamma_b, every_frame)
+                losses = dataclasses.replace(losses, lambda_lp=config.lp_weight(start_lp))
+                log.debug("optimize: start L_lp %.4f cm, λ_lp %.2f", start_lp, losses.lambda_lp)
         if config.lp_frames is not None and config.lp_frames < num_frames:
             drawn = torch.randperm(num_frames, generator=frame_draw)[: config.lp_frames]
             group = PenetrationGroup(
@@ -370,6 +405,18 @@ def _fit_window(
     if scorer is None:
         return candidates[0]
     return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
+
+
+@torch.no_grad()
+def _penetration(
+    losses: LossConfig, q_b: Tensor, gamma_b: Tensor, group: PenetrationGroup
+) -> float:
+    """L_lp (cm, unweighted) of one (W, 22, 4) pose on ``group``'s mesh and references."""
+    only_lp = dataclasses.replace(losses, lambda_con=0, lambda_tc=0, lambda_j=0, lambda_lp=1)
+    # With L_lp alone, the source (Q_A, gamma_A, X_A) is not read: Q_B and gamma_B stand in.
+    positions = q_b.new_zeros(1, *q_b.shape[:2], 3)
+    _, terms = retarget_loss(only_lp, q_b[None], q_b[None], gamma_b, gamma_b, positions, [group])
+    return float(terms["lp"])
 
 
 @torch.no_grad()
