@@ -16,13 +16,14 @@ its penetration fixes. From that start 50 Adam steps of 0.05 per window (optimiz
 about a third of its cost), end near optimize's trade-off in about half its time per clip.
 λ_lp is relative (``lp_relative_power`` 1): each window weighs L_lp / L0, the share of its
 start's penetration left, at λ_lp 15 · 0.1 cm (optimize: one λ_lp of 10 for every window), so
-deeply penetrating windows spend less MSE_lc and ordinary ones remove more. On the 10 clips of
-``benchmarks/optimize_clips.py``: Pen 0.44 x Copy, MSE_lc 1.052 x (optimize: 0.56 x / 1.055
+deeply penetrating windows spend less MSE_lc and ordinary ones remove more. On the 10 clips
+of ``benchmarks/optimize_clips.py``: Pen 0.44 x Copy, MSE_lc 1.052 x (optimize: 0.56 x / 1.055
 x); the seeded slice of every subset: Pen 0.44 x Copy (optimize 0.50 x); about half
-optimize's time per clip on a noisy AVX2 AMD EPYC. The step size does most of the speed-up:
-optimize from Copy with the same schedule ends near it; the warm start pays at smaller budgets
-(README). The earlier default, L_con holding the network's output (``anchor="start"``,
-25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
+optimize's time per clip on a noisy AVX2 AMD EPYC. On the full benchmark it is a little
+behind one λ_lp for every window on both figures (README). The step size does most of the
+speed-up: optimize from Copy with the same schedule ends near it; the warm start pays at
+smaller budgets (README). The earlier default, L_con holding the network's output
+(``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
