@@ -72,6 +72,7 @@ from ..geometry import quat_conjugate, quat_mul, quat_normalize
 from ..losses import (
     LossConfig,
     PenetrationGroup,
+    limb_penetration_loss,
     nearest_references,
     retarget_loss,
     sample_limb_vertices,
@@ -366,8 +367,11 @@ def _fit_window(
                 q_b.detach(), mesh_offsets, request.target_character.skeleton.parents, samples
             )[None]  # (1, W, Nq)
             if step == 0 and config.lp_relative_power:
-                every_frame = PenetrationGroup(items, mesh_offsets, samples, reference_idx)
-                start_lp = _penetration(losses, q_b.detach(), gamma_b, every_frame)
+                with torch.no_grad():  # L_lp of the start on every frame, unweighted
+                    start_lp = limb_penetration_loss(
+                        q_b[None], mesh_offsets, target.skeleton.parents, samples,
+                        reference_idx, max_depth_cm=config.lp_max_depth_cm,
+                    ).item()  # fmt: skip
                 losses = dataclasses.replace(losses, lambda_lp=config.lp_weight(start_lp))
                 log.debug("optimize: start L_lp %.4f cm, λ_lp %.2f", start_lp, losses.lambda_lp)
         if config.lp_frames is not None and config.lp_frames < num_frames:
@@ -405,18 +409,6 @@ def _fit_window(
     if scorer is None:
         return candidates[0]
     return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
-
-
-@torch.no_grad()
-def _penetration(
-    losses: LossConfig, q_b: Tensor, gamma_b: Tensor, group: PenetrationGroup
-) -> float:
-    """L_lp (cm, unweighted) of one (W, 22, 4) pose on ``group``'s mesh and references."""
-    only_lp = dataclasses.replace(losses, lambda_con=0, lambda_tc=0, lambda_j=0, lambda_lp=1)
-    # With L_lp alone, the source (Q_A, gamma_A, X_A) is not read: Q_B and gamma_B stand in.
-    positions = q_b.new_zeros(1, *q_b.shape[:2], 3)
-    _, terms = retarget_loss(only_lp, q_b[None], q_b[None], gamma_b, gamma_b, positions, [group])
-    return float(terms["lp"])
 
 
 @torch.no_grad()
