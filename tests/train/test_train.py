@@ -74,7 +74,10 @@ def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
     batch = data.batch(torch.Generator().manual_seed(0), 4, 16, 0.5, 4)
     net = StarNet(ModelConfig(dropout=0.0))
     net.set_quat_stats(*data.stats)
-    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3, betas=(0.5, 0.999))
+    optimizer = torch.optim.Adam(net.parameters(), lr=2e-3, betas=(0.5, 0.999))
+    # At a constant rate the loss still jumps by several units in the last steps; decayed to
+    # zero it settles.
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, 150)
     history = []
     for _ in range(150):
         q_a = batch.source.rotations
@@ -87,17 +90,16 @@ def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+        schedule.step()
         history.append(loss.item())
-    # Measured: 60 steps take L_all from ~100 (the all-zero output decodes to the mean
-    # rotation, far from identity) to under 5.
     copy, _ = retarget_loss(
         losses, batch.source.rotations, batch.source.rotations, batch.target_offsets,
         batch.source.offsets, batch.source.local_positions,
         data.penetration_groups(batch, torch.arange(4), "cpu"), batch.source.mask, batch.is_self,
     )  # fmt: skip
-    # Measured: 69.8 at the start and Copy's 13.1 on this batch. L_lp's nearest references
-    # make single steps spike (to 18.1 at step 150 on an AVX2 CPU, 10.2 on AVX-512), so the
-    # test reads the median of the last 20 steps: 10.8 there.
+    # Measured: 69.8 at the start and Copy's 13.1 on this batch; the median of the last 20
+    # steps 9.65 on an AVX-512 AMD EPYC (at a constant 1e-3 it was 14.1 there, above Copy,
+    # and 10.8 on an AVX2 one: each CPU's float rounding takes another path).
     settled = statistics.median(history[-20:])
     assert settled < 0.2 * history[0] and settled < copy.item()
 
