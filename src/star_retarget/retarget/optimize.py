@@ -364,7 +364,7 @@ def _fit_window(
         if reference_idx is None or step % config.refresh_every == 0:
             snapshots.append(knots.detach().clone())
             reference_idx = nearest_references(
-                q_b.detach(), mesh_offsets, request.target_character.skeleton.parents, samples
+                q_b.detach(), mesh_offsets, target.skeleton.parents, samples
             )[None]  # (1, W, Nq)
             if step == 0 and config.lp_relative_power:
                 with torch.no_grad():  # L_lp of the start on every frame, unweighted
