@@ -64,6 +64,34 @@ def test_training_never_sees_an_unseen_motion_or_character(shared_data: Path) ->
     assert len(clips) == 603 and len(split.validation) == 60  # measured on the shared data
 
 
+def test_augmented_bodies_are_drawn_per_item_and_validation_bodies_never_trained_on(
+    shared_data: Path,
+) -> None:
+    split = training_set(load_benchmark(), shared_data)
+    data = TrainingData(split, None, loss_preset("code"), max_clips=8, augment_bodies=3,
+                        val_bodies=1)  # fmt: skip
+    targets, trained = data.num_targets, data.num_training_bodies
+    assert trained == len(split.targets) + 3 * targets
+    assert len(data.meshes) == trained + targets  # the held-out bodies come last
+    held_out = set(data.validation_bodies) - set(range(targets))
+    assert held_out == set(range(trained, trained + targets))
+    # Every body has its own build; an augmented body keeps its character's skeleton.
+    codes = data.shapes[:, 0]
+    assert len({tuple(c.tolist()) for c in codes}) == len(codes)
+    for body, origin in enumerate(data.origin):
+        assert torch.equal(data.mesh_offsets[body], data.mesh_offsets[origin])
+    data.resample_limbs(torch.Generator().manual_seed(0))
+    assert len(data.samples) == trained
+    generator = torch.Generator().manual_seed(1)
+    seen = set()
+    for _ in range(20):
+        batch = data.batch(generator, 8, 12, 0.0, None, augment_prob=1.0)
+        seen |= set(batch.mesh.tolist())
+    assert seen <= set(range(targets, trained)) and len(seen) > targets
+    plain = data.batch(torch.Generator().manual_seed(1), 8, 12, 0.0, None, augment_prob=0.0)
+    assert set(plain.mesh.tolist()) <= set(range(targets))
+
+
 def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
     torch.manual_seed(0)
     losses = loss_preset("code")
@@ -130,6 +158,19 @@ def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path:
     save_file(tensors, tmp_path / "mismatch.safetensors", metadata)
     with pytest.raises(StarInputError, match="do not fit the network"):
         load_model(tmp_path / "mismatch.safetensors")
+
+
+def test_a_descriptor_model_file_carries_no_pct_and_round_trips(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    net = StarNet(ModelConfig(shape_encoder="descriptor", shape_feature_dim=49)).eval()
+    net.set_shape_stats(torch.full((49,), 0.1), torch.full((49,), 0.02))
+    save_model(tmp_path / "d.safetensors", net, None, {"weights": "none"}, {})
+    loaded = load_model(tmp_path / "d.safetensors")
+    assert loaded.pct is None
+    assert not any(k.startswith("pct.") for k in load_file(tmp_path / "d.safetensors"))
+    q = torch.nn.functional.normalize(torch.randn(2, 5, 22, 4), dim=-1)
+    shape = torch.rand(2, 49) * 0.2
+    assert torch.equal(loaded.net(q, shape, shape), net(q, shape, shape))
 
 
 def test_bad_checkpoint_through_the_cli_is_one_line(tmp_path: Path, capsys, shared_data) -> None:

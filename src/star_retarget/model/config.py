@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 __all__ = ["ModelConfig"]
 
@@ -13,6 +14,11 @@ class ModelConfig:
 
     The defaults give exactly 376,224 trainable parameters. The three flags are off in the
     paper's model; each changes the architecture only when switched on.
+
+    ``shape_encoder`` picks the shape code: ``"pct"`` (Decision 9, the paper's path: the
+    frozen PCT's 1024-d global feature through strided convolutions) or ``"descriptor"``
+    (ours: the interpretable build of ``data.build``, ``shape_feature_dim`` = 49 values, through
+    a small MLP). Both end in the same per-joint shape tokens f^s.
     """
 
     token_channels: int = 64  # per-joint quaternion tokens; also the shape-token length
@@ -24,7 +30,9 @@ class ModelConfig:
     spatial_heads: int = 4  # spatial encoder, over 22 joint tokens
     temporal_heads: int = 4  # temporal encoder, over T frame tokens
     decoder_joint_channels: int = 8  # per-joint width before the flattened last layer
-    shape_feature_dim: int = 1024  # the PCT global feature (Decision 9)
+    shape_encoder: Literal["pct", "descriptor"] = "pct"
+    shape_feature_dim: int = 1024  # the PCT global feature (Decision 9), or the build's size
+    descriptor_hidden: int = 128  # the descriptor MLP's hidden width
     # Decision 3's optional flags, all off in the paper's model:
     use_rot6d: bool = False  # the decoder emits a 6D rotation per limb joint
     temporal_pe: bool = False  # sinusoidal frame code before the temporal layer (not equivariant)
@@ -41,6 +49,7 @@ class ModelConfig:
             "temporal_heads",
             "decoder_joint_channels",
             "shape_feature_dim",
+            "descriptor_hidden",
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -58,8 +67,12 @@ class ModelConfig:
                     f"{width} ({getattr(self, width)}) must be divisible by {heads} "
                     f"({getattr(self, heads)})"
                 )
+        if self.shape_encoder not in ("pct", "descriptor"):
+            raise ValueError(
+                f"shape_encoder must be 'pct' or 'descriptor', got {self.shape_encoder!r}"
+            )
         # Four stride-2 convolutions turn the feature into 22 tokens of token_channels.
-        if self.shape_feature_dim != 16 * self.token_channels:
+        if self.shape_encoder == "pct" and self.shape_feature_dim != 16 * self.token_channels:
             raise ValueError(
                 f"shape_feature_dim ({self.shape_feature_dim}) must be 16 x token_channels "
                 f"({self.token_channels}): four stride-2 convolutions make the shape tokens"

@@ -38,6 +38,7 @@ __all__ = [
     "TLayer",
     "TokenEncoder",
     "ShapeEncoder",
+    "DescriptorEncoder",
     "Decoder",
     "StarNet",
 ]
@@ -247,6 +248,37 @@ class ShapeEncoder(nn.Module):
         return self.layer(self.convs(feature[:, None]))
 
 
+class DescriptorEncoder(nn.Module):
+    """Build descriptor -> per-joint shape tokens f^s (``shape_encoder = "descriptor"``).
+
+    The (B, D) descriptor (``data.build.build_descriptor``: part radii, torso sections and bone
+    lengths over the height) is standardised by the training bodies' statistics
+    (``feature_mean``, ``feature_std``, set by ``StarNet.set_shape_stats``), mapped by
+    Linear(D, hidden) -> ReLU -> Linear(hidden, 22 x 64) to 22 tokens of 64, and mixed by the
+    same TLayer(64, 2 heads, 32) as the PCT path. An all-zero descriptor (a mesh-less rig,
+    Decision 6) stays zero after the standardisation.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        dim = config.shape_feature_dim
+        self.token_channels = config.token_channels
+        self.register_buffer("feature_mean", torch.zeros(dim))
+        self.register_buffer("feature_std", torch.ones(dim))
+        self.hidden = Linear(dim, config.descriptor_hidden)
+        self.tokens = Linear(config.descriptor_hidden, NUM_JOINTS * config.token_channels)
+        self.layer = TLayer(
+            config.token_channels, config.shape_heads, config.embed_channels, config.dropout
+        )
+
+    def forward(self, feature: Tensor) -> Tensor:
+        """(B, D) build descriptors -> (B, 22, embed_channels) shape tokens."""
+        has_mesh = (feature != 0).any(dim=-1, keepdim=True)
+        x = torch.where(has_mesh, (feature - self.feature_mean) / self.feature_std, 0.0)
+        x = self.tokens(functional.relu(self.hidden(x)))
+        return self.layer(x.view(-1, NUM_JOINTS, self.token_channels))
+
+
 class Decoder(nn.Module):
     """Fused joint features -> the raw limb output o (Decision 3).
 
@@ -319,7 +351,9 @@ class StarNet(nn.Module):
         self.quat_encoder = TokenEncoder(
             4, c.token_channels, c.quat_heads, c.hidden_channels, c.dropout
         )
-        self.shape_encoder = ShapeEncoder(c)
+        self.shape_encoder: nn.Module = (
+            ShapeEncoder(c) if c.shape_encoder == "pct" else DescriptorEncoder(c)
+        )
         self.spatial_encoder = TokenEncoder(
             c.fused_channels, c.fused_channels, c.spatial_heads, c.fused_channels, c.dropout
         )
@@ -398,6 +432,25 @@ class StarNet(nn.Module):
         if self.config.identity_decoder_bias:
             self._set_identity_bias()
 
+    @torch.no_grad()
+    def set_shape_stats(self, mean: Tensor, std: Tensor) -> None:
+        """Store the training bodies' descriptor statistics (``DescriptorEncoder``).
+
+        Args:
+            mean, std: (D,) per-entry mean and standard deviation; std values below 1e-6
+                become 1 (an entry that never varies carries no information).
+        Raises:
+            ValueError: without a descriptor encoder, or on a wrong shape or a non-finite value.
+        """
+        if not isinstance(self.shape_encoder, DescriptorEncoder):
+            raise ValueError("set_shape_stats needs shape_encoder = 'descriptor'")
+        dim = self.config.shape_feature_dim
+        for name, value in (("mean", mean), ("std", std)):
+            if value.shape != (dim,) or not bool(torch.isfinite(value).all()):
+                raise ValueError(f"{name} must be a finite ({dim},) tensor")
+        self.shape_encoder.feature_mean.copy_(mean)
+        self.shape_encoder.feature_std.copy_(torch.where(std < 1e-6, torch.ones_like(std), std))
+
     def raw_output(
         self,
         q_a: Tensor,
@@ -410,8 +463,8 @@ class StarNet(nn.Module):
 
         Args:
             q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z).
-            shape_a, shape_b: (B, 1024) PCT global features of characters A and B; or
-                (G, 1024) with ``shape_index``.
+            shape_a, shape_b: (B, D) shape codes of characters A and B (PCT global
+                features, D = 1024, or build descriptors); or (G, D) with ``shape_index``.
             mask: (B, T) bool, True on valid frames; None when every frame is valid.
             shape_index: optional (B,) int64 row of the shape features of each item. The
                 shape encoder runs on all G rows, so its BatchNorm sees the same batch in a

@@ -83,14 +83,18 @@ def _prefixed(tensors: Mapping[str, Tensor], prefix: str) -> dict[str, Tensor]:
 def save_model(
     path: str | os.PathLike,
     net: StarNet,
-    pct: PCT,
+    pct: PCT | None,
     pct_metadata: Mapping[str, str],
     card: Mapping[str, Any],
 ) -> None:
-    """Write a self-contained model file (weights, statistics, float16 PCT, config, card)."""
+    """Write a self-contained model file (weights, statistics, float16 PCT, config, card).
+
+    A network with the descriptor shape encoder needs no PCT: pass None.
+    """
     tensors = {f"model.{k}": v for k, v in net.state_dict().items()}
-    tensors.update({f"pct.{k}": v.half() if v.is_floating_point() else v
-                    for k, v in encoder_state(pct).items()})  # fmt: skip
+    if pct is not None:
+        tensors.update({f"pct.{k}": v.half() if v.is_floating_point() else v
+                        for k, v in encoder_state(pct).items()})  # fmt: skip
     _write(
         Path(path),
         tensors,
@@ -106,9 +110,10 @@ def save_model(
 
 
 class LoadedModel:
-    """A model file's network (eval mode), frozen PCT and metadata."""
+    """A model file's network (eval mode), frozen PCT (None with the descriptor encoder) and
+    metadata."""
 
-    def __init__(self, net: StarNet, pct: PCT, metadata: dict[str, Any]) -> None:
+    def __init__(self, net: StarNet, pct: PCT | None, metadata: dict[str, Any]) -> None:
         self.net, self.pct, self.metadata = net, pct, metadata
 
 
@@ -123,19 +128,21 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
     tensors, metadata = _read(path, _KIND_MODEL)
     config = config_from_dict(ModelConfig, metadata.get("model_config"), f"{path} model_config")
     net = StarNet(config)
-    pct = PCT()
+    pct = PCT() if config.shape_encoder == "pct" else None
     try:
         net.load_state_dict(_prefixed(tensors, "model."))
-        pct_state = {k: v.float() if v.is_floating_point() else v
-                     for k, v in _prefixed(tensors, "pct.").items()}  # fmt: skip
-        missing = set(encoder_state(pct)) - set(pct_state)
-        if missing:
-            raise RuntimeError(f"missing PCT tensors {sorted(missing)[:3]}")
-        pct.load_state_dict(pct_state, strict=False)
+        if pct is not None:
+            pct_state = {k: v.float() if v.is_floating_point() else v
+                         for k, v in _prefixed(tensors, "pct.").items()}  # fmt: skip
+            missing = set(encoder_state(pct)) - set(pct_state)
+            if missing:
+                raise RuntimeError(f"missing PCT tensors {sorted(missing)[:3]}")
+            pct.load_state_dict(pct_state, strict=False)
+            pct = freeze(pct).to(device)
     except RuntimeError as err:
         first = str(err).strip().splitlines()[0]
         raise StarInputError(path, f"the weights do not fit the network: {first}") from err
-    return LoadedModel(net.to(device).eval(), freeze(pct).to(device), metadata)
+    return LoadedModel(net.to(device).eval(), pct, metadata)
 
 
 def save_training_state(

@@ -13,12 +13,13 @@ from pathlib import Path
 from typing import Literal
 
 from ..config import load_config
+from ..data.build import BuildRange
 from ..errors import StarInputError
 from ..model.config import ModelConfig
 
 __all__ = ["PRESETS", "TrainConfig", "load_train_config", "preset_path"]
 
-PRESETS = ("code", "paper")
+PRESETS = ("code", "paper", "v2")
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,12 @@ class TrainConfig:
     losses: Literal["code", "paper"] = "code"  # loss-weight preset (Decision 7)
     model: ModelConfig = field(default_factory=ModelConfig)
     pct: str | None = None  # frozen PCT weights; None: the packaged ones, "random": seeded init
+    # Shape augmentation (data.build): bodies made from each target's mesh, parts inflated or
+    # slimmed along their normals; a cross pair takes one with probability augment_prob.
+    augment_bodies: int = 0  # per training target; 0: no augmentation
+    augment_prob: float = 0.75
+    val_bodies: int = 0  # held-out augmented bodies per target, validation only
+    build_range: BuildRange = field(default_factory=BuildRange)
     epochs: int = 50  # Decision 7; one epoch = ceil(training clips / batch_size) steps
     batch_size: int = 16  # the global batch, split over DDP processes
     window_frames: int = 60  # Decision 7
@@ -66,6 +73,8 @@ class TrainConfig:
             raise ValueError("self_prob must be in [0, 1] and validation_fraction in [0, 1)")
         if self.lr <= 0 or self.grad_clip <= 0 or not 0 < self.lr_gamma <= 1:
             raise ValueError("lr and grad_clip must be > 0 and lr_gamma in (0, 1]")
+        if self.augment_bodies < 0 or self.val_bodies < 0 or not 0 <= self.augment_prob <= 1:
+            raise ValueError("augment_bodies and val_bodies must be >= 0, augment_prob in [0, 1]")
         if self.max_clips is not None and self.max_clips < 1:
             raise ValueError(f"max_clips must be >= 1 or null, got {self.max_clips}")
 

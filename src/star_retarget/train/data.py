@@ -7,10 +7,12 @@ mesh is skinned on A's rig), else B is a uniformly random seen character with ga
 skeleton, root at (0, skeleton[0].y, 0). Everything random comes from one generator, so the
 same seed gives the same global batch in one process or split over several (DDP).
 
-Shape features (Decision 9) of every character are encoded once by the frozen PCT, for
-``shape_draws`` seeded point draws each; an item picks one draw (the paper redraws the
+Shape codes of every body are computed once: by the frozen PCT (Decision 9), for
+``shape_draws`` seeded point draws each, an item picking one draw (the paper redraws the
 points every forward; a frozen encoder makes a cache of draws equivalent to fresh draws of
-the same few). L_lp samples (Decision 4) are drawn once per character and epoch.
+the same few), or as the build descriptor (``data.build``). Shape augmentation adds seeded
+bodies made from each target's own mesh; a cross pair draws one per batch item.
+L_lp samples (Decision 4) are drawn once per body and epoch.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from tqdm.auto import tqdm
 
 from ..core import Character
 from ..data.batch import MotionBatch
+from ..data.build import BuildRange, augment_build, build_descriptor, random_part_amounts
 from ..data.clips import TrainingClip, TrainingSet
 from ..data.windows import random_window_start
 from ..geometry.representation import MotionTensors, encode_motion
@@ -55,9 +58,9 @@ class TrainBatch:
     Attributes:
         source: Q_A, X_A, gamma_A and the frame mask of each item's window.
         target_offsets: (B, 22, 3) gamma_B, cm.
-        shape_a, shape_b: (B, 1024) frozen PCT features of A and B (zero for a mesh-less A).
+        shape_a, shape_b: (B, D) frozen shape codes of A and B (zero for a mesh-less A).
         is_self: (B,) bool, B = A.
-        mesh: (B,) int64 index of B's mesh in ``TrainingData.meshes``, -1 without one.
+        mesh: (B,) int64 index of B's body in ``TrainingData.meshes``, -1 without one.
         lp_frames: (B, F) int64 frames on which L_lp is measured, or None for all.
     """
 
@@ -82,26 +85,39 @@ class TrainBatch:
 
 
 class TrainingData:
-    """The encoded training clips, the characters and their frozen shape features.
+    """The encoded training clips, the training bodies and their frozen shape codes.
+
+    Bodies are the meshes of the seen characters (the targets, first), of the other source
+    characters, then ``augment_bodies`` augmented bodies of each target (``data.build``: each
+    part inflated or slimmed along its normals, the skeleton unchanged), then ``val_bodies``
+    more of each target, drawn with another seed and used only by the validation.
 
     Args:
         training: the Decision 12 training set.
-        pct: the frozen shape encoder.
+        pct: the frozen shape encoder, or None for the descriptor shape code.
         losses: sample sizes of L_lp (``num_limb_vertices``, ``num_reference_vertices``).
-        shape_draws: point draws encoded per character.
+        shape_draws: point draws encoded per original character (PCT); augmented bodies get
+            one draw each. The descriptor is deterministic: one "draw".
         max_clips: keep only the first training clips (tests).
-        seed: of the point draws.
+        seed: of the point draws and of the augmented bodies.
+        augment_bodies: augmented training bodies per target (0: no augmentation).
+        val_bodies: held-out augmented bodies per target for the validation.
+        build_range: the augmentation's ranges (None: ``BuildRange()``).
     """
 
     def __init__(
         self,
         training: TrainingSet,
-        pct: PCT,
+        pct: PCT | None,
         losses: LossConfig,
         shape_draws: int = 8,
         max_clips: int | None = None,
         seed: int = 0,
+        augment_bodies: int = 0,
+        val_bodies: int = 0,
+        build_range: BuildRange | None = None,
     ) -> None:
+        build_range = build_range or BuildRange()
         self.losses = losses
         self.train_clips = list(training.train[:max_clips])
         self.validation_clips = list(training.validation[: max_clips and max(1, max_clips // 8)])
@@ -113,23 +129,61 @@ class TrainingData:
         paths = list(training.targets) + sorted(
             {c.character for c in sources if c.character is not None} - set(training.targets)
         )
-        self.meshes: list[Character] = [load_character(p) for p in paths]
+        originals = [load_character(p) for p in paths]
         self.mesh_index = {p: i for i, p in enumerate(paths)}
         self.num_targets = len(training.targets)
-        generator = torch.Generator().manual_seed(seed)
+        augmented = torch.Generator().manual_seed(seed + 1)
+        held_out = torch.Generator().manual_seed(seed + 2)
+
+        def augment(count: int, generator: torch.Generator, tag: str) -> list[list[int]]:
+            groups = []
+            for target in range(self.num_targets):
+                base = originals[target]
+                groups.append(list(range(len(self.meshes), len(self.meshes) + count)))
+                self.meshes += [
+                    augment_build(base, random_part_amounts(generator, build_range),
+                                  f"{base.name}+{tag}{k}")
+                    for k in range(count)
+                ]  # fmt: skip
+                self.origin += [target] * count
+            return groups
+
+        self.meshes: list[Character] = list(originals)
+        self.origin: list[int] = list(range(len(originals)))  # each body's original character
+        self.augmented_bodies = augment(augment_bodies, augmented, "build")
+        self.num_training_bodies = len(self.meshes)
+        self.validation_bodies = list(range(self.num_targets)) + [
+            b for group in augment(val_bodies, held_out, "heldout") for b in group
+        ]
+        draw_generator = torch.Generator().manual_seed(seed)
         self.shapes = torch.stack([
-            encode_shape(pct, torch.stack([
-                shape_points(torch.tensor(m.rest_vertices_cm, dtype=torch.float32), generator)
-                for _ in range(shape_draws)
-            ]))
-            for m in tqdm(self.meshes, desc="encode shapes", unit="character", disable=None)
-        ])  # (M, draws, 1024)  # fmt: skip
-        self.mesh_offsets = [torch.tensor(m.skeleton.offsets_cm, dtype=torch.float32)
-                             for m in self.meshes]  # fmt: skip
+            self._shape_code(pct, m, shape_draws if i < len(originals) else 1, draw_generator)
+            for i, m in enumerate(tqdm(self.meshes, desc="shape codes", unit="body",
+                                       disable=None))
+        ])  # (M, draws, D)  # fmt: skip
+        self.mesh_offsets = [torch.tensor(originals[o].skeleton.offsets_cm, dtype=torch.float32)
+                             for o in self.origin]  # fmt: skip
         self.target_offsets = torch.stack([o.clone() for o in self.mesh_offsets])
         self.target_offsets[:, 0, 0] = 0.0  # Decision 7: root at (0, skeleton[0].y, 0)
         self.target_offsets[:, 0, 2] = 0.0
         self.samples: list[LimbSamples] = []
+
+    @staticmethod
+    def _shape_code(
+        pct: PCT | None, character: Character, draws: int, generator: torch.Generator
+    ) -> Tensor:
+        """(draws, D) frozen shape codes of a body (D = 1024 with PCT, else the build's)."""
+        if pct is None:
+            return torch.from_numpy(build_descriptor(character))[None]
+        vertices = torch.tensor(character.rest_vertices_cm, dtype=torch.float32)
+        draws = max(1, draws)
+        return encode_shape(pct, torch.stack([shape_points(vertices, generator)
+                                              for _ in range(draws)]))  # fmt: skip
+
+    def shape_statistics(self) -> tuple[Tensor, Tensor]:
+        """(D,) mean and std of the training bodies' shape codes (validation bodies excluded)."""
+        codes = self.shapes[: self.num_training_bodies].flatten(0, 1).double()
+        return codes.mean(0).float(), codes.std(0, unbiased=False).float()
 
     def resample_limbs(self, generator: torch.Generator) -> None:
         """Draw every mesh's L_lp vertices anew (Decision 4: once per epoch)."""
@@ -143,11 +197,11 @@ class TrainingData:
                 self.losses.num_limb_vertices,
                 self.losses.num_reference_vertices,
             )
-            for m in self.meshes
+            for m in self.meshes[: self.num_training_bodies]
         ]
 
     def source_shape(self, clip: TrainingClip, draw: int) -> Tensor:
-        """(1024,) frozen shape feature of a source clip's character, draw ``draw``."""
+        """(D,) frozen shape code of a source clip's character, draw ``draw``."""
         if clip.character is None:  # Decision 6: a mesh-less rig has a zero shape encoding
             return torch.zeros(self.shapes.shape[-1])
         return self.shapes[self.mesh_index[clip.character], draw]
@@ -159,8 +213,10 @@ class TrainingData:
         window_frames: int,
         self_prob: float,
         lp_frames: int | None,
+        augment_prob: float = 0.0,
     ) -> TrainBatch:
-        """One global batch drawn from ``generator`` (Decision 7's sampling, module docstring)."""
+        """One global batch drawn from ``generator`` (Decision 7's sampling, module docstring);
+        a cross pair's target is one of its augmented bodies with probability ``augment_prob``."""
         windows, offsets, shape_a, shape_b, is_self, mesh = [], [], [], [], [], []
         draws = self.shapes.shape[1]
 
@@ -180,6 +236,9 @@ class TrainingData:
                 mesh.append(self.mesh_index[clip.character] if clip.mesh_matches else -1)
             else:
                 target = pick(self.num_targets)
+                bodies = self.augmented_bodies[target] if self.augmented_bodies else []
+                if bodies and float(torch.rand((), generator=generator)) < augment_prob:
+                    target = bodies[pick(len(bodies))]
                 is_self.append(False)
                 offsets.append(self.target_offsets[target])
                 shape_b.append(self.shapes[target, pick(draws)])

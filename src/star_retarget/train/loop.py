@@ -40,6 +40,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..config import config_from_dict
 from ..core import CANONICAL_PARENTS, CURVATURE_JOINTS
+from ..data.build import BUILD_FEATURES
 from ..data.clips import training_set
 from ..data.protocol import DEFAULT_BENCHMARK, load_benchmark
 from ..data.scoring import PenetrationScorer
@@ -88,7 +89,15 @@ def _warn_if_bfloat16_is_emulated(config: TrainConfig, device: torch.device) -> 
         )
 
 
-def _pct(config: TrainConfig) -> tuple[PCT, dict[str, str]]:
+def _pct(config: TrainConfig) -> tuple[PCT | None, dict[str, str]]:
+    if config.model.shape_encoder == "descriptor":
+        if config.model.shape_feature_dim != len(BUILD_FEATURES):
+            raise StarInputError(
+                "model.shape_feature_dim",
+                f"the build descriptor has {len(BUILD_FEATURES)} values, "
+                f"got {config.model.shape_feature_dim}",
+            )
+        return None, {"weights": "none", "shape_code": "build descriptor"}
     if config.pct == "random":
         return random_pct(config.seed), {"weights": "random", "seed": str(config.seed)}
     try:
@@ -135,8 +144,8 @@ class _Validation:
     """Decision 7's validation: Pen + 0.02 · mean_j |curv_ret − curv_src| over fixed windows.
 
     Windows are drawn once with their own seed: a clip of the validation split, a random
-    start, a random seen target (gamma_B its npz skeleton), so every evaluation scores the
-    same retargetings.
+    start, a random validation body (a seen target, or one of the held-out augmented bodies
+    made from one; gamma_B its npz skeleton), so every evaluation scores the same retargetings.
     """
 
     def __init__(self, data: TrainingData, config: TrainConfig) -> None:
@@ -148,9 +157,10 @@ class _Validation:
             tensors = data.clips[clip.path]
             start = int(torch.randint(max(1, tensors.num_frames - config.window_frames), (),
                                       generator=generator))  # fmt: skip
-            target = int(torch.randint(data.num_targets, (), generator=generator))
+            bodies = data.validation_bodies
+            target = bodies[int(torch.randint(len(bodies), (), generator=generator))]
             self.items.append((clip, start, target))
-        self.scorers = [PenetrationScorer(m) for m in data.meshes[: data.num_targets]]
+        self.scorers = {b: PenetrationScorer(data.meshes[b]) for _, _, b in self.items}
 
     @torch.no_grad()
     def __call__(self, net: StarNet, data: TrainingData, config: TrainConfig) -> dict[str, float]:
@@ -243,12 +253,17 @@ def train(
         losses,
         config.shape_draws,
         config.max_clips,
+        augment_bodies=config.augment_bodies,
+        val_bodies=config.val_bodies,
+        build_range=config.build_range,
     )
     steps_per_epoch = math.ceil(len(data.train_clips) / config.batch_size)
     total_steps = steps_per_epoch * config.epochs
 
     net = StarNet(config.model)
     net.set_quat_stats(*data.stats)
+    if config.model.shape_encoder == "descriptor":
+        net.set_shape_stats(*data.shape_statistics())
     net.set_matmul_dtype(torch.bfloat16 if config.matmul == "bfloat16" else None)
     net.to(device)
     model: torch.nn.Module = net
@@ -297,7 +312,7 @@ def train(
                 )
             yield step, data.batch(
                 generator, config.batch_size, config.window_frames, config.self_prob,
-                config.lp_frames,
+                config.lp_frames, config.augment_prob,
             )  # fmt: skip
 
     net.train()
