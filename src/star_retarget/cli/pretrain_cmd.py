@@ -2,6 +2,8 @@
 
 Decision 9: PCT is self-pretrained as a 40-class classifier on a procedural shape set, then
 frozen; the packaged ``model/weights/pct_shape_v1.safetensors`` was made by this command.
+``--recalibrate PCT_FILE`` only recomputes an existing encoder's BatchNorm statistics on the
+shape set (weights untouched) and writes it to ``--out``.
 """
 
 from __future__ import annotations
@@ -10,7 +12,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ..train.pretrain_shape import PretrainConfig, pretrain_shape
+from ..errors import StarInputError
+from ..train.pretrain_shape import PretrainConfig, pretrain_shape, recalibrate_file
 
 __all__ = ["register", "run"]
 
@@ -34,12 +37,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--seed", type=int, help="shape generator and torch seed")
     parser.add_argument("--epochs", type=_positive, help="passes over the training shapes")
+    parser.add_argument(
+        "--recalibrate",
+        type=Path,
+        metavar="PCT_FILE",
+        help="recompute this encoder's BatchNorm statistics only (no training)",
+    )
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     given = {k: v for k, v in (("seed", args.seed), ("epochs", args.epochs)) if v is not None}
     config = dataclasses.replace(PretrainConfig(), **given)
+    if args.recalibrate is not None:
+        try:
+            metadata = recalibrate_file(args.recalibrate, config, args.out)
+        except ValueError as err:
+            raise StarInputError(args.recalibrate, str(err)) from err
+        print(f"{args.out}: {metadata['batchnorm']}, weights of {args.recalibrate}")
+        return 0
     result = pretrain_shape(config, args.out, args.float32_out)
     print(
         f"{args.out}: train acc {result['train_acc']:.3f}, val acc {result['val_acc']:.3f}, "

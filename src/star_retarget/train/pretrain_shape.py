@@ -27,13 +27,14 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..data.shapes import CLASS_NAMES, augment, make_shape_set
 from ..io._atomic import atomic_write
-from ..model.pct import PCT, freeze, pct_to_bytes
+from ..model.pct import PCT, freeze, load_pct, pct_to_bytes
 
 __all__ = [
     "PretrainConfig",
     "lr_at",
     "pretrain_shape",
     "recalibrate_batchnorm",
+    "recalibrate_file",
     "smoothed_cross_entropy",
     "write_weights",
 ]
@@ -198,3 +199,32 @@ def pretrain_shape(
     }
     write_weights(pct, metadata, out, float32_out)
     return {"train_acc": train_acc, "val_acc": val_acc, "wall_s": wall_s}
+
+
+def recalibrate_file(
+    source: str | Path | None, config: PretrainConfig, out: str | Path
+) -> dict[str, str]:
+    """Recompute a PCT file's BatchNorm statistics on the shape set; write them to ``out``.
+
+    The packaged ``pct_shape_v1`` was written before ``recalibrate_batchnorm`` existed: its
+    eval-mode statistics lag its weights. This redoes only that step (weights untouched) on
+    the training shapes of ``config.seed``, and records where the weights came from.
+
+    Args:
+        source: a PCT shape-encoder file; None for the packaged one.
+        config: its ``seed`` and ``train_per_class`` pick the shapes.
+        out: the float16 file to write (atomically).
+    Returns:
+        The written metadata.
+    """
+    pct, metadata = load_pct(source)
+    points, _ = make_shape_set(config.seed, 0, config.train_per_class)
+    recalibrate_batchnorm(pct, points, config.batch_size)
+    metadata = {
+        **metadata,
+        "batchnorm": f"recomputed on {len(points)} shapes of seed {config.seed}",
+        "recalibrated_from": str(source or "packaged pct_shape_v1"),
+    }
+    metadata.pop("dtype", None)
+    write_weights(pct, metadata, out)
+    return metadata
