@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -144,7 +145,7 @@ def test_star_evaluate_writes_the_report(shared_data: Path, tmp_path: Path) -> N
     )
     assert code == 0
     report = json.loads((out / "report.json").read_text())
-    assert set(report) == {"method", "subsets", "average", "with_contacts"}
+    assert set(report) == {"method", "subsets", "average", "with_contacts", "characters"}
     assert report["method"] == "copy"
     assert set(report["subsets"]) == {"A", "B"}
     for entry in [*report["subsets"].values(), report["average"], report["with_contacts"]]:
@@ -154,12 +155,33 @@ def test_star_evaluate_writes_the_report(shared_data: Path, tmp_path: Path) -> N
     assert report["subsets"]["B"]["MSE"] is None and report["subsets"]["B"]["Pen"] is None  # XBot
     assert 0 < report["subsets"]["A"]["Pen"] < 50  # percent
     assert report["average"]["pairs"] == 2
+    characters = report["characters"]  # every target by name; test_report_characters.py
+    assert set(characters) == {"Big_Vegas", "XBot"}
+    assert set(characters["XBot"]) == {"Pen", "MSE_lc", "Curv", "windows", "windows_above_baseline"}
+    assert characters["XBot"]["Pen"] is None and characters["XBot"]["MSE_lc"] is None
+    assert characters["XBot"]["windows_above_baseline"] is None  # no Pen, no gt window
+    # One pair per character here, so each character's figures are its subset's.
+    assert characters["Big_Vegas"]["windows"] == 2
+    assert characters["Big_Vegas"]["Pen"] == report["subsets"]["A"]["Pen"]
+    assert characters["Big_Vegas"]["MSE_lc"] == report["subsets"]["A"]["MSE_lc"]
+    with (out / "windows.csv").open(encoding="utf-8") as stream:
+        pen = {
+            (row["method"], row["start"]): float(row["pen"])
+            for row in csv.DictReader(stream)
+            if Path(row["target_character"]).stem == "Big_Vegas" and row["pen"]
+        }
+    above = sum(pen["copy", start] > pen["gt", start] for start in ("0", "1"))
+    assert characters["Big_Vegas"]["windows_above_baseline"] == above
     gt = json.loads((out / "report_gt.json").read_text())
     assert gt["subsets"]["A"]["pairs"] == 1 and gt["subsets"]["B"]["pairs"] == 0  # no GT in B
+    assert list(gt["characters"]) == ["Big_Vegas"]  # gt itself: never above
+    assert gt["characters"]["Big_Vegas"]["windows_above_baseline"] == 0
     markdown = (out / "report.md").read_text()
     assert "| source | – | – | – |" in markdown and "| copy |" in markdown
     assert (out / "penetration_per_frame.png").stat().st_size > 0
     assert (out / "trajectory.png").stat().st_size > 0
+    assert (out / "pen_vs_build.png").stat().st_size > 0
+    assert "## Per target character (copy, pooled)" in markdown
     assert len(read_pairs_csv(out / "pairs.csv")) == 2
     page = (out / "report.html").read_text()  # its worst windows: tests/render/test_report.py
     assert "<td>" in page and 'src="penetration_per_frame.png"' in page

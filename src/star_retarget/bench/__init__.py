@@ -10,6 +10,7 @@ from .definition import (
     read_pairs_csv,
     write_pairs_csv,
 )
+from .paired import PenComparison, compare_pen
 from .parallel import run_pairs
 from .plots import write_plots
 from .report import (
@@ -18,6 +19,7 @@ from .report import (
     Summary,
     report_json,
     summarize,
+    summarize_characters,
     write_report,
     write_windows_csv,
 )
@@ -32,16 +34,19 @@ __all__ = [
     "Benchmark",
     "Pair",
     "PairResult",
+    "PenComparison",
     "Runner",
     "Summary",
     "WindowResult",
     "benchmark_pairs",
+    "compare_pen",
     "load_benchmark",
     "read_pairs_csv",
     "report_json",
     "run_pairs",
     "split_lock",
     "summarize",
+    "summarize_characters",
     "window_starts",
     "write_pairs_csv",
     "write_plots",

@@ -55,6 +55,11 @@ class Pair:
     target_character: Path
     gt_motion: Path | None = None
 
+    @property
+    def target_name(self) -> str:
+        """The target character's name, its file stem (as ``exclude_from_pen`` names it)."""
+        return self.target_character.stem
+
 
 def _bvh_header(path: Path) -> tuple[int, float] | None:
     """(frames, frame time s) from a BVH header, reading only the header; None if absent.

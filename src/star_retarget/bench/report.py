@@ -3,7 +3,9 @@
 Every number is a mean over windows, pooled: a pair counts as many windows as its clip has.
 MSE and MSE_lc pool the windows with ground truth, Pen the windows whose target is not
 excluded, Curv all windows; "average" pools the windows of every subset together (the
-paper's number), and report.md also shows the mean of the subset means. Beyond the paper:
+paper's number), and report.md also shows the mean of the subset means. Every target
+character is reported too, pooled the same way, with how many of its windows the method
+penetrates more than the first baseline on the same window (``paired``). Beyond the paper:
 MSE_root (the root path alone, GT windows), foot skate and floor float (windows in which the
 source has a contact), floor penetration (every window; its max is the worst frame of all), and
 "with_contacts", every metric pooled over the windows in which the source has a contact.
@@ -15,7 +17,7 @@ import csv
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +25,7 @@ import numpy as np
 
 from ..core import CURVATURE_JOINTS
 from ..io._atomic import atomic_write
+from .paired import PenComparison, compare_pen
 from .runner import PairResult, WindowResult
 
 __all__ = [
@@ -31,6 +34,7 @@ __all__ = [
     "Summary",
     "report_json",
     "summarize",
+    "summarize_characters",
     "write_report",
     "write_windows_csv",
 ]
@@ -122,6 +126,20 @@ def _windows_of(result: PairResult, method: str, with_contacts: bool = False) ->
     return windows
 
 
+def _pooled(group: Sequence[PairResult], method: str, with_contacts: bool = False) -> Summary:
+    windows = [w for r in group for w in _windows_of(r, method, with_contacts)]
+    return _summary(windows, sum(1 for r in group if _windows_of(r, method, with_contacts)))
+
+
+def _groups(
+    results: Sequence[PairResult], key: Callable[[PairResult], str]
+) -> dict[str, list[PairResult]]:
+    groups: dict[str, list[PairResult]] = {}
+    for result in results:
+        groups.setdefault(key(result), []).append(result)
+    return groups
+
+
 def summarize(
     results: Sequence[PairResult], method: str, with_contacts: bool = False
 ) -> tuple[dict[str, Summary], Summary]:
@@ -136,24 +154,50 @@ def summarize(
         ({subset: Summary} in first-seen order, Summary over every window of every subset).
         ``pairs`` counts the pairs that gave the method at least one window.
     """
-    by_subset: dict[str, list[PairResult]] = {}
-    for result in results:
-        by_subset.setdefault(result.pair.subset, []).append(result)
-
-    def pooled(group: Sequence[PairResult]) -> Summary:
-        windows = [w for r in group for w in _windows_of(r, method, with_contacts)]
-        return _summary(windows, sum(1 for r in group if _windows_of(r, method, with_contacts)))
-
-    return {s: pooled(g) for s, g in by_subset.items()}, pooled(results)
+    groups = _groups(results, lambda r: r.pair.subset)
+    by_subset = {s: _pooled(g, method, with_contacts) for s, g in groups.items()}
+    return by_subset, _pooled(results, method, with_contacts)
 
 
-def report_json(results: Sequence[PairResult], method: str) -> dict:
-    """report.json: {"method", "subsets": {name: entry}, "average": entry, "with_contacts"}.
+def summarize_characters(results: Sequence[PairResult], method: str) -> dict[str, Summary]:
+    """Per target character (``Pair.target_name``, sorted), pooled as ``summarize`` pools a
+    subset; only the targets on which ``method`` has a window."""
+    groups = _groups(results, lambda r: r.pair.target_name)
+    summaries = {name: _pooled(groups[name], method) for name in sorted(groups)}
+    return {name: s for name, s in summaries.items() if s.windows}
+
+
+def _characters_json(
+    results: Sequence[PairResult], method: str, baseline: str | None
+) -> dict[str, dict]:
+    compared = {} if baseline is None else compare_pen(results, method, baseline)
+
+    def above(name: str) -> int | None:
+        comparison = compared.get(name)
+        return None if comparison is None or not comparison.windows else comparison.above
+
+    return {
+        name: {
+            "Pen": s.pen_pct,
+            "MSE_lc": s.mse_lc,
+            "Curv": s.curv,
+            "windows": s.windows,
+            "windows_above_baseline": above(name),
+        }
+        for name, s in summarize_characters(results, method).items()
+    }
+
+
+def report_json(results: Sequence[PairResult], method: str, baseline: str | None = None) -> dict:
+    """report.json: {"method", "subsets": {name: entry}, "average": entry, "with_contacts",
+    "characters": {target name: character entry}}.
 
     An entry holds MSE, MSE_lc, Pen (percent), Curv and pairs (Table 1), then MSE_root, skate
     (cm/s), floor_pen, floor_pen_max, floor_float (cm) and contact_windows; "with_contacts"
-    is the pooled entry over the windows in which the source has a contact. A metric without
-    any window is null.
+    is the pooled entry over the windows in which the source has a contact. A character entry
+    holds Pen, MSE_lc, Curv and windows, pooled like a subset, and windows_above_baseline: of
+    the windows where both have Pen, those where ``method``'s Pen is above ``baseline``'s
+    (null without a baseline or without such a window). A metric without any window is null.
     """
 
     def entry(summary: Summary) -> dict:
@@ -177,6 +221,7 @@ def report_json(results: Sequence[PairResult], method: str) -> dict:
         "subsets": {name: entry(s) for name, s in subsets.items()},
         "average": entry(average),
         "with_contacts": entry(summarize(results, method, with_contacts=True)[1]),
+        "characters": _characters_json(results, method, baseline),
     }
 
 
@@ -206,8 +251,45 @@ def _feet_row(label: str, s: Summary) -> str:
     )
 
 
+def _character_lines(results: Sequence[PairResult], method: str, baseline: str | None) -> list[str]:
+    """report.md's table of ``method`` per target character, beside the baseline's Pen."""
+    b = baseline or "baseline"
+    compared: dict[str, PenComparison] = {}
+    base: dict[str, Summary] = {}
+    if baseline is not None:
+        compared = compare_pen(results, method, baseline)
+        base = summarize_characters(results, baseline)
+    lines = [
+        "",
+        f"## Per target character ({method}, pooled)",
+        "",
+        f"| target | windows | Pen % | {b} Pen % | Pen ratio | windows Pen > {b} | MSE_lc | Curv |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, s in summarize_characters(results, method).items():
+        c = compared.get(name)
+        above = "–" if c is None or not c.windows else f"{c.above} of {c.windows}"
+        lines.append(
+            f"| {name} | {s.windows} | {_fmt(s.pen_pct, 2)} "
+            f"| {_fmt(base[name].pen_pct if name in base else None, 2)} "
+            f"| {_fmt(None if c is None else c.ratio, 2)} | {above} "
+            f"| {_fmt(s.mse_lc, 4)} | {_fmt(s.curv, 2)} |"
+        )
+    lines += [
+        "",
+        f"Pen ratio = {method}'s Pen / {b}'s Pen, and windows Pen > {b} = how many of {method}'s "
+        f"windows penetrate more than {b} on the same window: both over the windows where both "
+        "have Pen (same pair, same start).",
+    ]
+    return lines
+
+
 def _markdown(
-    results: Sequence[PairResult], methods: Sequence[str], title: str, notes: Sequence[str]
+    results: Sequence[PairResult],
+    methods: Sequence[str],
+    title: str,
+    notes: Sequence[str],
+    baseline: str | None = None,
 ) -> str:
     header = "| | MSE | MSE_lc | Pen % | Curv | windows |\n|---|---|---|---|---|---|"
     rows = [SOURCE_ROW, *methods]
@@ -244,6 +326,7 @@ def _markdown(
         for m in rows:
             if subset in summaries[m][0]:
                 lines.append(_row(m, summaries[m][0][subset], curv_only=m == SOURCE_ROW))
+    lines += _character_lines(results, methods[0], baseline)
     lines += ["", "## Per-joint curvature (pooled, m/s²)", ""]
     lines.append("| joint | " + " | ".join(rows) + " |")
     lines.append("|---" * (len(rows) + 1) + "|")
@@ -269,9 +352,14 @@ def write_report(
     out_dir: str | os.PathLike,
     title: str,
     notes: Sequence[str] = (),
+    baseline: str | None = None,
 ) -> list[Path]:
     """Write report.md (all methods) and report.json (``methods[0]``), plus report_NAME.json
     for every other method; atomically.
+
+    Args:
+        baseline: the method each one's per-character Pen is compared with, window by window
+            (``star evaluate``'s first ``--baseline``), or None.
 
     Returns:
         the written paths.
@@ -279,11 +367,11 @@ def write_report(
     out = Path(out_dir)
     written = [out / "report.md", out / "report.json"]
     with atomic_write(written[0], "w") as stream:
-        stream.write(_markdown(results, methods, title, notes))
+        stream.write(_markdown(results, methods, title, notes, baseline))
     for i, method in enumerate(methods):
         path = written[1] if i == 0 else out / f"report_{method}.json"
         with atomic_write(path, "w") as stream:
-            json.dump(report_json(results, method), stream, indent=2)
+            json.dump(report_json(results, method, baseline), stream, indent=2)
             stream.write("\n")
         if i:
             written.append(path)

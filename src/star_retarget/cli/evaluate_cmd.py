@@ -2,7 +2,8 @@
 
 Runs the packaged Mixamo benchmark (mixamo_v1.yaml, Decision 12) on the shared data, or any
 list of pairs (--pairs FILE.csv), and writes report.md (Table 1 layout: MSE, MSE_lc, Pen %,
-Curv per subset and pooled, with a Source Curv row), report.json (--method), a
+Curv per subset and pooled, with a Source Curv row; then --method per target character, its
+Pen against the first --baseline's window by window), report.json (--method), a
 report_NAME.json per --baseline, pairs.csv (re-runnable with --pairs), windows.csv
 (every window's numbers), PNG plots, and report.html: the table, the plots, and the --views
 windows where the method penetrates most, each as a rendered still and a viewer page.
@@ -203,12 +204,13 @@ def run(args: argparse.Namespace) -> int:
         f" {args.threads} cores.",
     ]
     args.out.mkdir(parents=True, exist_ok=True)
-    written = write_report(results, methods, args.out, title, notes)
+    baseline = args.baseline[0] if args.baseline else None  # per-character Pen compares to it
+    written = write_report(results, methods, args.out, title, notes, baseline)
     write_pairs_csv(pairs, args.out / "pairs.csv")
     write_windows_csv(results, methods, args.out / "windows.csv")
     written += [args.out / "pairs.csv", args.out / "windows.csv"]
     if not args.no_plots:
-        written += write_plots(results, methods, args.out)
+        written += write_plots(results, methods, args.out, baseline)
     written += write_html_report(
         results, methods, args.out, title, notes, max(args.views, 0), args.checkpoint
     )

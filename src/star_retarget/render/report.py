@@ -141,7 +141,7 @@ def write_html_report(
     parts = [f"<h1>{html.escape(title)}</h1>"]
     parts += [f"<p>{html.escape(note)}</p>" for note in notes]
     parts += ["<h2>Average (pooled over all windows)</h2>", _table(results, methods)]
-    for plot in ("penetration_per_frame.png", "trajectory.png"):
+    for plot in ("penetration_per_frame.png", "trajectory.png", "pen_vs_build.png"):
         if (out / plot).is_file():
             parts.append(f'<p><img src="{plot}" alt="{plot}"></p>')
     worst = _worst(results, methods[0], num_worst)
