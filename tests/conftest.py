@@ -10,6 +10,15 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
 
 
+@pytest.fixture(autouse=True)
+def _isolated_shape_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch) -> None:
+    """Each test gets an empty shape-code cache (``retarget.shape_cache``): a test must not read
+    codes an earlier run left, nor leave codes (some from a monkeypatched encoder) in the
+    user's cache. Subprocesses inherit the variable."""
+    monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path_factory.mktemp("star_cache")))
+    monkeypatch.delenv("STAR_NO_CACHE", raising=False)
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The shared data folder, or skip the test when it is absent."""

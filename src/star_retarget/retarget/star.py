@@ -2,7 +2,8 @@
 
 ``star`` loads a model file once (``train.checkpoint``: weights, quaternion statistics and
 the frozen PCT shape encoder), encodes each character's shape once per built method (1024
-points drawn with a fixed seed, Decision 5; a mesh-less source has a zero code, Decision 6)
+points drawn with a fixed seed, Decision 5; a mesh-less source has a zero code, Decision 6),
+keeping the codes on disk for later processes (``shape_cache``, keyed by mesh and model file),
 and runs the network over the clip in one pass. The network has no positional encoding, so
 it runs on any length; a long clip goes through in overlapping windows of
 ``window_frames`` whose residuals are cross-faded, which bounds memory (the temporal
@@ -42,12 +43,14 @@ from torch import Tensor
 
 from ..config import config_from_dict
 from ..core import Character
+from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
 from ..model.pct import encode_shape, shape_points
 from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
+from .shape_cache import ShapeCodeCache, file_digest, mesh_digest
 
 __all__ = [
     "DEFAULT_MODEL",
@@ -101,19 +104,44 @@ class _Network:
         self.model: LoadedModel = load_model(path, device)
         self.device = device
         self._codes: dict[int, tuple[Character, Tensor]] = {}
+        self._disk = ShapeCodeCache.from_environment()  # None: off (STAR_NO_CACHE)
+        # The model file's identity in the cache keys, hashed once (3-7 ms for 6 MB).
+        self._model_digest = file_digest(path) if self._disk is not None else ""
 
     def shape_code(self, character: Character | None) -> Tensor:
-        """(1024,) frozen PCT feature of the character, zero for a mesh-less rig."""
+        """(D,) frozen shape code of the character (the PCT feature or the build
+        descriptor, as the model was trained), zero for a mesh-less rig."""
         if character is None:
             return torch.zeros(self.model.net.config.shape_feature_dim, device=self.device)
         key = id(character)  # the entry holds the character, so the id stays its own
         if key not in self._codes:
-            generator = torch.Generator().manual_seed(SHAPE_SEED)
-            points = shape_points(
-                torch.tensor(character.rest_vertices_cm, dtype=torch.float32), generator
-            )
-            self._codes[key] = (character, encode_shape(self.model.pct, points.to(self.device)))
+            self._codes[key] = (character, self._cached_encode(character))
         return self._codes[key][1]
+
+    def _cached_encode(self, character: Character) -> Tensor:
+        """``_encode`` through the on-disk cache (``shape_cache``), for both code kinds.
+
+        Both are cached because both cost more than the key: on this CPU a PCT code takes
+        about 1.1 s and a descriptor 4-67 ms (Castle_Guard to Ortiz), while the mesh digest
+        takes 0.3-4 ms (and the model file's digest 3-7 ms, once per built method).
+        """
+        if self._disk is None:
+            return self._encode(character)
+        kind = "descriptor" if self.model.pct is None else f"pct:{SHAPE_SEED}"
+        key = self._disk.key(self._model_digest, mesh_digest(character), kind)
+        code = self._disk.load(key, self.model.net.config.shape_feature_dim)
+        if code is None:
+            code = self._encode(character)
+            self._disk.store(key, code)
+        return code.to(self.device)
+
+    def _encode(self, character: Character) -> Tensor:
+        if self.model.pct is None:  # the descriptor shape encoder
+            return torch.from_numpy(build_descriptor(character)).to(self.device)
+        generator = torch.Generator().manual_seed(SHAPE_SEED)
+        points = shape_points(torch.tensor(character.rest_vertices_cm, dtype=torch.float32),
+                              generator)  # fmt: skip
+        return encode_shape(self.model.pct, points.to(self.device))
 
     @torch.no_grad()
     def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
