@@ -92,6 +92,16 @@ def test_augmented_bodies_are_drawn_per_item_and_validation_bodies_never_trained
     assert set(plain.mesh.tolist()) <= set(range(targets))
 
 
+def test_pct_codes_of_augmented_bodies_stack_with_the_originals_draws(shared_data: Path) -> None:
+    split = training_set(load_benchmark(), shared_data)
+    data = TrainingData(split, random_pct(0), loss_preset("code"), shape_draws=2, max_clips=2,
+                        augment_bodies=1)  # fmt: skip
+    assert data.shapes.shape == (len(data.meshes), 2, 1024)
+    augmented = data.augmented_bodies[0][0]
+    assert torch.equal(data.shapes[augmented, 0], data.shapes[augmented, 1])
+    assert not torch.equal(data.shapes[0, 0], data.shapes[0, 1])  # two draws of an original
+
+
 def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
     torch.manual_seed(0)
     losses = loss_preset("code")
@@ -162,14 +172,14 @@ def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path:
 
 def test_a_descriptor_model_file_carries_no_pct_and_round_trips(tmp_path: Path) -> None:
     torch.manual_seed(0)
-    net = StarNet(ModelConfig(shape_encoder="descriptor", shape_feature_dim=49)).eval()
-    net.set_shape_stats(torch.full((49,), 0.1), torch.full((49,), 0.02))
+    net = StarNet(ModelConfig(shape_encoder="descriptor", shape_feature_dim=30)).eval()
+    net.set_shape_stats(torch.full((30,), 0.1), torch.full((30,), 0.02))
     save_model(tmp_path / "d.safetensors", net, None, {"weights": "none"}, {})
     loaded = load_model(tmp_path / "d.safetensors")
     assert loaded.pct is None
     assert not any(k.startswith("pct.") for k in load_file(tmp_path / "d.safetensors"))
     q = torch.nn.functional.normalize(torch.randn(2, 5, 22, 4), dim=-1)
-    shape = torch.rand(2, 49) * 0.2
+    shape = torch.rand(2, 30) * 0.2
     assert torch.equal(loaded.net(q, shape, shape), net(q, shape, shape))
 
 

@@ -20,8 +20,8 @@ build_range:            # fractions of each part's radius, along the normals
   torso: [-0.1, 0.2]    # added on the hips and spine
   jitter: 0.1           # per part, left and right alike
 model:
-  shape_encoder: descriptor   # data.build's 49 values; "pct" with shape_feature_dim 1024
-  shape_feature_dim: 49
+  shape_encoder: descriptor   # data.build's 30 values; "pct" with shape_feature_dim 1024
+  shape_feature_dim: 30
   token_channels: 64
   hidden_channels: 64
   embed_channels: 32

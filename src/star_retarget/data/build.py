@@ -9,7 +9,14 @@ character's height h (Decision 2), so it describes proportions, not size:
   head and the toes). A joint that binds no vertex takes its parent's radius.
 - 6 torso sections: the width (x extent) and depth (z extent) of the torso's vertices in a
   band at the height of the hips, the belly (Spine1) and the chest (Spine2).
-- 21 bone lengths: the rest offsets of joints 1-21.
+- 2 clearances: the room an arm has beside the chest (the shoulder joints' half distance
+  minus half the chest width) and the thighs' gap (the hip joints' distance minus the two
+  thigh radii); negative where the mesh already fills that room.
+
+Bone lengths are left out on purpose: augmentation keeps the skeleton, so the training
+bodies show only seven sets of proportions, and with the 21 bone lengths in the descriptor a
+trained network read them as a character's identity (residuals over Copy of 13 degrees onto
+the slim unseen Man and 24 onto Warrok, against 4 onto the broad Mousey).
 
 ``augment_build`` makes a new body from a character's own mesh: each part moves its vertices
 along their normals by a fraction of its own radius (``part_amounts``), blended by the skinning
@@ -50,8 +57,11 @@ SECTION_BAND = 0.02
 BUILD_FEATURES: tuple[str, ...] = (
     *(f"radius_{name}" for name in CANONICAL_JOINTS),
     *(f"{axis}_{name}" for name, _ in SECTION_JOINTS for axis in ("width", "depth")),
-    *(f"bone_{name}" for name in CANONICAL_JOINTS[1:]),
+    "arm_clearance",
+    "thigh_gap",
 )
+ARMS = (15, 19)  # LeftArm, RightArm: where the arms leave the shoulders
+THIGHS = (6, 10)  # LeftUpLeg, RightUpLeg
 
 
 def _mirror(j: int) -> int:
@@ -115,8 +125,17 @@ def _torso_sections(character: Character) -> np.ndarray:
     return np.asarray(sections)
 
 
+def _clearances(character: Character, radii: np.ndarray, sections: np.ndarray) -> np.ndarray:
+    """(2,) arm clearance beside the chest and the thighs' gap, cm (module docstring)."""
+    positions = character.skeleton.rest_positions_cm
+    arms = 0.5 * abs(positions[ARMS[0], 0] - positions[ARMS[1], 0])
+    chest_width = sections[2 * SECTION_JOINTS.index(("chest", 3))]
+    thighs = abs(positions[THIGHS[0], 0] - positions[THIGHS[1], 0])
+    return np.array([arms - 0.5 * chest_width, thighs - radii[list(THIGHS)].sum()])
+
+
 def build_descriptor(character: Character) -> np.ndarray:
-    """(49,) float32 build of a canonical character, divided by its height h (module docstring).
+    """(30,) float32 build of a canonical character, divided by its height h (module docstring).
 
     Entries are named by ``BUILD_FEATURES``.
 
@@ -127,8 +146,8 @@ def build_descriptor(character: Character) -> np.ndarray:
         raise ValueError("the build is defined on the canonical 22-joint skeleton only")
     if not np.isin(character.vertex_part, TORSO_PARTS).any():
         raise ValueError(f"{character.name} has no torso vertices to measure")
-    bones = np.linalg.norm(character.skeleton.offsets_cm[1:], axis=1)
-    values = np.concatenate((part_radii_cm(character), _torso_sections(character), bones))
+    radii, sections = part_radii_cm(character), _torso_sections(character)
+    values = np.concatenate((radii, sections, _clearances(character, radii, sections)))
     return (values / character.height_cm).astype(np.float32)
 
 

@@ -96,8 +96,8 @@ class TrainingData:
         training: the Decision 12 training set.
         pct: the frozen shape encoder, or None for the descriptor shape code.
         losses: sample sizes of L_lp (``num_limb_vertices``, ``num_reference_vertices``).
-        shape_draws: point draws encoded per original character (PCT); augmented bodies get
-            one draw each. The descriptor is deterministic: one "draw".
+        shape_draws: point draws encoded per original character (PCT); an augmented body
+            gets one draw, repeated. The descriptor is deterministic: one "draw".
         max_clips: keep only the first training clips (tests).
         seed: of the point draws and of the augmented bodies.
         augment_bodies: augmented training bodies per target (0: no augmentation).
@@ -156,8 +156,11 @@ class TrainingData:
             b for group in augment(val_bodies, held_out, "heldout") for b in group
         ]
         draw_generator = torch.Generator().manual_seed(seed)
+        draws = 1 if pct is None else shape_draws
+        # An augmented body gets one PCT draw, repeated (each draw costs a PCT pass).
         self.shapes = torch.stack([
-            self._shape_code(pct, m, shape_draws if i < len(originals) else 1, draw_generator)
+            self._shape_code(pct, m, draws if i < len(originals) else 1, draw_generator)
+            .expand(draws, -1)
             for i, m in enumerate(tqdm(self.meshes, desc="shape codes", unit="body",
                                        disable=None))
         ])  # (M, draws, D)  # fmt: skip
