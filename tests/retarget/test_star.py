@@ -73,3 +73,33 @@ def test_star_optimize_never_above_copy(model_file, thin_target_pair) -> None:
     )
     for copy, warm in zip(result.methods["copy"], result.methods["star_optimize"], strict=True):
         assert warm.pen <= copy.pen
+
+
+def test_target_code_option_zeroes_or_stands_in_another_characters_code(
+    model_file, shared_data: Path
+) -> None:
+    characters = shared_data / "mixamo" / "characters"
+    source, slim = load_character(characters / "Kaya.npz"), load_character(characters / "Man.npz")
+    broad = str(characters / "Big_Vegas.npz")
+    motion = load_motion(
+        shared_data / "mixamo" / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz"
+    ).slice(0, 60)
+
+    def rotations(**options) -> torch.Tensor:
+        method = build_method("star", model_file, options)
+        return torch.tensor(retarget(motion, source, slim, method).rotations)
+
+    own, zero, stand_in = rotations(), rotations(target_code="zero"), rotations(target_code=broad)
+    onto_broad = torch.tensor(retarget(motion, source, load_character(broad),
+                                       build_method("star", model_file)).rotations)  # fmt: skip
+    assert not torch.equal(own, zero) and not torch.equal(own, stand_in)
+    # Given Big_Vegas's code, the network does onto Man what it does onto Big_Vegas.
+    assert torch.allclose(stand_in, onto_broad, atol=1e-6)
+    with pytest.raises(StarInputError, match="target_code must be"):
+        build_method("star", model_file, {"target_code": "nofile.npz"})
+
+
+def test_a_packaged_model_loads_by_its_name(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # no file of that name here
+    network = star_method._Network("star_v1.safetensors", torch.device("cpu"))
+    assert network.model.pct is not None  # v1 carries its PCT

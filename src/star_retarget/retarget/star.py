@@ -46,6 +46,7 @@ from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
+from ..io import load_character
 from ..model.pct import encode_shape, shape_points
 from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
@@ -59,6 +60,7 @@ __all__ = [
     "build_star",
     "build_star_optimize",
     "default_model",
+    "packaged_model",
 ]
 
 DEFAULT_MODEL = "star_v1.safetensors"
@@ -76,21 +78,35 @@ STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
+def packaged_model(name: str) -> Path:
+    """The path of a model file shipped in the package (``star_v1.safetensors``, ...)."""
+    return Path(str(resources.files("star_retarget.model") / "weights" / name))
+
+
 def default_model() -> Path:
     """The packaged model file."""
-    return Path(str(resources.files("star_retarget.model") / "weights" / DEFAULT_MODEL))
+    return packaged_model(DEFAULT_MODEL)
 
 
 @dataclass(frozen=True)
 class StarOptions:
-    """Settings of ``star`` (``--option KEY=VALUE``)."""
+    """Settings of ``star`` (``--option KEY=VALUE``).
+
+    ``target_code`` is for ablations: ``own`` (the target's own shape code), ``zero`` (the
+    code of a mesh-less rig), or a character file whose code every target is given instead.
+    """
 
     window_frames: int = 240  # frames per network pass of a long clip
     overlap_frames: int = 40  # shared by consecutive passes, cross-faded
+    target_code: str = "own"
 
     def __post_init__(self) -> None:
         if self.window_frames < 3 or not 0 <= self.overlap_frames < self.window_frames // 2:
             raise ValueError("window_frames must be >= 3, overlap_frames in [0, window_frames / 2)")
+        if self.target_code not in ("own", "zero") and not Path(self.target_code).is_file():
+            raise ValueError(
+                f"target_code must be 'own', 'zero' or a character file, got {self.target_code!r}"
+            )
 
 
 class _Network:
@@ -98,12 +114,16 @@ class _Network:
 
     def __init__(self, checkpoint: str | os.PathLike | None, device: torch.device) -> None:
         path = Path(checkpoint) if checkpoint is not None else default_model()
+        if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
+            packaged = packaged_model(path.name)
+            path = packaged if packaged.is_file() else path
         if not path.is_file():
             what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
             raise StarInputError(path, f"{what} not found")
         self.model: LoadedModel = load_model(path, device)
         self.device = device
         self._codes: dict[int, tuple[Character, Tensor]] = {}
+        self._stand_ins: dict[str, Character] = {}  # StarOptions.target_code files
         self._disk = ShapeCodeCache.from_environment()  # None: off (STAR_NO_CACHE)
         # The model file's identity in the cache keys, hashed once (3-7 ms for 6 MB).
         self._model_digest = file_digest(path) if self._disk is not None else ""
@@ -144,10 +164,20 @@ class _Network:
         return encode_shape(self.model.pct, points.to(self.device))
 
     @torch.no_grad()
+    def target_code(self, target: Character, choice: str) -> Tensor:
+        """(D,) the code the network is given for ``target`` (``StarOptions.target_code``)."""
+        if choice == "own":
+            return self.shape_code(target)
+        if choice == "zero":
+            return self.shape_code(None)
+        if choice not in self._stand_ins:
+            self._stand_ins[choice] = load_character(choice)
+        return self.shape_code(self._stand_ins[choice])
+
     def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
         q_a = request.source.rotations
         shape_a = self.shape_code(request.source_character)[None]
-        shape_b = self.shape_code(request.target_character)[None]
+        shape_b = self.target_code(request.target_character, options.target_code)[None]
         spans = window_spans(q_a.shape[0], options.window_frames, options.overlap_frames)
         outputs = [
             self.model.net(q_a[start:stop].to(self.device, torch.float32)[None], shape_a, shape_b)[
