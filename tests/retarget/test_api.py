@@ -13,18 +13,7 @@ from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import bvh, gltf_write, load_motion
 from star_retarget.retarget import METHODS, retarget, save_result
 from star_retarget.retarget.feet import motion_contacts, motion_foot_report
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.procedural import walk_and_clap
-
-
-@pytest.fixture(scope="module")
-def slim() -> Character:
-    return make_humanoid(SLIM)
-
-
-@pytest.fixture(scope="module")
-def stout() -> Character:
-    return make_humanoid(STOUT)
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,6 @@ from star_retarget.data.build import BUILD_FEATURES
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
 from star_retarget.model.star import StarNet
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.shape_cache import (
     ShapeCodeCache,
     cache_folder,
@@ -27,16 +26,6 @@ from star_retarget.retarget.shape_cache import (
 from star_retarget.train import save_model
 
 CPU = torch.device("cpu")
-
-
-@pytest.fixture(scope="module")
-def slim() -> Character:
-    return make_humanoid(SLIM)
-
-
-@pytest.fixture(scope="module")
-def stout() -> Character:
-    return make_humanoid(STOUT)
 
 
 @pytest.fixture(scope="module")
