@@ -28,7 +28,7 @@ def test_descriptor_is_finite_scale_free_and_named(shared_data: Path) -> None:
     kaya = _character(shared_data, "Kaya")
     descriptor = build_descriptor(kaya)
     assert descriptor.shape == (len(BUILD_FEATURES),) and np.isfinite(descriptor).all()
-    assert (descriptor[:28] > 0).all()  # every radius and section is a real extent
+    assert (descriptor[:9] > 0).all()  # every girth and section is a real extent
     # Twice the size, the same proportions: the same descriptor (everything is over h).
     from dataclasses import replace
 

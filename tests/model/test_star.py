@@ -245,9 +245,9 @@ def test_config_rejects_inconsistent_sizes() -> None:
 
 
 def _descriptor_net(seed: int = 0) -> StarNet:
-    net = _net(ModelConfig(shape_encoder="descriptor", shape_feature_dim=30), seed)
+    net = _net(ModelConfig(shape_encoder="descriptor", shape_feature_dim=11), seed)
     g = torch.Generator().manual_seed(5)
-    net.set_shape_stats(torch.rand(30, generator=g) * 0.2, torch.rand(30, generator=g) * 0.05)
+    net.set_shape_stats(torch.rand(11, generator=g) * 0.2, torch.rand(11, generator=g) * 0.05)
     return net
 
 
@@ -255,24 +255,24 @@ def test_descriptor_encoder_uses_the_target_descriptor_and_reads_zero_as_no_mesh
     net = _descriptor_net()
     q, _, _ = _inputs()
     g = torch.Generator().manual_seed(2)
-    shape_a, shape_b = torch.rand(2, 30, generator=g) * 0.2, torch.rand(2, 30, generator=g) * 0.2
+    shape_a, shape_b = torch.rand(2, 11, generator=g) * 0.2, torch.rand(2, 11, generator=g) * 0.2
     out = net(q, shape_a, shape_b)
     # The ablation as a test: another target build changes Q_B on the limb joints only.
     moved = net(q, shape_a, shape_b * 1.3)
     assert (out[:, :, list(LIMB_JOINTS)] - moved[:, :, list(LIMB_JOINTS)]).abs().max() > 1e-3
     assert torch.equal(out[:, :, NON_LIMB], moved[:, :, NON_LIMB])
     # A zero descriptor (mesh-less source, Decision 6) is the standardised zero input.
-    tokens = net.shape_encoder(torch.zeros(1, 30))
+    tokens = net.shape_encoder(torch.zeros(1, 11))
     assert torch.isfinite(tokens).all()
     encoder = net.shape_encoder
     assert torch.allclose(tokens, encoder.layer(encoder.tokens(torch.relu(encoder.hidden(
-        torch.zeros(1, 30)))).view(1, 22, 64)))  # fmt: skip
+        torch.zeros(1, 11)))).view(1, 22, 64)))  # fmt: skip
 
 
 def test_shape_stats_need_the_descriptor_encoder_and_finite_values() -> None:
     with pytest.raises(ValueError, match="shape_encoder = 'descriptor'"):
-        _net().set_shape_stats(torch.zeros(30), torch.ones(30))
+        _net().set_shape_stats(torch.zeros(11), torch.ones(11))
     with pytest.raises(ValueError, match="finite"):
-        _descriptor_net().set_shape_stats(torch.full((30,), float("nan")), torch.ones(30))
+        _descriptor_net().set_shape_stats(torch.full((11,), float("nan")), torch.ones(11))
     with pytest.raises(ValueError, match="shape_encoder must be"):
         ModelConfig(shape_encoder="voxels")  # type: ignore[arg-type]

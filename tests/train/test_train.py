@@ -172,14 +172,14 @@ def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path:
 
 def test_a_descriptor_model_file_carries_no_pct_and_round_trips(tmp_path: Path) -> None:
     torch.manual_seed(0)
-    net = StarNet(ModelConfig(shape_encoder="descriptor", shape_feature_dim=30)).eval()
-    net.set_shape_stats(torch.full((30,), 0.1), torch.full((30,), 0.02))
+    net = StarNet(ModelConfig(shape_encoder="descriptor", shape_feature_dim=11)).eval()
+    net.set_shape_stats(torch.full((11,), 0.1), torch.full((11,), 0.02))
     save_model(tmp_path / "d.safetensors", net, None, {"weights": "none"}, {})
     loaded = load_model(tmp_path / "d.safetensors")
     assert loaded.pct is None
     assert not any(k.startswith("pct.") for k in load_file(tmp_path / "d.safetensors"))
     q = torch.nn.functional.normalize(torch.randn(2, 5, 22, 4), dim=-1)
-    shape = torch.rand(2, 30) * 0.2
+    shape = torch.rand(2, 11) * 0.2
     assert torch.equal(loaded.net(q, shape, shape), net(q, shape, shape))
 
 

@@ -18,10 +18,10 @@ val_windows: 32
 build_range:            # fractions of each part's radius, along the normals
   body: [-0.35, 0.35]   # one amount for the whole body
   torso: [-0.1, 0.2]    # added on the hips and spine
-  jitter: 0.1           # per part, left and right alike
+  jitter: 0.2           # per part, left and right alike
 model:
-  shape_encoder: descriptor   # data.build's 30 values; "pct" with shape_feature_dim 1024
-  shape_feature_dim: 30
+  shape_encoder: descriptor   # data.build's 11 values; "pct" with shape_feature_dim 1024
+  shape_feature_dim: 11
   token_channels: 64
   hidden_channels: 64
   embed_channels: 32

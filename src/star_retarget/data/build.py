@@ -4,19 +4,21 @@ The descriptor (``build_descriptor``) is the explicit shape code of ``ModelConfi
 = "descriptor"``, measured once on the rest mesh (cm, Y up, T-pose) and divided by the
 character's height h (Decision 2), so it describes proportions, not size:
 
-- 22 part radii: for each canonical joint, the skinning-weighted mean distance of the mesh's
-  vertices from that joint's bone (the segment to its first child; a point for the hands, the
-  head and the toes). A joint that binds no vertex takes its parent's radius.
+- 3 girths: the mean skinning-weighted distance of the vertices from the bones of the torso
+  (Hips, Spine, Spine1, Spine2), of the arms (upper arms and forearms) and of the legs
+  (thighs and shins) (``part_radii_cm``; a joint that binds no vertex takes its parent's).
 - 6 torso sections: the width (x extent) and depth (z extent) of the torso's vertices in a
   band at the height of the hips, the belly (Spine1) and the chest (Spine2).
 - 2 clearances: the room an arm has beside the chest (the shoulder joints' half distance
   minus half the chest width) and the thighs' gap (the hip joints' distance minus the two
   thigh radii); negative where the mesh already fills that room.
 
-Bone lengths are left out on purpose: augmentation keeps the skeleton, so the training
-bodies show only seven sets of proportions, and with the 21 bone lengths in the descriptor a
-trained network read them as a character's identity (residuals over Copy of 13 degrees onto
-the slim unseen Man and 24 onto Warrok, against 4 onto the broad Mousey).
+It holds only what limb penetration depends on and what shape augmentation varies. The
+training bodies come from seven characters, and a richer code is read as their identity: with
+all 22 part radii and the 21 bone lengths, a trained network gave residuals over Copy of 13
+degrees onto the slim unseen Man against 4 onto the broad Mousey; with the 22 radii, sections
+and clearances (30 values) it copied the large correction it learned for Warrok onto the
+unseen Ortiz (Pen 1.34 x Copy there, MSE_lc 4 x).
 
 ``augment_build`` makes a new body from a character's own mesh: each part moves its vertices
 along their normals by a fraction of its own radius (``part_amounts``), blended by the skinning
@@ -54,8 +56,14 @@ GIRTH_PARTS: tuple[int, ...] = (0, 1, 2, 3, 6, 7, 10, 11, 15, 16, 19, 20)
 # A band of +-2 % of h around each section height (about 1.5 cm on a 75 cm h).
 SECTION_BAND = 0.02
 
+# The parts of each girth: torso, arms (upper arms, forearms), legs (thighs, shins).
+GIRTHS: tuple[tuple[str, tuple[int, ...]], ...] = (
+    ("torso", (0, 1, 2, 3)),
+    ("arm", (15, 16, 19, 20)),
+    ("leg", (6, 7, 10, 11)),
+)
 BUILD_FEATURES: tuple[str, ...] = (
-    *(f"radius_{name}" for name in CANONICAL_JOINTS),
+    *(f"girth_{name}" for name, _ in GIRTHS),
     *(f"{axis}_{name}" for name, _ in SECTION_JOINTS for axis in ("width", "depth")),
     "arm_clearance",
     "thigh_gap",
@@ -135,7 +143,7 @@ def _clearances(character: Character, radii: np.ndarray, sections: np.ndarray) -
 
 
 def build_descriptor(character: Character) -> np.ndarray:
-    """(30,) float32 build of a canonical character, divided by its height h (module docstring).
+    """(11,) float32 build of a canonical character, divided by its height h (module docstring).
 
     Entries are named by ``BUILD_FEATURES``.
 
@@ -147,7 +155,8 @@ def build_descriptor(character: Character) -> np.ndarray:
     if not np.isin(character.vertex_part, TORSO_PARTS).any():
         raise ValueError(f"{character.name} has no torso vertices to measure")
     radii, sections = part_radii_cm(character), _torso_sections(character)
-    values = np.concatenate((radii, sections, _clearances(character, radii, sections)))
+    girths = [radii[list(parts)].mean() for _, parts in GIRTHS]
+    values = np.concatenate((girths, sections, _clearances(character, radii, sections)))
     return (values / character.height_cm).astype(np.float32)
 
 

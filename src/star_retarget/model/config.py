@@ -17,7 +17,7 @@ class ModelConfig:
 
     ``shape_encoder`` picks the shape code: ``"pct"`` (Decision 9, the paper's path: the
     frozen PCT's 1024-d global feature through strided convolutions) or ``"descriptor"``
-    (ours: the interpretable build of ``data.build``, ``shape_feature_dim`` = 30 values, through
+    (ours: the interpretable build of ``data.build``, ``shape_feature_dim`` = 11 values, through
     a small MLP). Both end in the same per-joint shape tokens f^s.
     """
 
