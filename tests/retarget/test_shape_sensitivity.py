@@ -2,7 +2,8 @@
 
 The first test holds the packaged model to it on real characters. The shipped star_v1 fails
 it: its PCT code is nearly the same for every character (the two residuals agree to about
-1e-5 of their size), so it is expected to fail until the descriptor model star_v2 ships.
+1e-5 of their size). It is marked as an expected failure, strictly: the day a packaged model
+passes it, the mark must go (an unexpected pass fails the suite).
 The others check, with random weights, that the descriptor path carries the target's code
 through to Q_B at all.
 """
@@ -60,6 +61,11 @@ def _descriptor_net(bodies: tuple[Character, Character]) -> StarNet:
     return net
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="star_v1 applies one fixed correction to every target (issue 32); no trained "
+    "shape-aware model beat it on the benchmark yet, so it is still the packaged one",
+)
 def test_the_packaged_model_depends_on_the_targets_build(sensitivity, shared_data: Path) -> None:
     result = sensitivity.measure(data=shared_data / "mixamo")
     summary = (

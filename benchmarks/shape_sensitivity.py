@@ -1,0 +1,197 @@
+"""Does ``--method star`` depend on the target's build? Its residual over Copy onto the
+slimmest and the broadest shared Mixamo character.
+
+Run: python benchmarks/shape_sensitivity.py [--checkpoint FILE] [--swap]
+
+The targets are the characters of ``../shared/data/mixamo/characters`` with the lowest and
+the highest ``build_index``, XBot excluded (its mesh binds 15 of the 22 joints, and the
+protocol leaves it out of Pen). ``CLIPS`` is a fixed set of source clips, each a fixed window
+of ``WINDOW_FRAMES``, retargeted with their own source characters through the public API
+(``retarget``, one ``build_method`` for all). The residual of a target is the mean rotation
+angle between Q_B(star) and Q_B(copy) over the 10 limb joints (``LIMB_JOINTS``) and every
+frame of every clip, in degrees. A network that ignores the target's build gives the two
+targets one residual; one that has learned that a broad body needs its arms further from
+its torso gives the broad target the larger one. The figure of merit is the relative
+difference |r_broad - r_slim| / mean(r_broad, r_slim).
+
+``--swap`` also retargets onto each target with the other's shape code (through the method's
+internals, ``retarget.star._Network``). The network sees only Q_A and the two codes, so a
+swapped run gives the other target's residual: the difference is all the code's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from star_retarget.core import LIMB_JOINTS, Character, Motion
+from star_retarget.data.build import build_index
+from star_retarget.geometry import quat_angle, quat_conjugate, quat_mul
+from star_retarget.retarget import (
+    RetargetMethod,
+    RetargetRequest,
+    build_method,
+    load_character,
+    load_motion,
+    retarget,
+)
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mixamo"
+EXCLUDED = ("XBot",)  # binds 15 of 22 joints; out of Pen by the protocol
+WINDOW_FRAMES = 120  # 2 s at 60 fps
+# (clip under motions/, its source character, first frame of the window): four dances and
+# a pitch by three sources of middling build, none of them a target.
+CLIPS: tuple[tuple[str, str, int], ...] = (
+    ("r2et_demo/Ortiz/Salsa Dancing.bvh.gz", "Ortiz", 60),
+    ("r2et_demo/Ortiz/Hip Hop Dancing.bvh.gz", "Ortiz", 200),
+    ("r2et_demo/Sporty_Granny/House Dancing.bvh.gz", "Sporty_Granny", 300),
+    ("san/Kaya/Baseball Pitching.bvh.gz", "Kaya", 120),
+)
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """Residuals over Copy onto the slimmest and the broadest character.
+
+    Attributes:
+        slim, broad: the two target characters' names.
+        slim_index, broad_index: their ``build_index``.
+        slim_deg, broad_deg: mean limb-joint angle between star and Copy, degrees.
+    """
+
+    slim: str
+    broad: str
+    slim_index: float
+    broad_index: float
+    slim_deg: float
+    broad_deg: float
+
+    @property
+    def relative_difference(self) -> float:
+        """|r_broad - r_slim| / mean(r_broad, r_slim), a fraction."""
+        mean = 0.5 * (self.slim_deg + self.broad_deg)
+        return abs(self.broad_deg - self.slim_deg) / mean if mean > 0 else 0.0
+
+
+def build_extremes(data: Path = DATA) -> tuple[tuple[Character, float], tuple[Character, float]]:
+    """The slimmest and the broadest character by ``build_index``, each with its index."""
+    characters = [
+        load_character(path)
+        for path in sorted((data / "characters").glob("*.npz"))
+        if path.stem not in EXCLUDED
+    ]
+    ranked = sorted((build_index(c), c.name, c) for c in characters)
+    (slim_index, _, slim), (broad_index, _, broad) = ranked[0], ranked[-1]
+    return (slim, slim_index), (broad, broad_index)
+
+
+def source_clips(
+    data: Path = DATA, clips: Sequence[tuple[str, str, int]] = CLIPS
+) -> list[tuple[Motion, Character]]:
+    """Each clip's window with its source character."""
+    sources: dict[str, Character] = {}
+    out = []
+    for name, source, start in clips:
+        if source not in sources:
+            sources[source] = load_character(data / "characters" / f"{source}.npz")
+        motion = load_motion(data / "motions" / name).slice(start, start + WINDOW_FRAMES)
+        out.append((motion, sources[source]))
+    return out
+
+
+def limb_residual_deg(star: Motion, copy: Motion) -> float:
+    """Mean angle between two results' limb-joint rotations over all frames, degrees."""
+    q_star = torch.tensor(star.rotations[:, list(LIMB_JOINTS)], dtype=torch.float64)
+    q_copy = torch.tensor(copy.rotations[:, list(LIMB_JOINTS)], dtype=torch.float64)
+    return float(torch.rad2deg(quat_angle(quat_mul(quat_conjugate(q_copy), q_star))).mean())
+
+
+def residual_deg(
+    clips: Sequence[tuple[Motion, Character]], target: Character, method: RetargetMethod
+) -> float:
+    """Mean limb residual of ``method`` over Copy onto ``target``, over all clips' frames
+    (the clips have one length, so the mean of the clip means)."""
+    return statistics.fmean(
+        limb_residual_deg(
+            retarget(motion, source, target, method),
+            retarget(motion, source, target, "copy"),
+        )
+        for motion, source in clips
+    )
+
+
+def measure(
+    checkpoint: Path | None = None,
+    data: Path = DATA,
+    clips: Sequence[tuple[str, str, int]] = CLIPS,
+) -> Sensitivity:
+    """The residuals of ``star`` (the packaged model, or ``checkpoint``) onto both extremes."""
+    (slim, slim_index), (broad, broad_index) = build_extremes(data)
+    windows = source_clips(data, clips)
+    method = build_method("star", checkpoint)
+    return Sensitivity(
+        slim.name,
+        broad.name,
+        slim_index,
+        broad_index,
+        residual_deg(windows, slim, method),
+        residual_deg(windows, broad, method),
+    )
+
+
+def swapped_method(
+    checkpoint: Path | None, swaps: Sequence[tuple[Character, Character]]
+) -> RetargetMethod:
+    """``star`` with each (target, other) pair's target given the other's shape code."""
+    from star_retarget.retarget.star import StarOptions, _Network
+
+    network = _Network(checkpoint, torch.device("cpu"))
+    codes = [network.shape_code(other) for _, other in swaps]  # all before any is replaced
+    for (target, _), code in zip(swaps, codes, strict=True):
+        network._codes[id(target)] = (target, code)
+
+    def run(request: RetargetRequest) -> torch.Tensor:
+        return network(request, StarOptions())
+
+    return run
+
+
+def _print_swap(checkpoint: Path | None) -> None:
+    (slim, _), (broad, _) = build_extremes()
+    windows = source_clips()
+    method = swapped_method(checkpoint, [(slim, broad), (broad, slim)])
+    print("--swap: each target with the other's shape code")
+    for target, other in ((slim, broad), (broad, slim)):
+        r = residual_deg(windows, target, method)
+        print(f"  {target.name:14} with {other.name}'s code: residual {r:.4f} deg")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", type=Path, help="model file (default: the packaged one)")
+    parser.add_argument("--swap", action="store_true", help="also swap the targets' codes")
+    args = parser.parse_args()
+    result = measure(args.checkpoint)
+    print(f"{len(CLIPS)} clips x {WINDOW_FRAMES} frames, {len(LIMB_JOINTS)} limb joints")
+    print(f"{'target':14} {'build_index':>11} {'residual deg':>13}")
+    print(f"{result.slim:14} {result.slim_index:11.4f} {result.slim_deg:13.4f}  (slimmest)")
+    print(f"{result.broad:14} {result.broad_index:11.4f} {result.broad_deg:13.4f}  (broadest)")
+    if result.slim_deg == result.broad_deg:
+        smaller = "neither (equal)"
+    else:
+        smaller = result.slim if result.slim_deg < result.broad_deg else result.broad
+    print(
+        f"|r_broad - r_slim| / mean = {100 * result.relative_difference:.2f} %; "
+        f"smaller residual: {smaller}"
+    )
+    if args.swap:
+        _print_swap(args.checkpoint)
+
+
+if __name__ == "__main__":
+    main()
