@@ -1,7 +1,7 @@
 """Does ``--method star`` depend on the target's build? Its residual over Copy onto the
 slimmest and the broadest shared Mixamo character.
 
-Run: python benchmarks/shape_sensitivity.py [--checkpoint FILE] [--swap]
+Run: python benchmarks/shape_sensitivity.py [--checkpoint FILE] [--swap] [--all]
 
 The targets are the characters of ``../shared/data/mixamo/characters`` with the lowest and
 the highest ``build_index``, XBot excluded (its mesh binds 15 of the 22 joints, and the
@@ -17,6 +17,9 @@ difference |r_broad - r_slim| / mean(r_broad, r_slim).
 ``--swap`` also retargets onto each target with the other's shape code (through the method's
 internals, ``retarget.star._Network``). The network sees only Q_A and the two codes, so a
 swapped run gives the other target's residual: the difference is all the code's.
+
+``--all`` also prints the residual onto every shared character (XBot included), seen or
+unseen in training, by build.
 """
 
 from __future__ import annotations
@@ -171,10 +174,27 @@ def _print_swap(checkpoint: Path | None) -> None:
         print(f"  {target.name:14} with {other.name}'s code: residual {r:.4f} deg")
 
 
+SEEN = ("AJ", "Big_Vegas", "Goblin_D_Shareyko", "Kaya", "Mousey", "Peasant_Man",
+        "Warrok_W_Kurniawan")  # Decision 12's training targets  # fmt: skip
+
+
+def _print_all(checkpoint: Path | None) -> None:
+    windows = source_clips()
+    method = build_method("star", checkpoint)
+    print("--all: every character, by build")
+    characters = [load_character(p) for p in sorted((DATA / "characters").glob("*.npz"))]
+    for character in sorted(characters, key=build_index):
+        seen = "seen" if character.name in SEEN else "unseen"
+        r = residual_deg(windows, character, method)
+        print(f"  {character.name:20} {seen:6} build {build_index(character):.3f}  "
+              f"residual {r:6.2f} deg")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path, help="model file (default: the packaged one)")
     parser.add_argument("--swap", action="store_true", help="also swap the targets' codes")
+    parser.add_argument("--all", action="store_true", help="also every shared character")
     args = parser.parse_args()
     result = measure(args.checkpoint)
     print(f"{len(CLIPS)} clips x {WINDOW_FRAMES} frames, {len(LIMB_JOINTS)} limb joints")
@@ -191,6 +211,8 @@ def main() -> None:
     )
     if args.swap:
         _print_swap(args.checkpoint)
+    if args.all:
+        _print_all(args.checkpoint)
 
 
 if __name__ == "__main__":
