@@ -251,8 +251,8 @@ class ShapeEncoder(nn.Module):
 class DescriptorEncoder(nn.Module):
     """Build descriptor -> per-joint shape tokens f^s (``shape_encoder = "descriptor"``).
 
-    The (B, D) descriptor (``data.build.build_descriptor``: part radii, torso sections and bone
-    lengths over the height) is standardised by the training bodies' statistics
+    The (B, D) descriptor (``data.build.build_descriptor``: girths, torso sections and
+    clearances over the height) is standardised by the training bodies' statistics
     (``feature_mean``, ``feature_std``, set by ``StarNet.set_shape_stats``), mapped by
     Linear(D, hidden) -> ReLU -> Linear(hidden, 22 x 64) to 22 tokens of 64, and mixed by the
     same TLayer(64, 2 heads, 32) as the PCT path. An all-zero descriptor (a mesh-less rig,
