@@ -13,12 +13,9 @@ character's height h (Decision 2), so it describes proportions, not size:
   minus half the chest width) and the thighs' gap (the hip joints' distance minus the two
   thigh radii); negative where the mesh already fills that room.
 
-It holds only what limb penetration depends on and what shape augmentation varies. The
-training bodies come from seven characters, and a richer code is read as their identity: with
-all 22 part radii and the 21 bone lengths, a trained network gave residuals over Copy of 13
-degrees onto the slim unseen Man against 4 onto the broad Mousey; with the 22 radii, sections
-and clearances (30 values) it copied the large correction it learned for Warrok onto the
-unseen Ortiz (Pen 1.34 x Copy there, MSE_lc 4 x).
+It holds only what limb penetration depends on and what shape augmentation varies: the
+training bodies come from seven characters, and a trained network read richer codes (every
+part radius, the bone lengths) as those characters' identities (docs/shape_code.md).
 
 ``augment_build`` makes a new body from a character's own mesh: each part moves its vertices
 along their normals by a fraction of its own radius (``part_amounts``), blended by the skinning
@@ -162,7 +159,7 @@ def build_descriptor(character: Character) -> np.ndarray:
 
 def build_index(character: Character) -> float:
     """One number for a character's build: the mean radius of the torso and the limb bones
-    the arms meet (thighs, shins, upper arms, forearms) over h. Slim ~0.08, broad ~0.14."""
+    the arms meet (thighs, shins, upper arms, forearms) over h; larger is broader."""
     return float(part_radii_cm(character)[list(GIRTH_PARTS)].mean() / character.height_cm)
 
 

@@ -89,7 +89,7 @@ def mesh_digest(character: Character) -> str:
     """Hex digest of the mesh data a shape code is computed from.
 
     Covers ``rest_vertices_cm``, ``faces``, ``skinning_weights`` and the skeleton's
-    ``offsets_cm``, each with its dtype and shape (about 1 ms for 6,000 vertices).
+    ``offsets_cm``, each with its dtype and shape.
     """
     digest = _hasher()
     arrays = (
@@ -106,7 +106,7 @@ def mesh_digest(character: Character) -> str:
 
 
 def file_digest(path: str | os.PathLike) -> str:
-    """Hex digest of a file's bytes (about 5 ms for the 6 MB packaged model).
+    """Hex digest of a file's bytes.
 
     Raises:
         StarInputError: if the file cannot be read.

@@ -125,7 +125,7 @@ class _Network:
         self._codes: dict[int, tuple[Character, Tensor]] = {}
         self._stand_ins: dict[str, Character] = {}  # StarOptions.target_code files
         self._disk = ShapeCodeCache.from_environment()  # None: off (STAR_NO_CACHE)
-        # The model file's identity in the cache keys, hashed once (3-7 ms for 6 MB).
+        # The model file's identity in the cache keys, hashed once per built method.
         self._model_digest = file_digest(path) if self._disk is not None else ""
 
     def shape_code(self, character: Character | None) -> Tensor:
@@ -141,9 +141,8 @@ class _Network:
     def _cached_encode(self, character: Character) -> Tensor:
         """``_encode`` through the on-disk cache (``shape_cache``), for both code kinds.
 
-        Both are cached because both cost more than the key: on this CPU a PCT code takes
-        about 1.1 s and a descriptor 4-67 ms (Castle_Guard to Ortiz), while the mesh digest
-        takes 0.3-4 ms (and the model file's digest 3-7 ms, once per built method).
+        Both are cached because both cost more than their key (a digest of the mesh): a PCT
+        code is a network pass, a descriptor a distance from every vertex to every bone.
         """
         if self._disk is None:
             return self._encode(character)
