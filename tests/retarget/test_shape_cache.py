@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+import star_retarget.model.pct as pct_module
 import star_retarget.retarget.star as star_method
 from star_retarget.core import Character
 from star_retarget.data.build import BUILD_FEATURES
@@ -46,14 +47,15 @@ def descriptor_model(tmp_path_factory) -> Path:
 
 
 class _FakePCT:
-    """Stands in for ``encode_shape``: a seeded (1024,) code per call, counted."""
+    """Stands in for ``encode_shape``: a seeded (B, 1024) code per call of B point sets, counted."""
 
     def __init__(self) -> None:
         self.calls = 0
 
     def __call__(self, pct, points) -> torch.Tensor:
         self.calls += 1
-        return torch.randn(1024, generator=torch.Generator().manual_seed(self.calls))
+        generator = torch.Generator().manual_seed(self.calls)
+        return torch.randn(points.shape[0], 1024, generator=generator)
 
 
 def _never(*args, **kwargs):
@@ -69,12 +71,12 @@ def test_a_second_network_reads_the_pct_code_from_disk(
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     fake = _FakePCT()
-    monkeypatch.setattr(star_method, "encode_shape", fake)
+    monkeypatch.setattr(pct_module, "encode_shape", fake)
     first = star_method._Network(pct_model, CPU).shape_code(slim)
     assert fake.calls == 1
     assert len(_cache_files(tmp_path)) == 1
     # Another instance (as a new process would be) has no codes in memory.
-    monkeypatch.setattr(star_method, "encode_shape", _never)
+    monkeypatch.setattr(pct_module, "encode_shape", _never)
     again = star_method._Network(pct_model, CPU).shape_code(slim)
     assert torch.equal(again, first)  # float32 stored bit for bit
 
@@ -94,13 +96,13 @@ def test_the_same_character_is_read_once_per_network(
     pct_model: Path, slim: Character, monkeypatch, tmp_path: Path
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(star_method, "encode_shape", _FakePCT())
+    monkeypatch.setattr(pct_module, "encode_shape", _FakePCT())
     star_method._Network(pct_model, CPU).shape_code(slim)
     network = star_method._Network(pct_model, CPU)
     network.shape_code(slim)
     for path in _cache_files(tmp_path):
         path.unlink()  # a second look-up must come from memory, not from disk
-    monkeypatch.setattr(star_method, "encode_shape", _never)
+    monkeypatch.setattr(pct_module, "encode_shape", _never)
     network.shape_code(slim)
 
 
@@ -119,7 +121,7 @@ def test_a_corrupt_file_is_recomputed_and_rewritten(
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     fake = _FakePCT()
-    monkeypatch.setattr(star_method, "encode_shape", fake)
+    monkeypatch.setattr(pct_module, "encode_shape", fake)
     first = star_method._Network(pct_model, CPU).shape_code(slim)
     (path,) = _cache_files(tmp_path)
     whole = path.read_bytes()
@@ -137,7 +139,7 @@ def test_no_cache_encodes_every_time_and_writes_nothing(
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("STAR_NO_CACHE", "1")
     fake = _FakePCT()
-    monkeypatch.setattr(star_method, "encode_shape", fake)
+    monkeypatch.setattr(pct_module, "encode_shape", fake)
     star_method._Network(pct_model, CPU).shape_code(slim)
     star_method._Network(pct_model, CPU).shape_code(slim)
     assert fake.calls == 2
@@ -150,7 +152,7 @@ def test_an_unwritable_cache_is_skipped_with_a_warning(
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
     monkeypatch.setenv("STAR_CACHE_DIR", str(blocker))  # its shape_codes/ cannot be made
-    monkeypatch.setattr(star_method, "encode_shape", _FakePCT())
+    monkeypatch.setattr(pct_module, "encode_shape", _FakePCT())
     with caplog.at_level(logging.WARNING, logger="star_retarget.retarget.shape_cache"):
         code = star_method._Network(pct_model, CPU).shape_code(slim)
     assert code.shape == (1024,)

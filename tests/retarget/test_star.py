@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
+import star_retarget.model.pct as pct_module
 import star_retarget.retarget.star as star_method
 from star_retarget.core import LIMB_JOINTS
 from star_retarget.errors import StarInputError
@@ -36,7 +37,9 @@ def test_star_on_a_gltf_character_from_a_cmu_clip(model_file, cmu_onto_xbot, mon
     motion, xbot = cmu_onto_xbot
     encoded = []
     monkeypatch.setattr(
-        star_method, "encode_shape", lambda pct, p: encoded.append(1) or torch.zeros(1024)
+        pct_module,
+        "encode_shape",
+        lambda pct, p: encoded.append(1) or torch.zeros(p.shape[0], 1024),
     )
     run = build_method("star", model_file)
     result = retarget(motion, None, xbot, run)

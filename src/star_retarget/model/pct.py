@@ -31,6 +31,7 @@ __all__ = [
     "PCT_SCALE",
     "PRETRAINED_PCT",
     "encode_shape",
+    "encode_vertices",
     "encoder_state",
     "farthest_point_sample",
     "freeze",
@@ -325,6 +326,28 @@ def encode_shape(pct: PCT, points: Tensor) -> Tensor:
         if points.ndim == 2:
             return pct.global_feature(points[None])[0]
         return pct.global_feature(points)
+
+
+def encode_vertices(
+    pct: PCT,
+    vertices_cm: Tensor,
+    generator: torch.Generator,
+    draws: int = 1,
+    device: torch.device | str | None = None,
+) -> Tensor:
+    """A character's frozen features for ``draws`` point draws, one after another.
+
+    Args:
+        pct: a frozen network.
+        vertices_cm: (V, 3) rest vertices, cm.
+        generator: of the draws (seed it for a fixed test-time draw, Decision 5).
+        draws: point sets to draw and encode.
+        device: where the points are encoded.
+    Returns:
+        (draws, 1024) features.
+    """
+    points = torch.stack([shape_points(vertices_cm, generator) for _ in range(draws)])
+    return encode_shape(pct, points.to(device))
 
 
 def encoder_state(pct: PCT) -> dict[str, Tensor]:

@@ -47,7 +47,7 @@ from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
 from ..io import load_character
-from ..model.pct import encode_shape, shape_points
+from ..model.pct import encode_vertices
 from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
@@ -158,9 +158,8 @@ class _Network:
         if self.model.pct is None:  # the descriptor shape encoder
             return torch.from_numpy(build_descriptor(character)).to(self.device)
         generator = torch.Generator().manual_seed(SHAPE_SEED)
-        points = shape_points(torch.tensor(character.rest_vertices_cm, dtype=torch.float32),
-                              generator)  # fmt: skip
-        return encode_shape(self.model.pct, points.to(self.device))
+        vertices = torch.tensor(character.rest_vertices_cm, dtype=torch.float32)
+        return encode_vertices(self.model.pct, vertices, generator, device=self.device)[0]
 
     @torch.no_grad()
     def target_code(self, target: Character, choice: str) -> Tensor:

@@ -34,7 +34,7 @@ from ..data.windows import random_window_start
 from ..geometry.representation import MotionTensors, encode_motion
 from ..io import load_character, load_motion
 from ..losses import LimbSamples, LossConfig, PenetrationGroup, sample_limb_vertices
-from ..model.pct import PCT, encode_shape, shape_points
+from ..model.pct import PCT, encode_vertices
 
 __all__ = ["TrainBatch", "TrainingData", "quaternion_statistics"]
 
@@ -179,9 +179,7 @@ class TrainingData:
         if pct is None:
             return torch.from_numpy(build_descriptor(character))[None]
         vertices = torch.tensor(character.rest_vertices_cm, dtype=torch.float32)
-        draws = max(1, draws)
-        return encode_shape(pct, torch.stack([shape_points(vertices, generator)
-                                              for _ in range(draws)]))  # fmt: skip
+        return encode_vertices(pct, vertices, generator, draws)
 
     def shape_statistics(self) -> tuple[Tensor, Tensor]:
         """(D,) mean and std of the training bodies' shape codes (validation bodies excluded)."""
