@@ -14,9 +14,9 @@ targets one residual; one that has learned that a broad body needs its arms furt
 its torso gives the broad target the larger one. The figure of merit is the relative
 difference |r_broad - r_slim| / mean(r_broad, r_slim).
 
-``--swap`` also retargets onto each target with the other's shape code (through the method's
-internals, ``retarget.star._Network``). The network sees only Q_A and the two codes, so a
-swapped run gives the other target's residual: the difference is all the code's.
+``--swap`` also retargets onto each target with the other's shape code (``--option
+target_code=FILE``). The network sees only Q_A and the two codes, so a swapped run gives the
+other target's residual: the difference is all the code's.
 
 ``--all`` also prints the residual onto every shared character (XBot included), seen or
 unseen in training, by build.
@@ -37,7 +37,6 @@ from star_retarget.data.build import build_index
 from star_retarget.geometry import quat_angle, quat_conjugate, quat_mul
 from star_retarget.retarget import (
     RetargetMethod,
-    RetargetRequest,
     build_method,
     load_character,
     load_motion,
@@ -81,14 +80,16 @@ class Sensitivity:
         return abs(self.broad_deg - self.slim_deg) / mean if mean > 0 else 0.0
 
 
+def _ranked(data: Path) -> list[tuple[float, Path, Character]]:
+    """(build_index, file, character) of every shared character but ``EXCLUDED``, slim first."""
+    paths = [p for p in sorted((data / "characters").glob("*.npz")) if p.stem not in EXCLUDED]
+    return sorted(((build_index(c), p, c) for p in paths for c in [load_character(p)]),
+                  key=lambda entry: entry[:2])  # fmt: skip
+
+
 def build_extremes(data: Path = DATA) -> tuple[tuple[Character, float], tuple[Character, float]]:
     """The slimmest and the broadest character by ``build_index``, each with its index."""
-    characters = [
-        load_character(path)
-        for path in sorted((data / "characters").glob("*.npz"))
-        if path.stem not in EXCLUDED
-    ]
-    ranked = sorted((build_index(c), c.name, c) for c in characters)
+    ranked = _ranked(data)
     (slim_index, _, slim), (broad_index, _, broad) = ranked[0], ranked[-1]
     return (slim, slim_index), (broad, broad_index)
 
@@ -147,29 +148,13 @@ def measure(
     )
 
 
-def swapped_method(
-    checkpoint: Path | None, swaps: Sequence[tuple[Character, Character]]
-) -> RetargetMethod:
-    """``star`` with each (target, other) pair's target given the other's shape code."""
-    from star_retarget.retarget.star import StarOptions, _Network
-
-    network = _Network(checkpoint, torch.device("cpu"))
-    codes = [network.shape_code(other) for _, other in swaps]  # all before any is replaced
-    for (target, _), code in zip(swaps, codes, strict=True):
-        network._codes[id(target)] = (target, code)
-
-    def run(request: RetargetRequest) -> torch.Tensor:
-        return network(request, StarOptions())
-
-    return run
-
-
 def _print_swap(checkpoint: Path | None) -> None:
-    (slim, _), (broad, _) = build_extremes()
+    ranked = _ranked(DATA)
+    (_, slim_path, slim), (_, broad_path, broad) = ranked[0], ranked[-1]
     windows = source_clips()
-    method = swapped_method(checkpoint, [(slim, broad), (broad, slim)])
     print("--swap: each target with the other's shape code")
-    for target, other in ((slim, broad), (broad, slim)):
+    for target, other, other_path in ((slim, broad, broad_path), (broad, slim, slim_path)):
+        method = build_method("star", checkpoint, {"target_code": str(other_path)})
         r = residual_deg(windows, target, method)
         print(f"  {target.name:14} with {other.name}'s code: residual {r:.4f} deg")
 
