@@ -3,23 +3,17 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from tests._benchmarks import benchmark_module
 
 
 @pytest.fixture(scope="module")
 def front():
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "star_optimize_front.py"
-    spec = importlib.util.spec_from_file_location("star_optimize_front", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # the dataclass looks its module up
-    spec.loader.exec_module(module)
-    yield module
-    del sys.modules[spec.name]
+    with benchmark_module("star_optimize_front") as module:
+        yield module
 
 
 def test_setting_names_method_and_options(front) -> None:

@@ -16,7 +16,6 @@ import star_retarget.retarget.star as star_method
 from star_retarget.core import Character
 from star_retarget.data.build import BUILD_FEATURES
 from star_retarget.model.config import ModelConfig
-from star_retarget.model.pct import random_pct
 from star_retarget.model.star import StarNet
 from star_retarget.retarget.shape_cache import (
     ShapeCodeCache,
@@ -27,14 +26,6 @@ from star_retarget.retarget.shape_cache import (
 from star_retarget.train import save_model
 
 CPU = torch.device("cpu")
-
-
-@pytest.fixture(scope="module")
-def pct_model(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("model") / "pct.safetensors"
-    save_model(path, StarNet(ModelConfig()).eval(), random_pct(0), {"weights": "random"}, {})
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -67,17 +58,17 @@ def _cache_files(environment_folder: Path) -> list[Path]:
 
 
 def test_a_second_network_reads_the_pct_code_from_disk(
-    pct_model: Path, slim: Character, monkeypatch, tmp_path: Path
+    model_file: Path, slim: Character, monkeypatch, tmp_path: Path
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     fake = _FakePCT()
     monkeypatch.setattr(pct_module, "encode_shape", fake)
-    first = star_method._Network(pct_model, CPU).shape_code(slim)
+    first = star_method._Network(model_file, CPU).shape_code(slim)
     assert fake.calls == 1
     assert len(_cache_files(tmp_path)) == 1
     # Another instance (as a new process would be) has no codes in memory.
     monkeypatch.setattr(pct_module, "encode_shape", _never)
-    again = star_method._Network(pct_model, CPU).shape_code(slim)
+    again = star_method._Network(model_file, CPU).shape_code(slim)
     assert torch.equal(again, first)  # float32 stored bit for bit
 
 
@@ -93,12 +84,12 @@ def test_a_second_network_reads_the_descriptor_from_disk(
 
 
 def test_the_same_character_is_read_once_per_network(
-    pct_model: Path, slim: Character, monkeypatch, tmp_path: Path
+    model_file: Path, slim: Character, monkeypatch, tmp_path: Path
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(pct_module, "encode_shape", _FakePCT())
-    star_method._Network(pct_model, CPU).shape_code(slim)
-    network = star_method._Network(pct_model, CPU)
+    star_method._Network(model_file, CPU).shape_code(slim)
+    network = star_method._Network(model_file, CPU)
     network.shape_code(slim)
     for path in _cache_files(tmp_path):
         path.unlink()  # a second look-up must come from memory, not from disk
@@ -117,16 +108,16 @@ def test_the_same_character_is_read_once_per_network(
     ids=["truncated", "flipped", "empty", "garbage"],
 )
 def test_a_corrupt_file_is_recomputed_and_rewritten(
-    damage, pct_model: Path, slim: Character, monkeypatch, tmp_path: Path
+    damage, model_file: Path, slim: Character, monkeypatch, tmp_path: Path
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     fake = _FakePCT()
     monkeypatch.setattr(pct_module, "encode_shape", fake)
-    first = star_method._Network(pct_model, CPU).shape_code(slim)
+    first = star_method._Network(model_file, CPU).shape_code(slim)
     (path,) = _cache_files(tmp_path)
     whole = path.read_bytes()
     path.write_bytes(damage(whole))
-    again = star_method._Network(pct_model, CPU).shape_code(slim)
+    again = star_method._Network(model_file, CPU).shape_code(slim)
     assert fake.calls == 2  # encoded again, no error
     assert not torch.equal(again, first)  # the fake's second code, not the damaged file's
     assert len(path.read_bytes()) == len(whole)
@@ -134,27 +125,27 @@ def test_a_corrupt_file_is_recomputed_and_rewritten(
 
 
 def test_no_cache_encodes_every_time_and_writes_nothing(
-    pct_model: Path, slim: Character, monkeypatch, tmp_path: Path
+    model_file: Path, slim: Character, monkeypatch, tmp_path: Path
 ) -> None:
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("STAR_NO_CACHE", "1")
     fake = _FakePCT()
     monkeypatch.setattr(pct_module, "encode_shape", fake)
-    star_method._Network(pct_model, CPU).shape_code(slim)
-    star_method._Network(pct_model, CPU).shape_code(slim)
+    star_method._Network(model_file, CPU).shape_code(slim)
+    star_method._Network(model_file, CPU).shape_code(slim)
     assert fake.calls == 2
     assert not any(tmp_path.iterdir())
 
 
 def test_an_unwritable_cache_is_skipped_with_a_warning(
-    pct_model: Path, slim: Character, monkeypatch, tmp_path: Path, caplog
+    model_file: Path, slim: Character, monkeypatch, tmp_path: Path, caplog
 ) -> None:
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
     monkeypatch.setenv("STAR_CACHE_DIR", str(blocker))  # its shape_codes/ cannot be made
     monkeypatch.setattr(pct_module, "encode_shape", _FakePCT())
     with caplog.at_level(logging.WARNING, logger="star_retarget.retarget.shape_cache"):
-        code = star_method._Network(pct_model, CPU).shape_code(slim)
+        code = star_method._Network(model_file, CPU).shape_code(slim)
     assert code.shape == (1024,)
     assert "STAR_NO_CACHE=1" in caplog.text
 
@@ -174,9 +165,9 @@ def test_keys_follow_the_mesh_the_model_and_the_kind(slim: Character, stout: Cha
     assert ShapeCodeCache.key("m", mesh_digest(slim), "descriptor") != key
 
 
-def test_the_model_digest_is_of_the_file(pct_model: Path, descriptor_model: Path) -> None:
-    assert file_digest(pct_model) == file_digest(Path(str(pct_model)))
-    assert file_digest(pct_model) != file_digest(descriptor_model)
+def test_the_model_digest_is_of_the_file(model_file: Path, descriptor_model: Path) -> None:
+    assert file_digest(model_file) == file_digest(Path(str(model_file)))
+    assert file_digest(model_file) != file_digest(descriptor_model)
 
 
 def test_the_cache_folder_follows_the_environment(tmp_path: Path) -> None:

@@ -10,8 +10,6 @@ through to Q_B at all.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,20 +25,16 @@ from star_retarget.retarget import build_method, retarget
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.procedural import walk_and_clap
 from star_retarget.train import save_model
+from tests._benchmarks import benchmark_module
 
-BENCHMARK = Path(__file__).resolve().parents[2] / "benchmarks" / "shape_sensitivity.py"
 OTHER_JOINTS = [j for j in range(22) if j not in LIMB_JOINTS]
 DESCRIPTOR = ModelConfig(shape_encoder="descriptor", shape_feature_dim=len(BUILD_FEATURES))
 
 
 @pytest.fixture(scope="module")
 def sensitivity():
-    spec = importlib.util.spec_from_file_location("shape_sensitivity", BENCHMARK)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # the dataclass looks its module up
-    spec.loader.exec_module(module)
-    yield module
-    del sys.modules[spec.name]
+    with benchmark_module("shape_sensitivity") as module:
+        yield module
 
 
 @pytest.fixture(scope="module")

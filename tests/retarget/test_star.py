@@ -12,19 +12,7 @@ import star_retarget.retarget.star as star_method
 from star_retarget.core import LIMB_JOINTS
 from star_retarget.errors import StarInputError
 from star_retarget.io import load_character, load_motion
-from star_retarget.model.config import ModelConfig
-from star_retarget.model.pct import random_pct
-from star_retarget.model.star import StarNet
 from star_retarget.retarget import build_method, retarget
-from star_retarget.train import save_model
-
-
-@pytest.fixture(scope="module")
-def model_file(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("model") / "m.safetensors"
-    save_model(path, StarNet(ModelConfig()).eval(), random_pct(0), {"weights": "random"}, {})
-    return path
 
 
 @pytest.fixture(scope="module")
