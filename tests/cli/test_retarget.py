@@ -13,7 +13,7 @@ import star_retarget.io as star_io
 from star_retarget.cli import ExitStatus, main
 from star_retarget.core import Motion, Skeleton
 from star_retarget.geometry.posing import motion_fk
-from star_retarget.io import gltf, gltf_write, load_motion, save_motion, to_canonical
+from star_retarget.io import MARKER_NAME, gltf, gltf_write, load_motion, save_motion, to_canonical
 from star_retarget.io._stream import open_binary
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
@@ -113,7 +113,7 @@ def test_a_folder_with_a_progress_bar_and_a_bad_file(files, tmp_path, capsys) ->
     argv = ["retarget", str(clips), "--target", str(files["stout"]), "-o", str(out), "--jobs", "1"]
     assert main([*argv, "--format", "bvh", "--format", "glb"]) == ExitStatus.OK
     assert sorted(p.name for p in out.iterdir()) == [
-        "manifest.jsonl", "one.bvh", "one.glb", "summary.csv", "two.bvh", "two.glb",
+        MARKER_NAME, "manifest.jsonl", "one.bvh", "one.glb", "summary.csv", "two.bvh", "two.glb",
     ]  # fmt: skip
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == f"retargeted 2 of 2 clips onto Stout into {out}"

@@ -64,18 +64,18 @@ def test_the_folder_holds_the_page_the_glb_and_the_masks(viewer, glb) -> None:
     assert (viewer / entry["glb"]).read_bytes()[:4] == b"glTF"
 
 
-def test_a_second_run_replaces_the_folder_and_refuses_others(viewer, glb, tmp_path, capsys) -> None:
+def test_a_second_run_replaces_our_files_and_refuses_others(viewer, glb, tmp_path, capsys) -> None:
     copy = tmp_path / "again"
     shutil.copytree(viewer, copy)
-    (copy / "stale.txt").write_text("from before")
+    (copy / "notes.txt").write_text("the user's")
     assert main(["-q", "view", str(glb), "-o", str(copy), "--no-serve"]) == ExitStatus.OK
-    assert not (copy / "stale.txt").exists()
+    assert (copy / "notes.txt").read_text() == "the user's"  # issue 35: never another's file
     other = tmp_path / "mine"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
     assert main(["view", str(glb), "-o", str(other), "--no-serve"]) == ExitStatus.ERROR
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "not replacing it" in err
+    assert len(err.splitlines()) == 1 and "star view did not write" in err
     assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again", "mine"]  # no temp left
 

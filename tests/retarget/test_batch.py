@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from star_retarget.errors import StarError, StarInputError
-from star_retarget.io import load_character, load_motion
+from star_retarget.io import MARKER_NAME, load_character, load_motion
 from star_retarget.retarget import motion_files, retarget_folder
 from star_retarget.retarget.batch_manifest import ManifestWriter
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
@@ -38,7 +38,8 @@ def test_a_folder_with_one_bad_file(tmp_path, stout) -> None:
     assert "c_broken.bvh" in str(items[2].error)
     assert items[0].outputs == (tmp_path / "out" / "a_walk.bvh", tmp_path / "out" / "a_walk.glb")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "a_walk.bvh", "a_walk.glb", "b_walk.bvh", "b_walk.glb", "manifest.jsonl", "summary.csv",
+        MARKER_NAME, "a_walk.bvh", "a_walk.glb", "b_walk.bvh", "b_walk.glb", "manifest.jsonl",
+        "summary.csv",
     ]  # fmt: skip
     assert load_motion(items[1].outputs[0]).num_frames == 35  # 1.75 s at 20 fps
 
@@ -68,7 +69,7 @@ def test_bad_calls_are_refused_before_any_work(tmp_path, stout) -> None:
     assert not (tmp_path / "out").exists()
     (tmp_path / "walk.bvh.gz").unlink()
     before = (tmp_path / "walk.bvh").read_bytes()
-    with pytest.raises(StarError, match=r"walk\.bvh would overwrite an input"):
+    with pytest.raises(StarInputError, match="star retarget did not write"):
         retarget_folder(tmp_path, stout, tmp_path, formats=("glb", "bvh"))
     assert (tmp_path / "walk.bvh").read_bytes() == before
     assert not (tmp_path / "walk.glb").exists()
@@ -100,7 +101,7 @@ def test_a_library_mirrored_onto_two_targets_and_resumed(tmp_path, stout) -> Non
     ]  # fmt: skip
     first = _tree(out)
     assert sorted(first) == [
-        "Slim/a.bvh", "Slim/walks/b.bvh", "Slim/walks/deep/c.bvh",
+        MARKER_NAME, "Slim/a.bvh", "Slim/walks/b.bvh", "Slim/walks/deep/c.bvh",
         "Stout/a.bvh", "Stout/walks/b.bvh", "Stout/walks/deep/c.bvh",
         "manifest.jsonl", "summary.csv",
     ]  # fmt: skip

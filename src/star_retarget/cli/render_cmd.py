@@ -18,7 +18,7 @@ import argparse
 from pathlib import Path
 
 from .. import io
-from ..errors import StarError, StarInputError
+from ..errors import StarError
 from ..render.raster import CAMERAS
 from ..render.scene import glb_panel, retarget_panels
 from ..render.video import (
@@ -115,14 +115,6 @@ def check_scene_arguments(args: argparse.Namespace, glbs: list[Path]) -> None:
         raise StarError("--method/--option/--checkpoint retarget a clip; GLB files are played")
 
 
-def check_writable(path: Path) -> None:
-    """Fail before any work when the output's folder cannot be made."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise StarInputError(path, f"cannot create its folder: {err.strerror or err}") from err
-
-
 def run(args: argparse.Namespace) -> int:
     glbs, outputs = split_paths(args.paths)
     check_scene_arguments(args, glbs)
@@ -131,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     output = outputs[0] if outputs else glbs[0].with_suffix(".mp4")
     fmt = image_format(output)
     check_panel_size(fmt, args.size)
-    check_writable(output)
+    io.check_outputs([output], [*glbs, args.motion, args.source, args.target, args.checkpoint])
     if glbs:
         clip = io.load_motion(glbs[0])
     else:

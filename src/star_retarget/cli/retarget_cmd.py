@@ -39,7 +39,7 @@ from pathlib import Path
 
 from .. import io
 from ..errors import StarError
-from ..retarget import METHODS, retarget, retarget_folder, save_result
+from ..retarget import METHODS, retarget, retarget_folder
 from ..retarget.api import OUTPUT_FORMATS, output_format
 from ..retarget.batch_executors import EXECUTORS, core_count
 from ..retarget.footlock import FEET_MODES
@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         output_format(path)  # a bad suffix fails before any work
     target = io.load_character(args.target[0])
     source = None if args.source is None else io.load_character(args.source)
-    io.check_outputs(args.output, (args.motion, args.target[0], args.source))  # all, before any
+    io.check_outputs(args.output, _inputs(args))  # all, before any work
     started = time.perf_counter()
     motion, source_rig_motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
     if io.full_rig_file(target) is None:
@@ -159,8 +159,7 @@ def run(args: argparse.Namespace) -> int:
         motion, source, target, args.method, args.checkpoint, options, args.root, args.feet
     )
     seconds = time.perf_counter() - started
-    for path in args.output:
-        save_result(result, target, path, source_rig_motion=source_rig_motion)
+    io.save_all(result, args.output, target, source_rig_motion=source_rig_motion)
     summary = summarise(
         motion,
         result,
@@ -174,6 +173,11 @@ def run(args: argparse.Namespace) -> int:
     )
     print_summary(args, summary)
     return 0
+
+
+def _inputs(args: argparse.Namespace) -> list[Path | None]:
+    """Every file the command reads, of any kind: no output may be one of them."""
+    return [args.motion, *args.target, args.source, args.joint_map, args.checkpoint]
 
 
 def _run_folder(args: argparse.Namespace, options: dict[str, object]) -> int:
@@ -204,6 +208,7 @@ def _run_folder(args: argparse.Namespace, options: dict[str, object]) -> int:
         executor=args.executor,
         address=args.address,
         progress=not args.quiet,
+        inputs=[p for p in (args.joint_map, args.checkpoint) if p is not None],
     )
     jobs = args.jobs or ("the cluster's CPUs" if args.executor == "ray" else core_count())
     workers = f"{args.executor}, {jobs} jobs" if isinstance(jobs, int) else f"ray, {jobs}"

@@ -18,7 +18,7 @@ from pathlib import Path
 from .. import io
 from ..errors import StarError
 from ..render.scene import glb_panel, retarget_panels
-from ..render.viewer import serve, write_viewer
+from ..render.viewer import serve, viewer_folder, write_viewer
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
 
@@ -47,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
     check_scene_arguments(args, glbs)
     if not args.no_serve and not 0 <= args.port <= 65535:
         raise StarError(f"--port {args.port}: expected 0..65535")
+    inputs = [*glbs, args.motion, args.source, args.target, args.checkpoint]
+    viewer_folder(args.output)  # a folder that is not ours fails before any work
     # Bind first: a port in use fails before any work (the folder is served once written).
     server = None if args.no_serve else serve(args.output, args.port)
     try:
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
                 io.load_motion(args.motion), source, target, scene_methods(args),
                 args.checkpoint, options, progress=not args.quiet,
             )  # fmt: skip
-        index = write_viewer(panels, args.output)
+        index = write_viewer(panels, args.output, inputs)
         if not args.quiet:
             print(f"wrote {index} ({len(panels)} panels, {panels[0].num_frames} frames)")
         if server is None:

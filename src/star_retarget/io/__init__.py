@@ -16,11 +16,12 @@ folding); a character reader returns the character on its own skeleton.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import gzip
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO, Literal
@@ -28,7 +29,7 @@ from typing import BinaryIO, Literal
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from . import bvh, fbx, gltf, gltf_full_rig, gltf_write, npz
-from ._atomic import atomic_write, check_outputs, remove_stale_temporaries
+from ._atomic import atomic_write, remove_stale_temporaries
 from ._stream import open_binary
 from .canonical import (
     CanonicalMapping,
@@ -39,26 +40,40 @@ from .canonical import (
     to_canonical,
 )
 from .joint_maps import NameMap, read_name_map
+from .output_guard import (
+    MARKER_NAME,
+    Inputs,
+    OwnedFolder,
+    check_outputs,
+    check_run_folder,
+    is_inside,
+)
 from .rest_pose import canonicalize_motion
 from .rig_mapping import RigMapping, map_rig
 
 __all__ = [
     "CanonicalMapping",
+    "Inputs",
+    "MARKER_NAME",
     "atomic_write",
     "NameMap",
+    "OwnedFolder",
     "RigMapping",
     "canonical_mapping",
     "check_outputs",
+    "check_run_folder",
     "clip_names",
     "file_kind",
     "file_kinds",
     "full_rig_file",
     "fold_skeleton",
     "from_canonical",
+    "is_inside",
     "load",
     "load_character",
     "load_motion",
     "save",
+    "save_all",
     "save_bytes",
     "remove_stale_temporaries",
     "map_rig",
@@ -335,6 +350,30 @@ def save(
     with atomic_write(path, "wb") as stream:
         write(stream)
     return path
+
+
+def save_all(
+    motion: Motion,
+    paths: Sequence[str | os.PathLike],
+    character: Character | None = None,
+    *,
+    source_rig_motion: Motion | None = None,
+) -> list[Path]:
+    """Write a clip to several files as ``save`` does, all or none.
+
+    Every file is written to its temporary file first; only when all are whole are they
+    renamed into place, so an output that fails (a full disk, an unwritable folder) leaves
+    every existing file as it was.
+
+    Raises:
+        StarInputError: as ``save``, before any file is replaced.
+    """
+    paths = [Path(p) for p in paths]
+    writers = [_result_writer(motion, p, character, source_rig_motion) for p in paths]
+    with contextlib.ExitStack() as stack:
+        for path, write in zip(paths, writers, strict=True):
+            write(stack.enter_context(atomic_write(path, "wb")))
+    return paths
 
 
 def save_bytes(

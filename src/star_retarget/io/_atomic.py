@@ -7,7 +7,7 @@ whose writer process is gone. A live writer's file is never touched.
 
 Every OS failure (an unwritable folder, a parent that is a file, a target that is a folder,
 a full disk) is a ``StarInputError`` naming the path, so the CLI prints it as one line.
-``check_outputs`` finds most of them before any work is done.
+``output_guard.check_outputs`` finds most of them before any work is done.
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ import contextlib
 import os
 import re
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
 from ..errors import StarInputError
 
-__all__ = ["atomic_write", "check_outputs", "remove_stale_temporaries"]
+__all__ = ["atomic_write", "remove_stale_temporaries"]
 
 _TEMP_NAME = re.compile(r"\.(?P<name>.+)\.(?P<pid>\d+)\.[A-Za-z0-9_]{8}\.tmp")
 
@@ -103,42 +103,3 @@ def atomic_write(
         if isinstance(err, OSError):
             raise _cannot_write(path, err) from err
         raise
-
-
-def check_outputs(
-    outputs: Iterable[str | os.PathLike], inputs: Iterable[str | os.PathLike | None] = ()
-) -> None:
-    """Check, before any work, that every output can be written and none is an input.
-
-    An output is refused if it resolves to an input file (or the same file through a link),
-    is named twice, is a folder, has a file where a parent folder should be, or would go into
-    a folder this process may not write. A write can still fail later (a full disk), but
-    never half-way through a list of outputs for a reason known in advance.
-
-    Args:
-        outputs: the files to be written.
-        inputs: the files read (None entries are skipped).
-    Raises:
-        StarInputError: naming the first output that cannot be written, and why.
-    """
-    inputs = [Path(p) for p in inputs if p is not None]
-    seen: set[Path] = set()
-    for output in map(Path, outputs):
-        resolved = output.resolve()
-        for source in inputs:
-            if resolved == source.resolve() or (
-                output.exists() and source.exists() and os.path.samefile(output, source)
-            ):
-                raise StarInputError(output, f"refusing to overwrite the input {source}")
-        if resolved in seen:
-            raise StarInputError(output, "named twice as an output")
-        seen.add(resolved)
-        if output.is_dir():
-            raise StarInputError(output, "cannot write: it is a folder")
-        folder = resolved.parent
-        while not folder.exists():  # the nearest existing ancestor must be a writable folder
-            folder = folder.parent
-        if not folder.is_dir():
-            raise StarInputError(output, f"cannot write: {folder} is a file, not a folder")
-        if not os.access(folder, os.W_OK | os.X_OK):
-            raise StarInputError(output, f"cannot write: no permission to write in {folder}")

@@ -45,6 +45,9 @@ from types import MappingProxyType
 
 from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS
 from ..errors import StarInputError
+from ._documents import loads_json
+from ._stream import check_regular
+from .joint_map_schema import check_joint_map_document
 
 __all__ = [
     "ANCHOR_JOINTS",
@@ -202,6 +205,7 @@ ANCHOR_JOINTS: tuple[str, ...] = tuple(
     if not name.startswith(("Spine", "Neck")) and not name.endswith(("Shoulder", "ToeBase"))
 )
 _MAP_KEYS = frozenset(NameMap.__dataclass_fields__) | {"order"}
+_MAX_MAP_BYTES = 1 << 20  # the packaged maps are under 4 KiB
 
 
 def read_name_map(path: str | os.PathLike) -> NameMap:
@@ -214,16 +218,20 @@ def read_name_map(path: str | os.PathLike) -> NameMap:
         StarInputError: for unreadable JSON, an unknown key or a bad value.
     """
     path = Path(path)
+    check_regular(path)  # a FIFO or /dev/zero is refused before it is opened
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise StarInputError(path, f"cannot read the joint map: {err}") from err
+        with path.open("rb") as stream:
+            data = stream.read(_MAX_MAP_BYTES + 1)
+    except OSError as err:
+        raise StarInputError(path, f"cannot read the joint map: {err.strerror or err}") from err
+    document = loads_json(data, path, "joint map", max_bytes=_MAX_MAP_BYTES)
     if not isinstance(document, dict) or not isinstance(document.get("joints"), dict):
         raise StarInputError(path, 'a joint map is a JSON object with a "joints" object')
     if unknown := sorted(set(document) - _MAP_KEYS):
         raise StarInputError(
             path, f"unknown key {unknown[0]!r}; known: {', '.join(sorted(_MAP_KEYS))}"
         )
+    check_joint_map_document(path, document)
     document.pop("order", None)
     document.setdefault("name", path.stem)
     try:

@@ -243,6 +243,12 @@ def align_to_canonical(
     elif isinstance(frame, int) and 0 <= frame < motion.num_frames:
         ref_rotations, ref_positions = rotations[frame], positions[frame]
         yaw = _facing_yaw(ref_positions)
+    elif isinstance(frame, int) and frame >= 0 and reference == "map":
+        raise StarInputError(
+            source,
+            f"the joint map's reference_frame {frame} is past the clip's end "
+            f"({motion.num_frames} frames)",
+        )
     else:
         raise ValueError(f"reference must be 'map', 'zero' or a frame index, got {frame!r}")
     unyaw = quat_conjugate(yaw)

@@ -465,15 +465,18 @@ def map_rig(
     how = chosen.name if chosen is not None else "automatic"
     built, origin, new = tree.build()
     names = {c: built.joint_names[new[j]] for c, j in joints.items()}
-    joint_map = JointMap(
-        how,
-        names,
-        {} if chosen is None else chosen.inserted,
-        _cm_per_unit(tree, joints, chosen),
-        None if chosen is None else chosen.reference_frame,
-        chosen is None or chosen.rest == "align",
-        chosen is not None and chosen.has_rest_frame,
-    )
+    try:
+        joint_map = JointMap(
+            how,
+            names,
+            {} if chosen is None else chosen.inserted,
+            _cm_per_unit(tree, joints, chosen),
+            None if chosen is None else chosen.reference_frame,
+            chosen is None or chosen.rest == "align",
+            chosen is not None and chosen.has_rest_frame,
+        )
+    except ValueError as err:  # a user's map that names one bone for two joints on this rig
+        raise StarInputError(source, f"joint map does not fit this rig: {err}") from err
     mapping = RigMapping(how, joint_map, built, origin, dict(tree.added))
     if chosen is None:
         chose = ", ".join(f"{c}={s}" for c, s in mapping.source_joints.items())

@@ -5,7 +5,9 @@ The folder holds ``index.html`` and ``viewer.js`` (ours), three.js r187 (vendore
 its penetration masks; ``scene.json`` lists them with each frame's Pen. The masks are one
 row of ceil(V / 8) bytes per frame, the (T, V) bool of ``Panel.penetrating`` packed by
 ``numpy.packbits(..., bitorder="little")``: vertex v of frame t is bit v % 8 of byte
-t · ceil(V / 8) + v // 8. Vertex order is the GLB's, which is the character's.
+t · ceil(V / 8) + v // 8. Vertex order is the GLB's, which is the character's. The folder's
+marker (``io.output_guard``) lists the files ``star view`` wrote there: a folder without it
+must be empty, and no other file in it is ever replaced or removed.
 
 The page needs HTTP (browsers refuse ``fetch`` of ``file://``): ``serve`` binds 127.0.0.1
 only.
@@ -13,47 +15,58 @@ only.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import functools
 import json
 import os
-import shutil
-import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import StarError, StarInputError
+from ..errors import StarError
 from ..io._atomic import atomic_write
 from ..io.gltf import CM_PER_METRE
+from ..io.output_guard import Inputs, OwnedFolder
 from ..retarget import save_result
 from .scene import Panel
 
-__all__ = ["serve", "write_viewer"]
+__all__ = ["VIEW_COMMAND", "serve", "viewer_folder", "write_viewer"]
 
-_MARKER = "scene.json"  # what makes a folder one that write_viewer may replace
+VIEW_COMMAND = "star view"  # the owner named in the folder's marker (io.output_guard)
+_SCENE = "scene.json"
 
 
 def _safe_name(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
-def _copy_assets(folder: Path) -> None:
-    assets = resources.files(__package__) / "viewer_assets"
-    with resources.as_file(assets) as source:
-        shutil.copytree(source, folder, dirs_exist_ok=True)
+def _asset_files() -> dict[str, bytes]:
+    """The page's own files (``viewer_assets``): relative path ("/") -> bytes."""
+    root = resources.files(__package__) / "viewer_assets"
+    files, pending = {}, [(root, "")]
+    while pending:
+        node, prefix = pending.pop()
+        for child in node.iterdir():
+            if child.is_dir():
+                pending.append((child, f"{prefix}{child.name}/"))
+            elif not child.name.startswith("."):
+                files[f"{prefix}{child.name}"] = child.read_bytes()
+    return files
+
+
+def _panel_stems(panels: Sequence[Panel]) -> list[str]:
+    return [f"panels/{k:02d}_{_safe_name(panel.label)}" for k, panel in enumerate(panels)]
 
 
 def _write_panels(panels: Sequence[Panel], folder: Path) -> dict:
-    (folder / "panels").mkdir()
     entries = []
-    for k, panel in enumerate(panels):
+    for panel, stem in zip(panels, _panel_stems(panels), strict=True):
         if len(panel.frame_idx) != panel.motion.num_frames:
             raise StarError(f"panel {panel.label!r}: the viewer needs every frame posed")
-        stem = f"panels/{k:02d}_{_safe_name(panel.label)}"
         save_result(panel.motion, panel.character, folder / f"{stem}.glb")
         packed = np.packbits(panel.penetrating, axis=1, bitorder="little")  # (T, ceil(V/8))
         with atomic_write(folder / f"{stem}.mask", "wb") as stream:
@@ -75,47 +88,65 @@ def _write_panels(panels: Sequence[Panel], folder: Path) -> dict:
     return {"fps": panels[0].motion.fps, "num_frames": panels[0].num_frames, "panels": entries}
 
 
-def write_viewer(panels: Sequence[Panel], folder: str | os.PathLike) -> Path:
-    """Write the viewer of ``panels`` to ``folder`` (made whole, then moved into place).
+def viewer_folder(folder: str | os.PathLike) -> OwnedFolder:
+    """The viewer folder as ours to write: empty, new, or written by ``star view``.
+
+    Raises:
+        StarInputError: for a file, or a folder of files that ``star view`` did not write.
+    """
+    return OwnedFolder.open(folder, VIEW_COMMAND, exclusive=True)
+
+
+def write_viewer(
+    panels: Sequence[Panel],
+    folder: str | os.PathLike,
+    inputs: Iterable[str | os.PathLike | None] = (),
+) -> Path:
+    """Write the viewer of ``panels`` to ``folder`` (``io.output_guard``'s rule).
+
+    The folder must be new, empty or written by ``star view`` (its marker file). Only the
+    viewer's own files are replaced, each atomically, ``scene.json`` last (and removed
+    first, so that a page is never half old, half new); the files of an earlier viewer that
+    this one does not write (panels no longer shown) are removed, and no other file ever is.
 
     Args:
         panels: panels posed in every frame of the same clip length.
-        folder: the output folder; an earlier viewer folder there is replaced, any other
-            non-empty folder is refused.
+        folder: the output folder (a link to a folder writes into that folder).
+        inputs: the files the panels were read from, which are never replaced nor removed.
     Returns:
         ``folder/index.html``.
     Raises:
-        StarInputError: if ``folder`` is a file, a non-empty folder that is no viewer, or
-            cannot be written.
+        StarInputError: if ``folder`` is a file, a folder that is no viewer, a planned file
+            is an input, or it cannot be written.
         StarError: if the panels do not cover the same whole clip length.
     """
-    folder = Path(folder)
     if len({p.num_frames for p in panels}) != 1:
         raise StarError("every panel must have the same number of frames")
-    if folder.exists() and not folder.is_dir():
-        raise StarInputError(folder, "exists and is not a folder")
-    if folder.is_dir() and any(folder.iterdir()) and not (folder / _MARKER).is_file():
-        raise StarInputError(folder, f"is a non-empty folder without {_MARKER}; not replacing it")
-    try:
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        work = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
-        umask = os.umask(0)
-        os.umask(umask)
-        work.chmod(0o777 & ~umask)  # mkdtemp makes 0700; the folder gets mkdir's permissions
-    except OSError as err:
-        raise StarInputError(folder, f"cannot write: {err.strerror or err}") from err
-    try:
-        _copy_assets(work)
-        scene = _write_panels(panels, work)
-        with atomic_write(work / _MARKER, "w") as stream:
-            json.dump(scene, stream)
-        if folder.exists():
-            shutil.rmtree(folder)
-        os.replace(work, folder)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
-    return folder / "index.html"
+    owned = viewer_folder(folder)
+    sources = Inputs(inputs)
+    assets = _asset_files()
+    panel_files = [f"{stem}.{ext}" for stem in _panel_stems(panels) for ext in ("glb", "mask")]
+    planned = [*assets, *panel_files, _SCENE]
+    for relative in planned:  # every file checked before the first is written
+        owned.check(relative, sources)
+    stale = sorted(owned.owned - set(planned))
+    owned.record(planned)
+    root = owned.folder
+    with contextlib.suppress(FileNotFoundError):
+        (root / _SCENE).unlink()  # ours (checked): no page of old panels and new files
+    for relative, data in assets.items():
+        with atomic_write(root / relative, "wb") as stream:
+            stream.write(data)
+    scene = _write_panels(panels, root)
+    with atomic_write(root / _SCENE, "w") as stream:
+        json.dump(scene, stream)
+    for relative in stale:
+        path = root / relative
+        if sources.find(path) is None and not path.is_symlink():
+            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                path.unlink()
+    owned.rewrite(planned)
+    return Path(folder) / "index.html"
 
 
 class _QuietHandler(SimpleHTTPRequestHandler):

@@ -142,24 +142,41 @@ def _plan(
     files: Sequence[Path],
     folder: Path,
     names: Sequence[str],
-    out_dir: Path,
     formats: Sequence[str],
 ) -> list[tuple[str, WorkItem]]:
     """(input relative to ``folder``, item) per file and target, outputs named."""
     plan = []
-    inputs = {path.resolve() for path in files}
     for path in files:
         relative = path.relative_to(folder)
         for index, name in enumerate(names):
             base = Path(name) if len(names) > 1 else Path()
             stem = base / relative.parent / _clip_stem(path)
             outputs = tuple((stem.parent / f"{stem.name}.{fmt}").as_posix() for fmt in formats)
-            for output in outputs:
-                if (out_dir / output).resolve() in inputs:
-                    raise StarError(f"{out_dir}: the output {output} would overwrite an input")
             item = WorkItem(Path(os.path.abspath(path)), index, outputs)  # links kept
             plan.append((relative.as_posix(), item))
     return plan
+
+
+def _claim_out_dir(
+    folder: Path,
+    out_dir: Path,
+    plan: Sequence[tuple[str, WorkItem]],
+    records: Mapping[tuple[str, str], ManifestRecord],
+    inputs: io.Inputs,
+) -> io.OwnedFolder:
+    """OUT_DIR as ours to write (``io.output_guard``), every planned file checked first.
+
+    OUT_DIR inside the source folder must be empty or a batch's; anywhere, no planned file
+    may be an input or a file this command did not write. A folder a batch wrote before
+    markers existed is known by its manifest: its outputs count as ours.
+    """
+    legacy = [str(o["path"]) for r in records.values() for o in r.outputs]
+    legacy += [MANIFEST_NAME, SUMMARY_NAME] if records else []
+    owned = io.OwnedFolder.open(out_dir, "star retarget", exclusive=io.is_inside(out_dir, folder),
+                                also_owned=legacy)  # fmt: skip
+    for name in (MANIFEST_NAME, SUMMARY_NAME, *(o for _, item in plan for o in item.outputs)):
+        owned.check(name, inputs)
+    return owned
 
 
 def _request(setup: BatchSetup, checkpoint_file: Path | None) -> dict[str, object]:
@@ -217,6 +234,7 @@ def retarget_folder(
     executor: str = "local",
     address: str | None = None,
     progress: bool = True,
+    inputs: Sequence[str | os.PathLike] = (),
 ) -> list[BatchItem]:
     """Retarget every motion file under ``folder`` onto each target (module docstring).
 
@@ -239,12 +257,15 @@ def retarget_folder(
         executor: "local" or "ray" (the ``ray`` extra).
         address: the Ray cluster to use, or None to start a local one.
         progress: show a tqdm bar on stderr (only when stderr is a terminal).
+        inputs: other files read (a ``--joint-map``), which no output may replace.
     Returns:
         One ``BatchItem`` per input file and target, in path order, targets in turn.
     Raises:
-        StarInputError: if ``folder`` has no usable listing (see ``motion_files``).
-        StarError: for an unknown method, format or executor, an output that would
-            overwrite an input, another batch writing ``out_dir``, or a method that cannot run.
+        StarInputError: if ``folder`` has no usable listing (see ``motion_files``), an
+            output would replace an input or a file no batch wrote, or ``out_dir`` inside
+            ``folder`` holds files no batch wrote (``io.output_guard``).
+        StarError: for an unknown method, format or executor, another batch writing
+            ``out_dir``, or a method that cannot run.
     """
     if unknown := [f for f in formats if f not in OUTPUT_FORMATS]:
         raise StarError(f"unknown output format {unknown[0]!r}; known: {', '.join(OUTPUT_FORMATS)}")
@@ -260,18 +281,22 @@ def retarget_folder(
     build_method(method, checkpoint, options)  # a bad method fails here, before any work
     folder, out_dir = Path(folder), Path(out_dir)
     files = motion_files(folder, exclude=out_dir)
-    plan = _plan(files, folder, names, out_dir, formats)
+    plan = _plan(files, folder, names, formats)
     checkpoint_file = Path(checkpoint) if checkpoint is not None else (
         default_model() if method in _MODEL_METHODS else None)  # fmt: skip
     setup = BatchSetup(method, options, checkpoint_file, None, source, targets, root, feet,
                        selection or MotionSelection(), pen)  # fmt: skip
     shared = _request(setup, checkpoint_file)
     target_hashes = [character_sha256(t) for t in targets]
+    records, tidy = read_manifest(out_dir / MANIFEST_NAME)
+    characters = [c.metadata.get("file") for c in (*targets, source) if c is not None]
+    owned = _claim_out_dir(folder, out_dir, plan, records,
+                           io.Inputs([*files, *characters, checkpoint_file, *inputs]))  # fmt: skip
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise StarInputError(out_dir, f"cannot write: {err.strerror or err}") from err
-    records, tidy = read_manifest(out_dir / MANIFEST_NAME)
+    owned.record([MANIFEST_NAME, SUMMARY_NAME])
     for folder_path in {out_dir, *((out_dir / o).parent for _, i in plan for o in i.outputs)}:
         io.remove_stale_temporaries(folder_path)  # of a batch killed while writing
     requests = _requests(plan, shared, target_hashes)
@@ -295,7 +320,7 @@ def retarget_folder(
             position = todo[index]
             relative, item = plan[position]
             done[position] = _finish(relative, item, result, requests[position], names,
-                                     out_dir, manifest)  # fmt: skip
+                                     out_dir, manifest, owned)  # fmt: skip
     items = [done[p] for p in range(len(plan))]
     write_summary(out_dir / SUMMARY_NAME, (_summary_row(plan[p][0], i, out_dir)
                                            for p, i in enumerate(items)))  # fmt: skip
@@ -343,12 +368,15 @@ def _finish(
     names: Sequence[str],
     out_dir: Path,
     manifest: ManifestWriter,
+    owned: io.OwnedFolder,
 ) -> BatchItem:
-    """Write an item's outputs, then its manifest line (in that order: module docstring)."""
+    """Write an item's outputs, then its manifest line (in that order: module docstring);
+    the outputs are recorded as ours (``io.OwnedFolder``) before they are written."""
     error = result.error
     outputs = []
     if error is None:
         try:
+            owned.record(item.outputs)
             for name, data in zip(item.outputs, result.data, strict=True):
                 # Stale temporaries were removed from every output folder before the run:
                 # a scan per write would cost a batch time quadratic in a folder's clips.

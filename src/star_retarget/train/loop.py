@@ -46,7 +46,7 @@ from ..data.protocol import DEFAULT_BENCHMARK, load_benchmark
 from ..data.scoring import PenetrationScorer
 from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
-from ..io import atomic_write
+from ..io import atomic_write, check_run_folder, remove_stale_temporaries
 from ..losses import TERMS, loss_preset, retarget_loss
 from ..metrics import joint_curvature
 from ..model.pct import PCT, load_pct, random_pct
@@ -230,11 +230,15 @@ def train(
             resume checkpoint); None runs to the end of the schedule.
 
     Raises:
-        StarInputError: for missing data, a bad PCT file, or a resume checkpoint that does
-            not match the config's architecture.
+        StarInputError: for missing data, a bad PCT file, a resume checkpoint that does
+            not match the config's architecture, or (without ``resume``) an ``out`` that
+            already holds files (``io.check_run_folder``).
         StarError: for an impossible setting (CUDA absent, a batch that does not split).
     """
     out = Path(out)
+    check_run_folder(out, resume=resume)  # every rank, before any writes (io.output_guard)
+    if resume:
+        remove_stale_temporaries(out)  # of a checkpoint write that was killed
     rank, world = _world()
     device = _device(config)
     if rank == 0:
