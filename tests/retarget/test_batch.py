@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from star_retarget.errors import StarError, StarInputError
-from star_retarget.io import MARKER_NAME, load_character, load_motion
+from star_retarget.io import MARKER_NAME, OwnedFolder, load_character, load_motion
 from star_retarget.retarget import motion_files, retarget_folder
 from star_retarget.retarget.batch_manifest import ManifestWriter
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
@@ -202,7 +202,9 @@ def test_one_batch_at_a_time_writes_a_folder(tmp_path, stout) -> None:
     write_clip(SLIM, tmp_path / "a.bvh")
     out = tmp_path / "out"
     out.mkdir()
-    holder = ManifestWriter(out, {}, tidy=True)  # another batch, holding the folder
+    # Another batch, holding the folder (its files recorded as a batch's, io.output_guard).
+    OwnedFolder.open(out, "star retarget", exclusive=True).record(["manifest.jsonl"])
+    holder = ManifestWriter(out, {}, tidy=True)
     with holder, pytest.raises(StarError, match="another star retarget is writing here"):
         retarget_folder(tmp_path, stout, out, progress=False)
     assert not (out / "a.bvh").exists()

@@ -95,8 +95,32 @@ def _command(argv: list[str]) -> str | None:
     return next((a for a in argv if a in _COMMANDS), "")
 
 
+# Options whose value may start with "-" (a frame counted from the end, "-5:10").
+_DASH_VALUE_OPTIONS = frozenset({"--frames"})
+
+
+def _attach_dash_values(argv: list[str]) -> list[str]:
+    """``--frames -5:10`` as ``--frames=-5:10``: argparse takes a value that starts with "-"
+    and is not a plain number for an option (a usage error), however the help shows it."""
+    joined: list[str] = []
+    pending = iter(argv)
+    for arg in pending:
+        if arg == "--":
+            joined += [arg, *pending]
+            break
+        if arg in _DASH_VALUE_OPTIONS:
+            value = next(pending, None)
+            if value is not None and value[:1] == "-" and value[1:2] in "0123456789.":
+                joined.append(f"{arg}={value}")
+                continue
+            joined += [arg] if value is None else [arg, value]
+            continue
+        joined.append(arg)
+    return joined
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    argv = _attach_dash_values(sys.argv[1:] if argv is None else argv)
     parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)

@@ -6,6 +6,7 @@ foot contacts (``retarget.feet``). ``--metrics`` adds the
 penetration rate Pen (% of limb vertices inside another body part, lower is better) and the
 curvature Curv (mean acceleration of the 12 limb joints in m/s², lower is smoother) of Copy
 and of the result on the target; they cost a skinning pass per frame, so they are asked for.
+A clip under 3 frames has no Curv (None in JSON, "-" in the line).
 """
 
 from __future__ import annotations
@@ -105,10 +106,15 @@ def summarise(
         feet,
         *(None if math.isnan(x) else x for x in _foot_figures(foot)),
         *(
-            (scores["copy"].pen_pct, scores["copy"].curv, scores["result"].pen_pct,
-             scores["result"].curv) if scores else ()
+            (scores["copy"].pen_pct, _defined(scores["copy"].curv), scores["result"].pen_pct,
+             _defined(scores["result"].curv)) if scores else ()
         ),
     )  # fmt: skip
+
+
+def _defined(value: float) -> float | None:
+    """None for an undefined figure (NaN: Curv of a clip under 3 frames)."""
+    return None if math.isnan(value) else value
 
 
 def _foot_figures(foot: FootReport) -> tuple[float, float, float, float]:
@@ -139,8 +145,9 @@ def print_summary(args: argparse.Namespace, summary: ClipSummary) -> None:
         f"{', feet locked' if summary.feet == 'lock' else ''}; {_foot_text(summary)}"
     )
     if summary.pen_pct is not None:
-        line += (
-            f"; Pen {summary.copy_pen_pct:.2f} % (copy) -> {summary.pen_pct:.2f} %"
-            f", Curv {summary.copy_curv:.2f} -> {summary.curv:.2f} m/s² (lower is better)"
-        )
+        line += f"; Pen {summary.copy_pen_pct:.2f} % (copy) -> {summary.pen_pct:.2f} %"
+        if summary.curv is None:
+            line += ", Curv - (under 3 frames)"
+        else:
+            line += f", Curv {summary.copy_curv:.2f} -> {summary.curv:.2f} m/s² (lower is better)"
     print(line + f"; wrote {', '.join(summary.outputs)}")

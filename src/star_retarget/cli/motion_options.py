@@ -29,7 +29,7 @@ def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) 
             "--frames",
             metavar="A:B",
             help="keep frames A to B-1 (e.g. 100:400, :200, 120:); in seconds with s"
-            " (1.5s:4s) (default: the whole clip)",
+            " (1.5s:4s); negative ends count from the end (-60:, -1s:) (default: the whole clip)",
         )
     parser.add_argument(
         "--joint-map",

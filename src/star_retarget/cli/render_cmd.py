@@ -23,6 +23,7 @@ from ..render.raster import CAMERAS
 from ..render.scene import glb_panel, retarget_panels
 from ..render.video import (
     IMAGE_FORMATS,
+    check_fps,
     check_panel_size,
     default_fps,
     image_format,
@@ -123,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     output = outputs[0] if outputs else glbs[0].with_suffix(".mp4")
     fmt = image_format(output)
     check_panel_size(fmt, args.size)
+    if args.fps is not None:
+        check_fps(args.fps)
     io.check_outputs([output], [*glbs, args.motion, args.source, args.target, args.checkpoint])
     if glbs:
         clip = io.load_motion(glbs[0])

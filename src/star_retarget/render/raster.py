@@ -233,7 +233,8 @@ class PanelRenderer:
         panel_size: (width, height) pixels of each panel.
         samples: multisample anti-aliasing samples (1: none).
     Raises:
-        StarError: if no OpenGL context can be created or the panels disagree on T.
+        StarError: if no OpenGL context can be created, the panels disagree on T, or their
+            frame is wider or taller than the context can draw.
         StarDependencyError: without moderngl (the ``render`` extra).
     """
 
@@ -251,6 +252,11 @@ class PanelRenderer:
         self.ctx = _create_context()
         ctx = self.ctx
         size = (width * len(self.panels), height)
+        if max(size) > (limit := ctx.info["GL_MAX_RENDERBUFFER_SIZE"]):
+            raise StarError(
+                f"{len(self.panels)} panels of {width}x{height} make a {size[0]}x{size[1]} frame;"
+                f" this OpenGL draws at most {limit} pixels a side: give a smaller --size"
+            )
         self._fbo = ctx.framebuffer(
             ctx.renderbuffer(size, samples=samples), ctx.depth_renderbuffer(size, samples=samples)
         )

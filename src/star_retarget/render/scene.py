@@ -168,7 +168,7 @@ def retarget_panels(
         source: the source character.
         target: the target character.
         methods: registered method names, in panel order ("copy" is not added: name it).
-        checkpoint, options: as ``retarget``.
+        checkpoint, options: as ``retarget``; "copy" takes no options and gets none.
         frames, progress: as ``pose_panel`` (the methods see the whole clip).
     Returns:
         ``1 + len(methods)`` panels, all with the same frames.
@@ -178,7 +178,9 @@ def retarget_panels(
     motion = io.to_canonical(motion, motion.name or "<motion>")
     panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress)]
     for method in methods:
-        result = retarget(motion, source, target, method, checkpoint, options)
+        # --option is for the methods named with --method; the Copy baseline takes none.
+        chosen = None if method == "copy" else options
+        result = retarget(motion, source, target, method, checkpoint, chosen)
         panels.append(pose_panel(method, target, result, frames, progress))
     return panels
 

@@ -7,6 +7,7 @@ no partial file.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import tempfile
@@ -24,7 +25,10 @@ from .raster import Camera, CameraMode, PanelRenderer
 from .scene import Panel
 
 __all__ = [
+    "FPS_RANGE",
     "IMAGE_FORMATS",
+    "MAX_PANEL_PIXELS",
+    "check_fps",
     "check_panel_size",
     "image_format",
     "parse_frames",
@@ -33,6 +37,11 @@ __all__ = [
 ]
 
 IMAGE_FORMATS = ("mp4", "gif", "png")
+# The panels share one frame, which OpenGL caps per side (GL_MAX_RENDERBUFFER_SIZE: 16384
+# on Mesa's llvmpipe here; ``PanelRenderer`` checks the context's own): 4096 leaves room for
+# four panels side by side (a 20000-pixel panel failed inside OpenGL, issue 35).
+MAX_PANEL_PIXELS = 4096
+FPS_RANGE = (0.1, 240.0)  # a frame every 10 s to a 240 Hz screen; ffmpeg and GIF take both
 _GIF_DEFAULT_FPS = 20.0  # GIF frame delays are in 10 ms steps; 60 fps GIFs play slowly
 
 
@@ -50,10 +59,21 @@ def image_format(path: str | os.PathLike) -> str:
 
 
 def check_panel_size(fmt: str, panel_size: tuple[int, int]) -> None:
-    """Raise StarError unless (width, height) is at least 16x16, and even for H.264 MP4."""
+    """Raise StarError unless (width, height) is from 16x16 to ``MAX_PANEL_PIXELS`` a side,
+    and even for H.264 MP4."""
     width, height = panel_size
-    if width < 16 or height < 16 or (fmt == "mp4" and (width % 2 or height % 2)):
-        raise StarError(f"--size {width}x{height}: need at least 16x16, even for MP4")
+    low, high = 16, MAX_PANEL_PIXELS
+    if not (low <= width <= high and low <= height <= high):
+        raise StarError(f"--size {width}x{height}: each side must be from {low} to {high} pixels")
+    if fmt == "mp4" and (width % 2 or height % 2):
+        raise StarError(f"--size {width}x{height}: an MP4 needs an even width and height")
+
+
+def check_fps(fps: float) -> None:
+    """Raise StarError unless ``fps`` is a finite rate in ``FPS_RANGE``."""
+    low, high = FPS_RANGE
+    if not (math.isfinite(fps) and low <= fps <= high):
+        raise StarError(f"--fps {fps:g}: expected a frame rate from {low:g} to {high:g}")
 
 
 def parse_frames(spec: str, num_frames: int) -> list[int]:

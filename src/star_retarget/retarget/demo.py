@@ -13,6 +13,7 @@ Nothing here reads a file: the characters and the motion are made by our own cod
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +41,8 @@ class MotionScores:
 
     Attributes:
         pen_pct: share of limb vertices inside another body part, mean over frames, %.
-        curv: mean acceleration of the 12 limb joints' local trajectories, m/s².
+        curv: mean acceleration of the 12 limb joints' local trajectories, m/s²; NaN for
+            a clip under 3 frames, which has no acceleration.
         mse_lc: local MSE (L2 / h) against the copy result, or None (copy and source rows).
     """
 
@@ -92,7 +94,8 @@ def score_motion(
     groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
     pen = float(penetration_rate(vertices, normals, groups).mean()) * 100.0
     local = _local_positions(motion)
-    curv = float(curvature(local, motion.fps))
+    # A second difference needs 3 frames; a shorter clip has Pen but no Curv.
+    curv = float(curvature(local, motion.fps)) if motion.num_frames >= 3 else math.nan
     mse_lc = None
     if reference is not None:
         mse_lc = float(mse(local, _local_positions(reference), character.height_cm))

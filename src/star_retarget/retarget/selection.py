@@ -3,7 +3,9 @@ and a rig naming (``--joint-map``), for one file and for each file of a batch al
 
 Frame ranges are half-open, ``A:B`` keeps frames A to B-1 of the clip as loaded (after a
 dropped synthetic T-pose frame); either end may be left out, and ends ending in ``s`` are
-seconds (frame = round(t * fps)).
+seconds (frame = round(t * fps)). A negative end counts from the clip's end, as a Python
+slice does: ``-60:`` is the last 60 frames, ``-1s:`` the last second, ``:-10`` all but the
+last 10 (on the command line, ``--frames=-60:`` or ``--frames -60:``).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from ..io.rest_pose import canonicalize_motion
 
 __all__ = ["MotionSelection", "clip_choice", "frame_range", "load_selected_motion"]
 
-_END = re.compile(r"^\s*(?:(\d+)|(\d+(?:\.\d*)?|\.\d+)s)?\s*$")
+_END = re.compile(r"^\s*(?:(-?\d+)|(-?(?:\d+(?:\.\d*)?|\.\d+))s)?\s*$")
 
 
 @dataclass(frozen=True)
@@ -61,11 +63,16 @@ def frame_range(text: str, num_frames: int, fps: float) -> tuple[int, int]:
 
     def frame(match: re.Match[str], default: int) -> int:
         whole, seconds = match.groups()
-        if whole is not None:
-            return int(whole)
-        return default if seconds is None else round(float(seconds) * fps)
+        if whole is None and seconds is None:
+            return default
+        value = int(whole) if whole is not None else round(float(seconds) * fps)
+        return num_frames + value if value < 0 else value  # from the end, as a slice
 
     start, stop = frame(ends[0], 0), frame(ends[1], num_frames)
+    if start < 0 or stop < 0:
+        raise StarError(
+            f"--frames {text!r}: the clip has {num_frames} frames (counting back to -{num_frames})"
+        )
     if stop > num_frames:
         raise StarError(f"--frames {text!r}: the clip has {num_frames} frames (0:{num_frames})")
     if start >= stop:

@@ -32,7 +32,10 @@ from torch import Tensor, nn
 from ..config import config_from_dict
 from ..errors import StarInputError
 from ..io import atomic_write
+from ..io._documents import loads_json
+from ..io._stream import check_regular
 from ..model.config import ModelConfig
+from ..model.file_check import check_tensors, meta_state
 from ..model.pct import PCT, encoder_state, freeze
 from ..model.star import StarNet
 
@@ -47,6 +50,7 @@ __all__ = [
 
 FORMAT_VERSION = "1"
 _KIND_MODEL, _KIND_STATE = "star-model", "star-training-state"
+_MAX_METADATA_BYTES = 16 << 20  # a model card is a few KiB; safetensors caps its header at 100 MB
 
 
 def _write(path: Path, tensors: dict[str, Tensor], metadata: Mapping[str, Any]) -> None:
@@ -57,16 +61,17 @@ def _write(path: Path, tensors: dict[str, Tensor], metadata: Mapping[str, Any]) 
 
 
 def _read(path: Path, kind: str) -> tuple[dict[str, Tensor], dict[str, Any]]:
+    check_regular(path)  # a FIFO or a device is refused before safetensors opens it
     try:
         with safe_open(str(path), framework="pt") as f:
             raw = dict(f.metadata() or {})
         tensors = load_file(str(path))
     except (OSError, SafetensorError) as err:
         raise StarInputError(path, f"not a readable checkpoint ({err})") from err
-    try:
-        metadata = {key: json.loads(value) for key, value in raw.items()}
-    except json.JSONDecodeError as err:
-        raise StarInputError(path, f"checkpoint metadata is not JSON ({err})") from err
+    metadata = {
+        key: loads_json(value, path, f"checkpoint metadata {key!r}", max_bytes=_MAX_METADATA_BYTES)
+        for key, value in raw.items()
+    }
     if metadata.get("kind") != kind:
         raise StarInputError(path, f"not a {kind} file (kind: {metadata.get('kind')!r})")
     if metadata.get("format_version") != FORMAT_VERSION:
@@ -127,6 +132,12 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
     path = Path(path)
     tensors, metadata = _read(path, _KIND_MODEL)
     config = config_from_dict(ModelConfig, metadata.get("model_config"), f"{path} model_config")
+    # Checked on the meta device first: a config of absurd sizes allocates nothing.
+    expected = meta_state(lambda: StarNet(config).state_dict(), path, "model_config")
+    check_tensors(path, _prefixed(tensors, "model."), expected, "model")
+    if config.shape_encoder == "pct":
+        expected = meta_state(lambda: encoder_state(PCT()), path, "the PCT")
+        check_tensors(path, _prefixed(tensors, "pct."), expected, "pct")
     net = StarNet(config)
     pct = PCT() if config.shape_encoder == "pct" else None
     try:
@@ -134,9 +145,6 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
         if pct is not None:
             pct_state = {k: v.float() if v.is_floating_point() else v
                          for k, v in _prefixed(tensors, "pct.").items()}  # fmt: skip
-            missing = set(encoder_state(pct)) - set(pct_state)
-            if missing:
-                raise RuntimeError(f"missing PCT tensors {sorted(missing)[:3]}")
             pct.load_state_dict(pct_state, strict=False)
             pct = freeze(pct).to(device)
     except RuntimeError as err:

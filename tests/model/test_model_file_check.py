@@ -1,0 +1,106 @@
+"""Issue 35: a model file of bad weights or metadata is one line, before the network is built.
+
+Each case edits the packaged model file (``star_v1``) in one place and loads it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors import safe_open
+from safetensors.torch import load_file, save_file
+
+from star_retarget.cli import ExitStatus, main
+from star_retarget.errors import StarInputError
+from star_retarget.retarget.star import default_model
+from star_retarget.train import load_model
+
+WEIGHT = "model.decoder.out.weight"
+
+
+def _packaged() -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+    with safe_open(str(default_model()), framework="pt") as f:
+        metadata = dict(f.metadata())
+    return load_file(default_model()), metadata
+
+
+def _edited(tmp_path: Path, tensor=None, **metadata: str) -> Path:
+    tensors, meta = _packaged()
+    if tensor is not None:
+        tensors[WEIGHT] = tensor(tensors[WEIGHT])
+    meta.update(metadata)
+    path = tmp_path / "edited.safetensors"
+    save_file(tensors, path, meta)
+    return path
+
+
+def _with_value(value: float):
+    def edit(weight: torch.Tensor) -> torch.Tensor:
+        weight = weight.clone()
+        weight.view(-1)[7] = value
+        return weight
+
+    return edit
+
+
+WEIGHT_CASES = {
+    "nan": (_with_value(float("nan")), "has non-finite values"),
+    "inf": (_with_value(float("inf")), "has non-finite values"),
+    "bool": (lambda w: w > 0, "is torch.bool, expected a float"),
+    "int32": (lambda w: w.to(torch.int32), "is torch.int32, expected a float"),
+    "shape": (lambda w: w[:-1], "do not fit the network"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(WEIGHT_CASES))
+def test_bad_weights_are_one_line(tmp_path: Path, case: str) -> None:
+    edit, cause = WEIGHT_CASES[case]
+    path = _edited(tmp_path, edit)
+    with pytest.raises(StarInputError) as raised:
+        load_model(path)
+    message = str(raised.value)
+    assert message.startswith(f"{path}: ") and cause in message and "\n" not in message, message
+    assert WEIGHT.removeprefix("model.") in message
+
+
+def _config(**changes: object) -> str:
+    _, metadata = _packaged()
+    return json.dumps({**json.loads(metadata["model_config"]), **changes})
+
+
+@pytest.mark.parametrize(
+    ("metadata", "cause"),
+    [
+        ({"card": "[" * 100_000 + "]" * 100_000}, "nested deeper than"),
+        ({"card": "[" * 60 + "]" * 60}, "nested deeper than"),
+        ({"card": "{not json"}, "is not JSON"),
+        # 800 TB of weights if built: the meta-device check refuses it with no allocation.
+        ({"model_config": _config(hidden_channels=10**7)}, "do not fit the network"),
+        ({"model_config": _config(hidden_channels=0)}, "hidden_channels"),
+        ({"model_config": _config(quat_heads=3)}, "model_config"),
+    ],
+    ids=["deep", "deep_60", "not_json", "huge", "zero", "heads"],
+)
+def test_bad_metadata_is_one_line(tmp_path: Path, metadata: dict[str, str], cause: str) -> None:
+    path = _edited(tmp_path, **metadata)
+    with pytest.raises(StarInputError) as raised:
+        load_model(path)
+    message = str(raised.value)
+    assert cause in message and "\n" not in message, message
+
+
+def test_nan_weights_through_the_cli(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _edited(tmp_path, _with_value(float("nan")))
+    clip = shared_data / "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
+    target = shared_data / "mixamo/characters/Kaya.npz"
+    argv = ["retarget", str(clip), "--target", str(target), "--frames=0:4", "--method", "star"]
+    code = main([*argv, "--checkpoint", str(path), "-o", str(tmp_path / "out.bvh")])
+    err = capsys.readouterr().err
+    assert code == ExitStatus.ERROR and err.count("\n") == 1, err
+    assert f"{path}: model tensor 'decoder.out.weight' has non-finite values" in err
+    assert not (tmp_path / "out.bvh").exists()
