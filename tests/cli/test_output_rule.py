@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -258,3 +260,20 @@ def test_train_out_that_is_no_folder(
     assert main(["train", "--out", str(out)]) == ExitStatus.ERROR
     assert_one_line(capsys, out, "file")
     assert (tmp_path / "file").read_text() == "mine"
+
+
+def test_resume_removes_the_stale_temporaries_of_a_killed_checkpoint_write(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = run / f".last.safetensors.{dead.pid}.a1b2c3d4.tmp"  # kill -9 mid-write
+    stale.write_bytes(b"half a checkpoint")
+    (run / "log.csv").write_text("step\n0\n")
+    # Fails later (no data here), but the run folder is tidied first.
+    argv = ["train", "--out", str(run), "--resume", "--set", f"data={tmp_path / 'none'}"]
+    assert main(argv) == ExitStatus.ERROR
+    capsys.readouterr()
+    assert not stale.exists() and (run / "log.csv").read_text() == "step\n0\n"

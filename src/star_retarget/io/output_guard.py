@@ -124,6 +124,13 @@ def check_outputs(
             probed.add(folder)
 
 
+def _is_relative(line: str) -> bool:
+    """A marker line that names a file inside the folder (a hand-edited "../x" or "/x" is
+    no file of ours, so it is never replaced nor removed)."""
+    parts = line.split("/")
+    return bool(line) and not line.startswith("/") and ".." not in parts and "" not in parts
+
+
 def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
     """Whether ``path`` is ``folder`` or under it, links resolved."""
     return Path(path).resolve().is_relative_to(Path(folder).resolve())
@@ -185,7 +192,7 @@ class OwnedFolder:
                 raise StarInputError(
                     folder, f"was written by {found}, not {command}; choose another folder"
                 )
-            owned.update(line for line in lines[1:] if line)
+            owned.update(line for line in lines[1:] if _is_relative(line))
         elif exclusive and not owned and folder.is_dir() and any(folder.iterdir()):
             raise StarInputError(
                 folder,

@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import stat
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -33,7 +34,13 @@ from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
 from .api import OUTPUT_FORMATS
-from .batch_executors import EXECUTORS, core_count, local_results, ray_results
+from .batch_executors import (
+    EXECUTORS,
+    check_ray_address,
+    core_count,
+    local_results,
+    ray_results,
+)
 from .batch_manifest import (
     MANIFEST_NAME,
     SUMMARY_NAME,
@@ -103,11 +110,13 @@ def motion_files(
     """The motion files under ``folder`` (registered motion suffixes), sorted by path.
 
     Sub-folders are searched (not through links to folders); hidden files and folders
-    (".name") are left out, and so is ``exclude`` (an output folder inside ``folder``).
+    (".name") are left out, and so is ``exclude`` (an output folder inside ``folder``). A
+    FIFO or device with a motion suffix is listed: its item fails with why, it is never read.
 
     Raises:
-        StarInputError: if ``folder`` is not a folder, holds no motion file, or two files
-            of one folder would give the same output name (``a.bvh`` and ``a.bvh.gz``).
+        StarInputError: if ``folder`` is not a folder, a sub-folder cannot be listed, it
+            holds no motion file, or two files of one folder would give the same output name
+            (``a.bvh`` and ``a.bvh.gz``).
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -115,13 +124,18 @@ def motion_files(
     suffixes = io.supported_suffixes()["motion"]
     skip = None if exclude is None else Path(exclude).resolve()
     files = []
-    for parent, dirs, names in os.walk(folder):
+
+    def unlisted(err: OSError) -> None:  # a silent os.walk would skip the folder's clips
+        where = err.filename or folder
+        raise StarInputError(where, f"cannot list this folder: {err.strerror or err}") from err
+
+    for parent, dirs, names in os.walk(folder, onerror=unlisted):
         dirs[:] = sorted(d for d in dirs if not d.startswith(".")
                          and (Path(parent) / d).resolve() != skip)  # fmt: skip
         stems: dict[str, str] = {}
         for name in sorted(names):
             path = Path(parent) / name
-            if name.startswith(".") or not name.lower().endswith(suffixes) or not path.is_file():
+            if name.startswith(".") or not name.lower().endswith(suffixes) or path.is_dir():
                 continue
             if (other := stems.setdefault(_clip_stem(path), name)) != name:
                 raise StarInputError(path.parent, f"{other} and {name} would share one output")
@@ -205,12 +219,14 @@ def _requests(
     input_hashes: dict[Path, str | None] = {}
     requests = []
     for _, item in plan:
-        if item.motion_path not in input_hashes:
-            try:
-                input_hashes[item.motion_path] = file_sha256(item.motion_path)
+        path = item.motion_path
+        if path not in input_hashes:
+            try:  # a FIFO or device is never opened (it would block or never end)
+                is_regular = stat.S_ISREG(path.stat().st_mode)
+                input_hashes[path] = file_sha256(path) if is_regular else None
             except OSError:
-                input_hashes[item.motion_path] = None
-        requests.append({"input_sha256": input_hashes[item.motion_path],
+                input_hashes[path] = None
+        requests.append({"input_sha256": input_hashes[path],
                          "target_sha256": target_hashes[item.target_index], **shared})  # fmt: skip
     return requests
 
@@ -273,6 +289,8 @@ def retarget_folder(
         raise StarError("no output format given")
     if executor not in EXECUTORS:
         raise StarError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    if executor == "ray" and address is not None:
+        check_ray_address(address)
     targets = (target,) if isinstance(target, Character) else tuple(target)
     names = _target_names(targets)
     check_root_policy(root)

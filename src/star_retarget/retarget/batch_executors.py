@@ -32,6 +32,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import socket
 import sys
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -41,10 +42,10 @@ from multiprocessing.process import BaseProcess
 
 from threadpoolctl import threadpool_limits
 
-from ..errors import StarDependencyError, StarInputError
+from ..errors import StarDependencyError, StarError, StarInputError
 from .batch_worker import BatchSetup, BatchWorker, ItemResult, WorkItem
 
-__all__ = ["EXECUTORS", "core_count", "local_results", "ray_results"]
+__all__ = ["EXECUTORS", "check_ray_address", "core_count", "local_results", "ray_results"]
 
 EXECUTORS: tuple[str, ...] = ("local", "ray")
 
@@ -187,6 +188,31 @@ class _Workers:
                 process.join()
 
 
+_RAY_ANSWER_S = 5.0  # a head on a LAN answers a TCP connect in milliseconds
+
+
+def check_ray_address(address: str) -> None:
+    """Fail in seconds when nothing listens at a "host:port" or "ray://host:port" address
+    (``ray.init`` retries one that does not answer for minutes, silently); a batch calls it
+    before it writes anything.
+
+    Raises:
+        StarError: naming the address and what to check.
+    """
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():  # "auto", or Ray's own forms: Ray reports them
+        return
+    try:
+        socket.create_connection(
+            (host.strip("[]") or "127.0.0.1", int(port)), _RAY_ANSWER_S
+        ).close()
+    except OSError as err:
+        raise StarError(
+            f"--address {address}: nothing answers there ({err.strerror or err}); is the Ray "
+            "head running (ray start --head) and the port right?"
+        ) from err
+
+
 class _RayWorker:
     """A Ray actor: one ``BatchWorker``, built once from the setup in the object store."""
 
@@ -219,13 +245,17 @@ def ray_results(
         raise StarDependencyError("ray", "ray") from None
     started = not ray.is_initialized()
     if started:
-        ray.init(
-            address=address,
-            num_cpus=None if address else (jobs or core_count()),
-            include_dashboard=False,
-            log_to_driver=False,  # worker log lines would break the progress bar
-            logging_level=logging.ERROR,
-        )
+        try:
+            ray.init(
+                address=address,
+                num_cpus=None if address else (jobs or core_count()),
+                include_dashboard=False,
+                log_to_driver=False,  # worker log lines would break the progress bar
+                logging_level=logging.ERROR,
+            )
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise StarError(f"--address {address}: cannot start or join Ray: {first}") from err
     actors = []
     try:
         if setup.checkpoint is not None:

@@ -21,8 +21,10 @@ import csv
 import dataclasses
 import hashlib
 import json
+import logging
+import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +33,8 @@ import numpy as np
 from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
+from ..io._documents import loads_json
+from ..io._stream import check_regular
 from ..io.joint_maps import NameMap
 
 __all__ = [
@@ -45,8 +49,11 @@ __all__ = [
     "write_summary",
 ]
 
+log = logging.getLogger(__name__)
+
 MANIFEST_NAME = "manifest.jsonl"
 SUMMARY_NAME = "summary.csv"
+_MAX_LINE_BYTES = 1 << 20  # a line is under 2 KiB; one far longer is not ours
 
 # Read in 1 MiB blocks, so that hashing a long clip does not hold it.
 _BLOCK_BYTES = 1 << 20
@@ -145,34 +152,85 @@ class ManifestRecord:
         return (json.dumps(dataclasses.asdict(self), sort_keys=True) + "\n").encode()
 
 
-def _parse(line: bytes) -> ManifestRecord | None:
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _is_outputs(value: object) -> bool:
+    return isinstance(value, list) and all(
+        isinstance(o, dict) and isinstance(o.get("path"), str)
+        and isinstance(o.get("sha256"), str) and _is_count(o.get("bytes"))
+        for o in value
+    )  # fmt: skip
+
+
+# Field -> (test, what it must be): every line is checked before it is used, so a hand-edited
+# or foreign line is one warning and its item is redone.
+_FIELDS: dict[str, tuple[Callable[[object], bool], str]] = {
+    "input": (lambda v: isinstance(v, str), "a path"),
+    "target": (lambda v: isinstance(v, str), "a target name"),
+    "request": (lambda v: isinstance(v, dict), "an object"),
+    "outputs": (_is_outputs, 'a list of {"path", "sha256", "bytes"}'),
+    "frames": (lambda v: v is None or _is_count(v), "a frame count or null"),
+    "seconds": (_is_number, "a number"),
+    "finished_at": (lambda v: isinstance(v, str), "a time"),
+    "error": (lambda v: v is None or isinstance(v, str), "a message or null"),
+    "pen_before_pct": (lambda v: v is None or _is_number(v), "a number or null"),
+    "pen_after_pct": (lambda v: v is None or _is_number(v), "a number or null"),
+}
+_REQUIRED = ("input", "target", "request")
+
+
+def _parse(line: bytes, path: Path) -> ManifestRecord | str:
+    """The record of one line, or why it cannot be used."""
     try:
-        record = ManifestRecord(**json.loads(line))
-    except (ValueError, TypeError):  # a torn or foreign line
-        return None
-    return record if isinstance(record.request, dict) else None
+        document = loads_json(line, path, "the line", max_bytes=_MAX_LINE_BYTES)
+    except StarInputError as err:
+        return err.cause
+    if not isinstance(document, dict):
+        return "not a JSON object"
+    if unknown := sorted(set(document) - set(_FIELDS)):
+        return f"unknown key {unknown[0]!r}"
+    if missing := [k for k in _REQUIRED if k not in document]:
+        return f"no {missing[0]!r}"
+    for key, value in document.items():
+        test, what = _FIELDS[key]
+        if not test(value):
+            return f"{key} must be {what}, got {json.dumps(value)[:40]}"
+    return ManifestRecord(**document)
 
 
 def read_manifest(path: Path) -> tuple[dict[tuple[str, str], ManifestRecord], bool]:
     """The last record of each item in a manifest, and whether the file is tidy.
 
+    A line that cannot be used (torn, hand-edited, foreign) is logged as a warning naming
+    its line number and why; its item is redone.
+
     Returns:
         (key -> record, tidy): tidy is False if a line could not be read, the file does not
         end in a newline, or an item has more than one line (then ``ManifestWriter`` rewrites
         it). A missing file is empty and tidy.
+    Raises:
+        StarInputError: if the manifest exists but is not a regular file or cannot be read.
     """
+    if not os.path.lexists(path):
+        return {}, True
+    check_regular(path)
     try:
         data = path.read_bytes()
-    except FileNotFoundError:
-        return {}, True
     except OSError as err:
         raise _os_error(path, "read", err) from err
     records: dict[tuple[str, str], ManifestRecord] = {}
     tidy = data.endswith(b"\n") or not data
     lines = data.splitlines()
-    for line in lines:
-        record = _parse(line)
-        if record is None:
+    for number, line in enumerate(lines, 1):
+        record = _parse(line, path)
+        if isinstance(record, str):
+            log.warning("%s line %d: %s; its item is redone", path, number, record)
             tidy = False
             continue
         records[record.key] = record
