@@ -75,3 +75,25 @@ def test_metrics_of_one_or_two_frames(
     assert summary["pen_pct"] >= 0 and summary["copy_pen_pct"] == summary["pen_pct"]
     assert main(argv) == ExitStatus.OK
     assert "Curv - (under 3 frames)" in capsys.readouterr().out
+
+
+def test_view_of_a_clip_too_long_for_memory_is_one_line(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    from star_retarget.render import scene
+
+    monkeypatch.setattr(scene, "PANEL_BUDGET_BYTES", 4 << 20)  # 13 frames of Ortiz
+    mixamo = shared_data / "mixamo"
+    argv = ["view", "--motion", str(shared_data / CLIP), "--source",
+            str(mixamo / "characters/Ortiz.npz"), "--target", str(shared_data / TARGET),
+            "-o", str(tmp_path / "page"), "--no-serve"]  # fmt: skip
+    assert main(argv) == ExitStatus.ERROR
+    _one_line(
+        capsys,
+        "1,151 frames of 'Ortiz' (24,798 vertices) need 0.3 GiB per panel; at most 13 frames"
+        " fit in 4 MiB: choose a part with --frames",
+    )
+    assert not (tmp_path / "page").exists()
+    assert main(["-q", *argv, "--frames", "-5:"]) == ExitStatus.OK
+    scene_json = json.loads((tmp_path / "page" / "scene.json").read_text())
+    assert scene_json["num_frames"] == 5

@@ -2,6 +2,7 @@
 
 Retarget and view:  star view --motion CLIP --source A --target B [--method M ...] -o DIR
 Files written:      star view RESULT.glb [MORE.glb ...] -o DIR
+A part of a clip:   ... --frames A:B (a panel holds every posed frame: at most 512 MiB each)
 
 Writes a self-contained folder (DIR/index.html, three.js, the GLBs and per-frame
 penetration masks) and serves it on http://127.0.0.1:PORT/ until Ctrl-C (--no-serve only
@@ -16,9 +17,11 @@ import argparse
 from pathlib import Path
 
 from .. import io
+from ..core import Motion
 from ..errors import StarError
 from ..render.scene import glb_panel, retarget_panels
 from ..render.viewer import serve, viewer_folder, write_viewer
+from ..retarget.selection import frame_range
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
 
@@ -35,9 +38,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("glbs", type=Path, nargs="*", metavar="RESULT.glb", help="GLBs to view")
     add_scene_arguments(parser)
     parser.add_argument("-o", "--output", type=Path, required=True, help="the folder to write")
+    parser.add_argument(
+        "--frames",
+        metavar="A:B",
+        help="view frames A to B-1 of the clip (as star retarget's --frames; a viewer holds"
+        " every posed frame, so a long clip is viewed in parts)",
+    )
     parser.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (8000)")
     parser.add_argument("--no-serve", action="store_true", help="only write the folder")
     parser.set_defaults(run=run)
+
+
+def _span(text: str, motion: Motion) -> tuple[int, int]:
+    return frame_range(text, motion.num_frames, motion.fps)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,13 +66,17 @@ def run(args: argparse.Namespace) -> int:
     server = None if args.no_serve else serve(args.output, args.port)
     try:
         if glbs:
-            panels = [glb_panel(path, progress=not args.quiet) for path in glbs]
+            span = None if args.frames is None else _span(args.frames, io.load_motion(glbs[0]))
+            panels = [glb_panel(path, progress=not args.quiet, span=span) for path in glbs]
         else:
             options = method_options(args)
             source, target = io.load_character(args.source), io.load_character(args.target)
+            motion = io.load_motion(args.motion)
+            if args.frames is not None:
+                motion = motion.slice(*_span(args.frames, motion))
             panels = retarget_panels(
-                io.load_motion(args.motion), source, target, scene_methods(args),
-                args.checkpoint, options, progress=not args.quiet,
+                motion, source, target, scene_methods(args), args.checkpoint, options,
+                progress=not args.quiet,
             )  # fmt: skip
         index = write_viewer(panels, args.output, inputs)
         if not args.quiet:

@@ -31,13 +31,27 @@ from ..metrics import penetration_mask
 from ..retarget import retarget
 from ..retarget.threads import one_torch_thread
 
-__all__ = ["SOURCE_LABEL", "Panel", "glb_panel", "pose_panel", "retarget_panels"]
+__all__ = [
+    "PANEL_BUDGET_BYTES",
+    "SOURCE_LABEL",
+    "Panel",
+    "check_panel_memory",
+    "glb_panel",
+    "pose_panel",
+    "retarget_panels",
+]
 
 SOURCE_LABEL = "Source"
 
 # Frames skinned and tested at once: 64 frames of Ortiz (24,798 vertices) in float32 is
 # 38 MB of vertices and normals.
 _FRAMES_PER_CHUNK = 64
+
+# A panel keeps every posed frame: per frame and vertex, float32 xyz and the penetration bool,
+# 13 bytes. A 100k-frame clip on Ortiz needs 30 GiB of it (issue 35), so a panel is capped
+# at PANEL_BUDGET_BYTES: three panels (source, Copy, a method) stay within 2 GB.
+PANEL_BUDGET_BYTES = 512 << 20
+_BYTES_PER_VERTEX_FRAME = 13
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,6 +95,22 @@ class Panel:
         )
 
 
+def check_panel_memory(num_frames: int, character: Character) -> None:
+    """Refuse, before any work, a panel whose posed frames would pass ``PANEL_BUDGET_BYTES``.
+
+    Raises:
+        StarError: naming the frames, the memory they need and the most that fit.
+    """
+    per_frame = _BYTES_PER_VERTEX_FRAME * character.num_vertices
+    if num_frames * per_frame > PANEL_BUDGET_BYTES:
+        raise StarError(
+            f"{num_frames:,} frames of {character.name!r} ({character.num_vertices:,} vertices) "
+            f"need {num_frames * per_frame / 2**30:.1f} GiB per panel; at most "
+            f"{PANEL_BUDGET_BYTES // per_frame:,} frames fit in {PANEL_BUDGET_BYTES >> 20} MiB: "
+            "choose a part with --frames"
+        )
+
+
 def _chunks(num_frames: int) -> Iterator[slice]:
     for start in range(0, num_frames, _FRAMES_PER_CHUNK):
         yield slice(start, min(start + _FRAMES_PER_CHUNK, num_frames))
@@ -106,8 +136,8 @@ def pose_panel(
     Returns:
         The panel.
     Raises:
-        StarError: if the character is not on the canonical skeleton or a frame is outside
-            the clip.
+        StarError: if the character is not on the canonical skeleton, a frame is outside
+            the clip, or the frames would not fit in memory (``check_panel_memory``).
     """
     if not character.skeleton.is_canonical:
         raise StarError(f"character {character.name!r} is not on the canonical 22-joint skeleton")
@@ -117,6 +147,7 @@ def pose_panel(
     frame_idx = np.arange(motion.num_frames) if frames is None else np.asarray(frames, np.int64)
     if frame_idx.size and (frame_idx.min() < 0 or frame_idx.max() >= motion.num_frames):
         raise StarError(f"frames must be in 0..{motion.num_frames - 1} for clip {motion.name!r}")
+    check_panel_memory(len(frame_idx), character)
     _, joints = motion_fk(motion, torch.float32)
     joints = joints[frame_idx]  # (T, J, 3) world
     clip = motion.to_tensors()
@@ -186,11 +217,15 @@ def retarget_panels(
 
 
 def glb_panel(
-    path: str | os.PathLike, frames: Sequence[int] | None = None, progress: bool = False
+    path: str | os.PathLike,
+    frames: Sequence[int] | None = None,
+    progress: bool = False,
+    span: tuple[int, int] | None = None,
 ) -> Panel:
     """The character of a GLB (e.g. one ``star retarget -o out.glb`` wrote) played by its clip.
 
-    The label is the file stem; ``frames`` and ``progress`` as ``pose_panel``.
+    The label is the file stem; ``frames`` and ``progress`` as ``pose_panel``; ``span``
+    keeps the clip's frames [start, stop) only (``retarget.selection.frame_range``).
 
     Raises:
         StarInputError: if the file cannot be read, holds no clip, or its character is not
@@ -203,4 +238,6 @@ def glb_panel(
     if not character.skeleton.is_canonical:
         raise StarInputError(path, "the character is not on the canonical 22 joints")
     motion = io.load_motion(path)
+    if span is not None:
+        motion = motion.slice(*span)
     return pose_panel(path.stem, character, motion, frames, progress)

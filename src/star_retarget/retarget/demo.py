@@ -35,6 +35,11 @@ __all__ = ["DEMO_METHODS", "DemoResult", "MotionScores", "run_demo", "score_moti
 DEMO_METHODS: tuple[str, ...] = ("copy", "optimize")
 
 
+# Frames skinned at once for Pen: 64 frames of Ortiz (24,798 vertices), vertices and normals
+# in float64, are 76 MB, where a 100k-frame clip skinned whole needed 39 GB (issue 35).
+_FRAMES_PER_CHUNK = 64
+
+
 @dataclass(frozen=True)
 class MotionScores:
     """Decision 5 metrics of one clip on one character.
@@ -90,9 +95,15 @@ def score_motion(
         the clip's ``MotionScores``.
     """
     global_rotations, positions = motion_fk(motion)
-    vertices, normals = skin_character(character, global_rotations, positions, with_normals=True)
     groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
-    pen = float(penetration_rate(vertices, normals, groups).mean()) * 100.0
+    rates = []
+    for start in range(0, motion.num_frames, _FRAMES_PER_CHUNK):  # a long clip, a chunk at once
+        frames = slice(start, start + _FRAMES_PER_CHUNK)
+        vertices, normals = skin_character(
+            character, global_rotations[frames], positions[frames], with_normals=True
+        )
+        rates.append(penetration_rate(vertices, normals, groups))
+    pen = float(torch.cat(rates).mean()) * 100.0
     local = _local_positions(motion)
     # A second difference needs 3 frames; a shorter clip has Pen but no Curv.
     curv = float(curvature(local, motion.fps)) if motion.num_frames >= 3 else math.nan
