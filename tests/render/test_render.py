@@ -146,8 +146,8 @@ def test_default_output_is_beside_the_glb(gl, files, tmp_path) -> None:
             "all of --motion, --source and --target",
         ),
         (["OUT.png", "{glb}", "--motion", "{clip}"], "not both"),
-        (["{blocked}/OUT.png", "{glb}"], "cannot create its folder"),
-        (["OUT.mp4", "{glb}", "--size", "65x48"], "even for MP4"),
+        (["{blocked}/OUT.png", "{glb}"], "is a file, not a folder"),
+        (["OUT.mp4", "{glb}", "--size", "65x48"], "an MP4 needs an even width and height"),
         (["OUT.png", "{glb}", "--frames", "999"], "outside the clip"),
     ],
 )
