@@ -1,7 +1,7 @@
 """A CMU or Bandai clip copied onto a Mixamo character: plausibility figures and a picture.
 
 The clip is read on its own rig, mapped and re-posed on the canonical T-pose of the target's
-bind skeleton (``io.rest_pose.align_to_canonical``), then retargeted by Copy
+bind skeleton (``rig.rest_pose.align_to_canonical``), then retargeted by Copy
 (``retarget.retarget``: the target's offsets with the aligned rotations, root motion scaled
 by the height ratio, Decision 2). Prints, as one table:
 
@@ -37,12 +37,12 @@ from star_retarget.geometry import (
     quat_mul,
 )
 from star_retarget.geometry.posing import motion_fk, skin_character
-from star_retarget.io.joint_maps import match_joint_map
-from star_retarget.io.rest_pose import (
+from star_retarget.retarget.api import retarget
+from star_retarget.rig.joint_maps import match_joint_map
+from star_retarget.rig.rest_pose import (
     align_to_canonical,
     alignment_position_error_cm,
 )
-from star_retarget.retarget.api import retarget
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 _FEET = [

@@ -30,10 +30,11 @@ from pathlib import Path
 import torch
 
 from star_retarget.data import PenetrationScorer
-from star_retarget.io import load_character, load_motion, to_canonical
+from star_retarget.io import load_character, load_motion
 from star_retarget.render import Camera, PanelRenderer, pose_panel, render_file
 from star_retarget.render.scene import SOURCE_LABEL
 from star_retarget.retarget import retarget
+from star_retarget.rig import to_canonical
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mixamo"
 MOTION = DATA / "motions/r2et_demo/Sporty_Granny/House Dancing.bvh.gz"

@@ -15,6 +15,7 @@ from star_retarget.core import Motion, Skeleton
 from star_retarget.errors import StarInputError
 from star_retarget.geometry import EULER_ORDERS, euler_to_quat, quat_rotate
 from star_retarget.io import bvh
+from star_retarget.rig import to_canonical
 
 from ._bvh_samples import MIXAMO_LIKE_RIG, bvh_text, canonical_bvh_text, world_positions
 
@@ -112,7 +113,7 @@ def test_frame_time_text_without_exact_reciprocal_is_within_an_ulp() -> None:
 @pytest.mark.parametrize("order", EULER_ORDERS)
 def test_write_read_round_trip_every_order(tmp_path: Path, order: str) -> None:
     source = read_text(canonical_bvh_text(num_frames=6, seed=3))
-    motion = io.to_canonical(source)
+    motion = to_canonical(source)
     path = tmp_path / "out.bvh"
     with path.open("wb") as stream:
         bvh.write(motion, stream, order=order)
@@ -124,7 +125,7 @@ def test_write_read_round_trip_every_order(tmp_path: Path, order: str) -> None:
 
 def test_full_rig_writer_keeps_rig_joints_at_rest(tmp_path: Path) -> None:
     raw = read_text(canonical_bvh_text(num_frames=5, seed=4))
-    motion = io.to_canonical(raw)
+    motion = to_canonical(raw)
     path = tmp_path / "rig.bvh.gz"
     io.save_motion(motion, path, rig=raw.skeleton)
     written = io.load_motion(path, canonical=False)
@@ -142,7 +143,7 @@ def test_full_rig_writer_needs_a_canonical_motion(tmp_path: Path) -> None:
 
 
 def test_writer_output_is_atomic_and_plain_text(tmp_path: Path) -> None:
-    motion = io.to_canonical(read_text(canonical_bvh_text()))
+    motion = to_canonical(read_text(canonical_bvh_text()))
     path = tmp_path / "out.bvh"
     io.save_motion(motion, path)
     text = path.read_text()
@@ -183,7 +184,7 @@ def test_mousey_angry_has_1151_frames(shared_data: Path) -> None:
 def test_real_round_trip_22_and_full_rig(shared_data: Path, tmp_path: Path, rig: str) -> None:
     path = shared_data / f"mixamo/motions/san/{rig}/Baseball Pitching.bvh.gz"
     raw = io.load_motion(path, canonical=False)
-    motion = io.to_canonical(raw, path)
+    motion = to_canonical(raw, path)
     io.save_motion(motion, tmp_path / "canonical.bvh")
     io.save_motion(motion, tmp_path / "rig.bvh", rig=raw.skeleton)
     expected = world_positions(motion)

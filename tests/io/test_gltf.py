@@ -16,10 +16,11 @@ from scipy.spatial.transform import Rotation
 from star_retarget.core import CANONICAL_JOINTS, Character, Motion
 from star_retarget.errors import StarInputError
 from star_retarget.geometry.posing import motion_fk, skin_character
-from star_retarget.io import gltf, load_character, load_motion, to_canonical
+from star_retarget.io import gltf, load_character, load_motion
 from star_retarget.io._gltf_doc import GltfFile, load_document
 from star_retarget.io._stream import open_binary
 from star_retarget.io.gltf_write import write_glb
+from star_retarget.rig import to_canonical
 
 GLTF_FILES = ("Soldier", "Michelle", "Xbot")
 

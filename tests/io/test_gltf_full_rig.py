@@ -18,6 +18,7 @@ from star_retarget.geometry import quat_angle
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf
 from star_retarget.io._stream import open_binary
+from star_retarget.rig import to_canonical
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
@@ -69,8 +70,8 @@ def test_output_glb_is_the_target_file_with_the_new_clip(
         assert from_bvh.skeleton.joint_names == rig.joint_names
         # The same pose in both files: canonical world positions agree (float32 metres in
         # the GLB, 6 decimals in the BVH).
-        a = motion_fk(io.to_canonical(written))[1]
-        b = motion_fk(io.to_canonical(from_bvh))[1]
+        a = motion_fk(to_canonical(written))[1]
+        b = motion_fk(to_canonical(from_bvh))[1]
         torch.testing.assert_close(a, b, atol=2e-3, rtol=0)
     # Fingers move with a Mixamo source (it has them) and stay at rest with CMU's.
     mixamo_fingers = _finger_angles(gltf.read_motion(open_binary(outputs["mixamo"][0]), target))

@@ -9,10 +9,11 @@ import torch
 from star_retarget.core import Motion
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk
-from star_retarget.io import gltf, load_motion, to_canonical
+from star_retarget.io import gltf, load_motion
 from star_retarget.io._stream import open_binary
 from star_retarget.retarget.demo import run_demo, score_motion
 from star_retarget.retarget.humanoid import STOUT, make_humanoid
+from star_retarget.rig import to_canonical
 
 
 def _positions(motion: Motion) -> torch.Tensor:

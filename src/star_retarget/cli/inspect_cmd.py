@@ -103,7 +103,7 @@ def _wrap(label: str, text: str, width: int) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.path.is_dir():
         return _folder(args)
-    from .. import io  # the readers (and torch) load here, not at star inspect --help
+    from .. import rig  # the readers (and torch) load here, not at star inspect --help
     from ..retarget.selection import clip_choice
     from .inspect_report import contacts_report, inspect_file
 
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         report["contacts"] = contacts_report(
             args.path,
             clip=clip_choice(args.path, args.clip),
-            joint_map=None if args.joint_map is None else io.read_name_map(args.joint_map),
+            joint_map=None if args.joint_map is None else rig.read_name_map(args.joint_map),
         )
     if args.json:
         print(_strict_json(report, args.path))

@@ -11,18 +11,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .. import io
+from .. import io, rig
 from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion, Skeleton
 from ..errors import StarInputError
-from ..io.rest_pose import canonicalize_motion
-from ..io.rig_mapping import closest_name_map
 from ..retarget.feet import motion_contacts
 from ..retarget.selection import clip_choice
+from ..rig.rest_pose import canonicalize_motion
+from ..rig.rig_mapping import closest_name_map
 
 __all__ = ["contacts_report", "folder_reports", "inspect_file"]
 
 
-def _bone_sum_height_cm(mapping: io.RigMapping) -> float | None:
+def _bone_sum_height_cm(mapping: rig.RigMapping) -> float | None:
     """Decision 2's h of the mapped rig's rest skeleton, cm (None with inserted joints)."""
     joint_map = mapping.joint_map
     if joint_map.inserted:
@@ -34,13 +34,13 @@ def _bone_sum_height_cm(mapping: io.RigMapping) -> float | None:
     return Skeleton.canonical(offsets).height_cm
 
 
-def _rig_report(skeleton: Skeleton, path: Path, joint_map: io.NameMap | None) -> dict[str, Any]:
+def _rig_report(skeleton: Skeleton, path: Path, joint_map: rig.NameMap | None) -> dict[str, Any]:
     report: dict[str, Any] = {
         "source_joints": skeleton.num_joints,
-        "joint_names": [io.strip_namespace(n) for n in skeleton.joint_names],
+        "joint_names": [rig.strip_namespace(n) for n in skeleton.joint_names],
     }
     try:
-        mapping = io.map_rig(skeleton, path, name_map=joint_map)
+        mapping = rig.map_rig(skeleton, path, name_map=joint_map)
     except StarInputError as err:
         _, missing = closest_name_map(skeleton)
         report.update(
@@ -95,7 +95,7 @@ def _segments(labels: Sequence[bool]) -> list[list[int]]:
 
 
 def contacts_report(
-    path: Path, *, clip: int | str | None = None, joint_map: io.NameMap | None = None
+    path: Path, *, clip: int | str | None = None, joint_map: rig.NameMap | None = None
 ) -> dict[str, Any]:
     """``star inspect --contacts``'s ``contacts`` key: per foot (left, right), ``fraction``,
     ``segments`` ([start, stop) frames) and ``labels`` (one "0"/"1" a frame), of ``clip``
@@ -130,7 +130,7 @@ def _motion_part(
     report.update(clip=raw.name, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
     if report["mapping_error"] is not None:
         return
-    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    joint_map = None if args.joint_map is None else rig.read_name_map(args.joint_map)
     canonical = canonicalize_motion(raw, path, joint_map=joint_map)
     if canonical.num_frames < raw.num_frames:
         report["dropped_frames"] = [
@@ -141,7 +141,7 @@ def _motion_part(
 
 
 def _report(path: Path, kind: str, args: argparse.Namespace) -> dict[str, Any]:
-    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    joint_map = None if args.joint_map is None else rig.read_name_map(args.joint_map)
     report: dict[str, Any] = {"file": str(path), "kind": kind}
     if kind == "character":
         character = io.load_character(path, canonical=False)

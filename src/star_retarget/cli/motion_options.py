@@ -42,10 +42,10 @@ def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) 
 
 def motion_selection(args: argparse.Namespace) -> MotionSelection:
     """The ``MotionSelection`` of ``--clip``, ``--frames`` and ``--joint-map`` (read here)."""
-    from .. import io
+    from .. import rig
     from ..retarget.selection import MotionSelection
 
-    joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
+    joint_map = None if args.joint_map is None else rig.read_name_map(args.joint_map)
     return MotionSelection(args.clip, getattr(args, "frames", None), joint_map)
 
 

@@ -3,9 +3,9 @@
 Readers take a binary stream (gunzipped when the file starts with the gzip magic, whatever
 its name) and the source path, and return plain objects; writers take the object and a binary
 stream. ``load_motion`` returns a motion on the canonical 22 joints by default: any humanoid rig is
-mapped by ``rig_mapping.map_rig`` (the naming conventions of ``joint_maps``, chains found
-from the tree, or the automatic mapper); Mixamo rigs fold by ``canonical.to_canonical``
-(Decision 1), others are re-posed on the canonical T-pose by ``rest_pose.align_to_canonical``.
+mapped by ``rig.map_rig`` (the naming conventions of ``rig.joint_maps``, chains found
+from the tree, or the automatic mapper); Mixamo rigs fold by ``rig.to_canonical``
+(Decision 1), others are re-posed on the canonical T-pose by ``rig.align_to_canonical``.
 
 A new format plugs in by adding its suffixes to the tables below, e.g. a glTF module with
 ``_CHARACTER_READERS[".glb"] = gltf.read_character`` and ``_MOTION_READERS[".glb"] =
@@ -27,46 +27,26 @@ from typing import BinaryIO, Literal
 
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
+from ..rig import NameMap, canonicalize_motion, from_canonical
 from . import bvh, fbx, gltf, gltf_full_rig, gltf_write, npz
 from ._atomic import atomic_write, check_outputs, remove_stale_temporaries
 from ._stream import open_binary
-from .canonical import (
-    CanonicalMapping,
-    canonical_mapping,
-    fold_skeleton,
-    from_canonical,
-    strip_namespace,
-    to_canonical,
-)
-from .joint_maps import NameMap, read_name_map
-from .rest_pose import canonicalize_motion
-from .rig_mapping import RigMapping, map_rig
 
 __all__ = [
-    "CanonicalMapping",
     "atomic_write",
-    "NameMap",
-    "RigMapping",
-    "canonical_mapping",
     "check_outputs",
     "clip_names",
     "file_kind",
     "file_kinds",
     "full_rig_file",
-    "fold_skeleton",
-    "from_canonical",
     "load",
     "load_character",
     "load_motion",
     "save",
     "save_bytes",
     "remove_stale_temporaries",
-    "map_rig",
-    "read_name_map",
     "save_motion",
-    "strip_namespace",
     "supported_suffixes",
-    "to_canonical",
 ]
 
 MotionReader = Callable[[BinaryIO, Path], Motion]
@@ -199,14 +179,14 @@ def load_motion(
 
     Args:
         path: a file with a registered motion suffix (.bvh, .bvh.gz, .glb, .gltf, .fbx).
-        canonical: True: onto the canonical 22 joints (``rest_pose.canonicalize_motion``:
-            any humanoid rig, mapped by ``rig_mapping.map_rig``); False: the file's full
+        canonical: True: onto the canonical 22 joints (``rig.canonicalize_motion``:
+            any humanoid rig, mapped by ``rig.map_rig``); False: the file's full
             rig, names namespace-stripped.
         clip: for glTF and FBX files, the clip's index or name (``clip_names``); default
             the file's first (FBX: "mixamo.com" where present).
         joint_map: map the rig with this naming convention only (``read_name_map``).
         t_pose: the T-pose that other rigs are aligned onto, e.g. the target character's
-            skeleton (``rest_pose.align_to_canonical``).
+            skeleton (``rig.align_to_canonical``).
     Returns:
         The motion; its name is the file stem (glTF: the clip's name).
     Raises:
@@ -314,7 +294,7 @@ def save(
 
     A canonical motion of a character read from a GLB file (``character.metadata["file"]``,
     set by ``load_character``) is written onto that file's own full rig
-    (``canonical.from_canonical``): every joint in the BVH, and as the GLB the file itself,
+    (``rig.from_canonical``): every joint in the BVH, and as the GLB the file itself,
     materials, textures and node names kept, with this clip as its one animation
     (``gltf_full_rig``). The rig's other joints stay at rest, or take the local rotations of
     the joints of the same names in ``source_rig_motion`` (e.g. a Mixamo source's fingers).

@@ -13,7 +13,7 @@ and its child becomes the root, which changes no world pose. Joint names lose th
 exporter namespace (``mixamorig:Hips`` -> ``Hips``). End Sites carry no joint and are not
 kept; the writer gives each leaf an End Site continuing its bone by half its length.
 
-The reader returns the file's full rig; ``canonical.to_canonical`` folds it (Decision 1).
+The reader returns the file's full rig; ``rig.to_canonical`` folds it (Decision 1).
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ import torch
 from ..core import Character, Motion, Skeleton
 from ..errors import StarInputError
 from ..geometry import euler_to_quat, quat_to_euler
+from ..rig.canonical import from_canonical, strip_namespace
 from ._limits import check_finite_cm
-from .canonical import from_canonical, strip_namespace
 
 __all__ = ["CONSTANT_POSITION_TOL_CM", "FRAME_TIME_RANGE_S", "end_sites_from_mesh", "read", "write"]
 
@@ -535,7 +535,7 @@ def write(
         stream: binary stream to write to (use ``io/_atomic.atomic_write`` for files).
         rig: optional full target rig for a canonical motion: its other joints are written
             at rest, its canonical joints with the motion's rotations, so every canonical
-            world rotation is exact (``canonical.from_canonical``). The rig's offsets are
+            world rotation is exact (``rig.from_canonical``). The rig's offsets are
             written.
         order: Euler order of every joint's rotation channels, e.g. "XYZ" or "ZXY".
         end_sites: leaf name -> End Site offset, cm (``end_sites_from_mesh``); other leaves

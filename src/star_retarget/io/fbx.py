@@ -39,8 +39,7 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
-from ._limits import MAX_ABS_CM, check_finite_cm
-from .rig import (
+from ..rig.bind import (
     bind_skeleton,
     clip_index,
     depth_first_order,
@@ -48,6 +47,7 @@ from .rig import (
     rig_motion,
     trs_matrices,
 )
+from ._limits import MAX_ABS_CM, check_finite_cm
 
 __all__ = ["read_character", "read_motion", "clip_names"]
 
@@ -275,7 +275,7 @@ def _parse_clip_names(data: bytes, source: Path) -> list[str]:
 def read_motion(
     stream: BinaryIO, source: str | os.PathLike = "<stream>", *, clip: int | str | None = None
 ) -> Motion:
-    """One animation stack on the file's full rig (fold it with ``canonical.to_canonical``).
+    """One animation stack on the file's full rig (fold it with ``rig.to_canonical``).
 
     Args:
         stream: the .fbx bytes.

@@ -29,9 +29,7 @@ import torch
 
 from ..core import Character, Motion
 from ..geometry import quat_normalize, quat_slerp
-from ._gltf_doc import GltfFile, JsonObject, load_document
-from .canonical import strip_namespace
-from .rig import (
+from ..rig.bind import (
     bind_skeleton,
     clip_index,
     depth_first_order,
@@ -39,6 +37,8 @@ from .rig import (
     rig_motion,
     trs_matrices,
 )
+from ..rig.canonical import strip_namespace
+from ._gltf_doc import GltfFile, JsonObject, load_document
 
 __all__ = ["CM_PER_METRE", "read_character", "read_motion", "clip_names"]
 
@@ -341,7 +341,7 @@ def _sample(file: GltfFile, sampler: JsonObject, path: str, times: np.ndarray):
 def read_motion(
     stream: BinaryIO, source: str | os.PathLike = "<stream>", *, clip: int | str = 0
 ) -> Motion:
-    """One animation clip on the file's full rig (fold it with ``canonical.to_canonical``).
+    """One animation clip on the file's full rig (fold it with ``rig.to_canonical``).
 
     Args:
         stream: the .glb or .gltf bytes.

@@ -32,10 +32,10 @@ from ..core import Motion, Skeleton
 from ..errors import StarInputError
 from ..geometry import matrix_to_quat, quat_to_matrix
 from ..geometry.posing import motion_fk
+from ..rig.bind import bind_skeleton, rotation_part
 from ._gltf_doc import _split_glb, load_document
 from ._stream import open_binary
 from .gltf import CM_PER_METRE, _parents, _rest
-from .rig import bind_skeleton, rotation_part
 
 __all__ = ["glb_rig", "write_onto_glb"]
 

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from .. import io
+from .. import io, rig
 from ..core import Character, Motion
 from ..data import PenetrationScorer
 from ..errors import StarError, StarInputError
@@ -175,7 +175,7 @@ def retarget_panels(
     Raises:
         StarError: as ``retarget``.
     """
-    motion = io.to_canonical(motion, motion.name or "<motion>")
+    motion = rig.to_canonical(motion, motion.name or "<motion>")
     panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress)]
     for method in methods:
         result = retarget(motion, source, target, method, checkpoint, options)

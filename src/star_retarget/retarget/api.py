@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from .. import io
+from .. import io, rig
 from ..core import CANONICAL_PARENTS, Character, Motion
 from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
@@ -42,7 +42,7 @@ OUTPUT_FORMATS: tuple[str, ...] = tuple(s[1:] for s in io.supported_suffixes()["
 
 def _check_character(character: Character, role: str) -> None:
     if not character.skeleton.is_canonical:
-        missing = io.canonical_mapping(character.skeleton, character.name).missing
+        missing = rig.canonical_mapping(character.skeleton, character.name).missing
         detail = f"; canonical joints missing: {', '.join(missing)}" if missing else ""
         raise StarError(
             f"{role} character {character.name!r} is not on the canonical 22-joint skeleton{detail}"
@@ -111,7 +111,7 @@ def retarget(
     """
     check_root_policy(root)
     check_feet_mode(feet)
-    motion = io.to_canonical(motion, motion.name or "<motion>")
+    motion = rig.to_canonical(motion, motion.name or "<motion>")
     _check_character(target, "target")
     if source is not None:
         _check_character(source, "source")

@@ -31,7 +31,7 @@ import numpy as np
 from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
-from ..io.joint_maps import NameMap
+from ..rig.joint_maps import NameMap
 
 __all__ = [
     "MANIFEST_NAME",

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .. import io
+from .. import rig
 from ..core import CANONICAL_JOINTS, Character, Motion
 from ..geometry import motion_fk, skin
 from ..metrics import FootContacts, floor_float, floor_penetration, foot_contacts, foot_skate
@@ -57,7 +57,7 @@ def motion_contacts(motion: Motion) -> FootContacts:
     Raises:
         StarInputError: if the rig lacks a canonical joint.
     """
-    motion = io.to_canonical(motion, motion.name or "<motion>")
+    motion = rig.to_canonical(motion, motion.name or "<motion>")
     positions = torch.cat([p for _, p in _world_positions(motion)])
     return positions_contacts(positions, motion.fps, motion.skeleton.height_cm)
 

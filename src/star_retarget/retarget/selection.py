@@ -12,11 +12,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import io
+from .. import io, rig
 from ..core import Motion, Skeleton
 from ..errors import StarError, StarInputError
-from ..io.joint_maps import NameMap
-from ..io.rest_pose import canonicalize_motion
+from ..rig.joint_maps import NameMap
+from ..rig.rest_pose import canonicalize_motion
 
 __all__ = ["MotionSelection", "clip_choice", "frame_range", "load_selected_motion"]
 
@@ -30,7 +30,7 @@ class MotionSelection:
     Attributes:
         clip: a clip's name or index (as typed, see ``clip_choice``), or None.
         frames: an ``A:B`` frame range (see ``frame_range``), or None.
-        joint_map: a rig naming read by ``io.read_name_map``, or None (the packaged
+        joint_map: a rig naming read by ``rig.read_name_map``, or None (the packaged
             conventions, then the automatic mapper).
     """
 
@@ -91,7 +91,7 @@ def load_selected_motion(
     joint_map = selection.joint_map
     raw = io.load_motion(path, canonical=False, clip=clip_choice(path, selection.clip))
     motion = canonicalize_motion(raw, path, joint_map=joint_map, t_pose=t_pose)
-    folds = not io.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
+    folds = not rig.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
     full = raw if folds and raw.num_frames == motion.num_frames else None
     if selection.frames is None:
         return motion, full

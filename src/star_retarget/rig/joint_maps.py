@@ -1,6 +1,6 @@
 """Joint-name maps of other rigs onto the 22 canonical joints.
 
-The naming conventions ship as data, one JSON file each in ``io/rig_maps/`` (Mixamo, CMU
+The naming conventions ship as data, one JSON file each in ``rig/rig_maps/`` (Mixamo, CMU
 in both namings, Bandai, HumanIK, Biovision, Unreal mannequin, Rokoko, VRM, SMPL), read as
 ``NameMap``s; ``read_name_map`` reads a user's file of the same form (``--joint-map``).
 A ``NameMap`` may leave the spine, neck, clavicles and toes out: ``rig_mapping.map_rig``
@@ -14,7 +14,7 @@ the canonical T-pose. Names are compared after namespace stripping (spec §0).
 Rigs (``../shared/data/mocap/*/SOURCES.md``):
 
 - ``mixamo``: the canonical names themselves (SAN's ``Pelvis`` and ``*_split`` joints fold
-  as Decision 1 intermediates, ``io.canonical.to_canonical``); no rest alignment.
+  as Decision 1 intermediates, ``rig.to_canonical``); no rest alignment.
 - ``cmu_motionbuilder`` (CMU, cgspeed "Motionbuilder-friendly"): ``LowerBack``, ``Neck``,
   ``LHipJoint`` and ``LeftShoulder`` have zero offsets, so each is the joint that carries the
   bone to its child: the canonical spine starts at ``LowerBack``, the canonical clavicles are
@@ -83,7 +83,7 @@ class JointMap:
         reference_frame: the pose aligned onto the canonical T-pose: a frame index, or None
             for the rig's zero pose (identity local rotations).
         aligns_rest_pose: False for rigs whose zero pose already is the canonical T-pose
-            (Mixamo): they fold by Decision 1 (``io.canonical.to_canonical``) instead.
+            (Mixamo): they fold by Decision 1 (``rig.to_canonical``) instead.
         has_rest_frame: the converter put a synthetic T-pose in frame 0, recognised by an
             exactly identity root rotation (CMU Motionbuilder-friendly files); it is not
             motion, and its pop into frame 1 (up to 136° on 01_01) is not either.
@@ -125,7 +125,7 @@ class JointMap:
 
 @dataclass(frozen=True)
 class NameMap:
-    """A naming convention of humanoid rigs, from a JSON map file (``io/rig_maps/*.json``).
+    """A naming convention of humanoid rigs, from a JSON map file (``rig/rig_maps/*.json``).
 
     Unlike a ``JointMap`` it may leave canonical joints out: ``rig_mapping.map_rig`` finds
     the spine, neck, clavicles and toes from the tree when the map does not name them or the

@@ -7,7 +7,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from star_retarget.geometry import forward_kinematics
-from star_retarget.io.rig import bind_skeleton, rig_motion, rotation_part, trs_matrices
+from star_retarget.rig.bind import bind_skeleton, rig_motion, rotation_part, trs_matrices
 
 
 def _affine(rotation: Rotation, translation, scale: float = 1.0) -> np.ndarray:

@@ -14,8 +14,14 @@ from star_retarget.core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion
 from star_retarget.errors import StarInputError
 from star_retarget.geometry import forward_kinematics
 from star_retarget.io import bvh
-
-from ._bvh_samples import (
+from star_retarget.rig import (
+    canonical_mapping,
+    canonicalize_motion,
+    fold_skeleton,
+    from_canonical,
+    to_canonical,
+)
+from tests.io._bvh_samples import (
     MIXAMO_LIKE_RIG,
     ROOT_CHANNELS,
     bvh_text,
@@ -42,7 +48,7 @@ def assert_folding_keeps_world_positions(raw: Motion, folded: Motion, atol: floa
 
 def test_folding_keeps_every_canonical_world_pose() -> None:
     raw = read_text(canonical_bvh_text(num_frames=7, seed=1, prefix="newVegas:"))
-    folded = io.to_canonical(raw)
+    folded = to_canonical(raw)
     assert folded.skeleton.is_canonical
     # float64 FK of the same chain, reassociated: rounding only.
     assert_folding_keeps_world_positions(raw, folded, atol=1e-9)
@@ -53,7 +59,7 @@ def test_folding_keeps_every_canonical_world_pose() -> None:
 
 def test_fold_skeleton_keeps_rest_positions() -> None:
     raw = read_text(canonical_bvh_text())
-    folded = io.fold_skeleton(raw.skeleton)
+    folded = fold_skeleton(raw.skeleton)
     idx = [raw.skeleton.index(name) for name in CANONICAL_JOINTS]
     np.testing.assert_allclose(
         folded.rest_positions_cm, raw.skeleton.rest_positions_cm[idx], atol=1e-12
@@ -66,7 +72,7 @@ def test_rotating_intermediate_is_composed_and_its_drift_stated(
     # Issue 15: a rotating intermediate folds (rotations composed) instead of failing.
     channels, values = mixamo_like_values(4, seed=2, rotating=("Spine1_split",))
     raw = read_text(bvh_text(MIXAMO_LIKE_RIG, channels, values))
-    folded = io.to_canonical(raw, "clip.bvh")
+    folded = to_canonical(raw, "clip.bvh")
     idx = [raw.skeleton.index(name) for name in CANONICAL_JOINTS]
     raw_rotations, _ = forward_kinematics(
         torch.tensor(raw.rotations), torch.tensor(raw.skeleton.offsets_cm), raw.skeleton.parents
@@ -76,7 +82,7 @@ def test_rotating_intermediate_is_composed_and_its_drift_stated(
     )
     torch.testing.assert_close(rotations, raw_rotations[:, idx], atol=1e-12, rtol=0)
     with caplog.at_level("INFO"):
-        io.rest_pose.canonicalize_motion(raw, "clip.bvh")
+        canonicalize_motion(raw, "clip.bvh")
     assert "joint positions within" in caplog.text and "of the source's" in caplog.text
 
 
@@ -84,7 +90,7 @@ def test_tiny_intermediate_rotation_is_folded_into_the_child() -> None:
     channels, values = mixamo_like_values(3, seed=6)
     values[:, rotation_columns("Pelvis")] = [0.0, 0.02, 0.0]  # 3.5e-4 rad < 1e-3 rad
     raw = read_text(bvh_text(MIXAMO_LIKE_RIG, channels, values))
-    folded = io.to_canonical(raw)
+    folded = to_canonical(raw)
     idx = [raw.skeleton.index(name) for name in CANONICAL_JOINTS]
     raw_rotations, raw_positions = forward_kinematics(
         torch.tensor(raw.rotations), torch.tensor(raw.skeleton.offsets_cm), raw.skeleton.parents
@@ -103,11 +109,11 @@ def test_missing_canonical_joints_are_listed_in_canonical_order() -> None:
     rig = without_joints(MIXAMO_LIKE_RIG, {"RightHand", "LeftForeArm"})
     channels = [ROOT_CHANNELS] + ["Xrotation Yrotation Zrotation"] * (len(rig) - 1)
     raw = read_text(bvh_text(rig, channels, np.zeros((2, 3 + 3 * len(rig)))))
-    mapping = io.canonical_mapping(raw.skeleton)
+    mapping = canonical_mapping(raw.skeleton)
     assert mapping.missing == ("LeftForeArm", "RightHand")
     assert len(mapping.source_idx) == 20
     with pytest.raises(StarInputError, match="canonical joints missing: LeftForeArm, RightHand"):
-        io.to_canonical(raw, "clip.bvh")
+        to_canonical(raw, "clip.bvh")
 
 
 def test_a_canonical_joint_under_the_wrong_parent_is_an_error() -> None:
@@ -122,7 +128,7 @@ def test_a_canonical_joint_under_the_wrong_parent_is_an_error() -> None:
     with pytest.raises(
         StarInputError, match="'RightShoulder': nearest canonical ancestor is Spine,"
     ):
-        io.to_canonical(read_text(bvh_text(rig, channels, values)))
+        to_canonical(read_text(bvh_text(rig, channels, values)))
 
 
 def test_joint_map_renames_source_joints() -> None:
@@ -131,27 +137,27 @@ def test_joint_map_renames_source_joints() -> None:
     channels, values = mixamo_like_values(3, seed=7)
     raw = read_text(bvh_text(rig, channels, values))
     with pytest.raises(StarInputError, match="canonical joints missing: Spine1, LeftUpLeg"):
-        io.to_canonical(raw)
+        to_canonical(raw)
     joint_map = {n: n for n in CANONICAL_JOINTS} | {"Chest": "Spine1", "LHip": "LeftUpLeg"}
-    folded = io.to_canonical(raw, joint_map=joint_map)
-    reference = io.to_canonical(read_text(bvh_text(MIXAMO_LIKE_RIG, channels, values)))
+    folded = to_canonical(raw, joint_map=joint_map)
+    reference = to_canonical(read_text(bvh_text(MIXAMO_LIKE_RIG, channels, values)))
     np.testing.assert_array_equal(folded.rotations, reference.rotations)
 
 
 def test_two_joints_claiming_one_canonical_name_is_an_error() -> None:
     raw = read_text(canonical_bvh_text())
     with pytest.raises(StarInputError, match="both map to canonical Spine"):
-        io.canonical_mapping(raw.skeleton, joint_map={"Spine": "Spine", "Spine1": "Spine"})
+        canonical_mapping(raw.skeleton, joint_map={"Spine": "Spine", "Spine1": "Spine"})
 
 
 def test_canonical_motion_passes_through() -> None:
-    folded = io.to_canonical(read_text(canonical_bvh_text()))
-    assert io.to_canonical(folded) is folded
+    folded = to_canonical(read_text(canonical_bvh_text()))
+    assert to_canonical(folded) is folded
 
 
 def test_from_canonical_sets_other_joints_to_identity() -> None:
     raw = read_text(canonical_bvh_text(num_frames=3, seed=8))
-    full = io.from_canonical(io.to_canonical(raw), raw.skeleton)
+    full = from_canonical(to_canonical(raw), raw.skeleton)
     for name, _, _ in MIXAMO_LIKE_RIG:
         j = raw.skeleton.index(name)
         if name in CANONICAL_JOINTS:
@@ -166,7 +172,7 @@ def _check_san_rig(shared_data: Path, rig: str, num_clips: int) -> None:
     for path in clips:
         raw = io.load_motion(path, canonical=False)
         # Acceptance: folded canonical world positions equal the full rig's FK within 1e-3 cm.
-        assert_folding_keeps_world_positions(raw, io.to_canonical(raw, path), atol=1e-3)
+        assert_folding_keeps_world_positions(raw, to_canonical(raw, path), atol=1e-3)
 
 
 @pytest.mark.parametrize("rig", SAN_RIGS)

@@ -14,7 +14,7 @@ from star_retarget import io
 from star_retarget.core import CANONICAL_JOINTS
 from star_retarget.errors import StarInputError
 from star_retarget.io import bvh
-from star_retarget.io.joint_maps import (
+from star_retarget.rig.joint_maps import (
     BANDAI,
     CMU_3DSMAX,
     CMU_CM_PER_UNIT,

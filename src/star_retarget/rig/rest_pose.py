@@ -185,7 +185,7 @@ def _source_frames(motion: Motion, joint_map: JointMap) -> tuple[Tensor, Tensor]
 
 def _check_map(motion: Motion, joint_map: JointMap, source: Path) -> None:
     if not joint_map.aligns_rest_pose:
-        raise ValueError(f"{joint_map.name} rigs fold by Decision 1: use io.canonical.to_canonical")
+        raise ValueError(f"{joint_map.name} rigs fold by Decision 1: use rig.to_canonical")
     if missing := unmapped_joints(motion.skeleton.joint_names, joint_map):
         raise StarInputError(
             source,

@@ -22,11 +22,12 @@ from star_retarget.core import CANONICAL_JOINTS, Character, Motion, Skeleton
 from star_retarget.errors import StarInputError
 from star_retarget.geometry import axis_angle_to_quat, forward_kinematics, quat_normalize
 from star_retarget.geometry.posing import motion_fk
-from star_retarget.io.joint_maps import NAME_MAPS, read_name_map
-from star_retarget.io.rest_pose import canonicalize_motion
-from star_retarget.io.rig_mapping import map_rig
 from star_retarget.retarget import retarget
 from star_retarget.retarget.humanoid import STOUT, make_humanoid
+from star_retarget.rig.canonical import to_canonical
+from star_retarget.rig.joint_maps import NAME_MAPS, read_name_map
+from star_retarget.rig.rest_pose import canonicalize_motion
+from star_retarget.rig.rig_mapping import map_rig
 
 _C = {name: k for k, name in enumerate(CANONICAL_JOINTS)}
 
@@ -291,7 +292,7 @@ def test_a_rotating_fourth_spine_joint_folds_instead_of_failing(stout: Character
     # The rig: Spine, Spine1, Spine2, Spine3 (+ Neck1) was refused by Decision 1.
     rig = build_rig(CONVENTIONS["mixamo"], stout.skeleton, spine=4, neck=2)
     motion = _pose(rig, seed=5)
-    canonical = io.to_canonical(
+    canonical = to_canonical(
         map_rig(rig.skeleton).apply(motion),
         joint_map={s: c for c, s in map_rig(rig.skeleton).joint_map.joints.items()},
     )

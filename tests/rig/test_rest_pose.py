@@ -22,8 +22,8 @@ from star_retarget.geometry import (
     quat_rotate,
 )
 from star_retarget.geometry.posing import motion_fk, skin_character
-from star_retarget.io.joint_maps import BANDAI, CMU_3DSMAX, CMU_MOTIONBUILDER, MIXAMO, JointMap
-from star_retarget.io.rest_pose import (
+from star_retarget.rig.joint_maps import BANDAI, CMU_3DSMAX, CMU_MOTIONBUILDER, MIXAMO, JointMap
+from star_retarget.rig.rest_pose import (
     REFERENCE_T_POSE,
     align_to_canonical,
     alignment_position_error_cm,
