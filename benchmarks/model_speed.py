@@ -27,7 +27,8 @@ from torch.profiler import ProfilerActivity, profile
 
 from star_retarget.io import load_character
 from star_retarget.model import ModelConfig, StarNet
-from star_retarget.model.pct import encode_shape, load_pct, random_pct, shape_points
+from star_retarget.model.file import load_pct
+from star_retarget.model.pct import encode_shape, random_pct, shape_points
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHARACTERS = SHARED / "mixamo" / "characters"

@@ -25,8 +25,8 @@ import torch
 
 from star_retarget.data.build import build_descriptor
 from star_retarget.io import load_character
-from star_retarget.model.pct import PCT, encode_shape, load_pct, random_pct, shape_points
-from star_retarget.train.checkpoint import load_model
+from star_retarget.model.file import load_model, load_pct
+from star_retarget.model.pct import PCT, encode_shape, random_pct, shape_points
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHARACTERS = SHARED / "mixamo" / "characters"

@@ -59,7 +59,7 @@ def test_strings_are_converted_into_nested_sections() -> None:
         ({"name": "x", "device": "tpu"}, "device: expected one of 'cpu', 'cuda', got 'tpu'"),
         ({"lr": 1.0}, "missing key 'name'"),
         ({"name": "x", "lr": -1.0}, "run.yaml: lr must be > 0, got -1.0"),
-        ({"name": "x", "model": 3}, "model: expected a mapping, got 3"),
+        ({"name": "x", "model": 3}, "model: expected a mapping or a preset name, got 3"),
     ],
 )
 def test_bad_values_are_one_line(values: dict, message: str) -> None:

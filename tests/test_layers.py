@@ -3,29 +3,84 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
+
+import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "star_retarget"
 
-# layer -> the layers it may import (besides itself).
+STYLE = PACKAGE.parents[2] / "shared" / "STYLE.md"  # ../shared beside the project
+
+# layer -> the layers it may import (besides itself): STYLE.md part 2 §1, row by row.
 # Tensors-in, tensors-out layers (losses, metrics, model) may take constants from core.
-_BELOW_TRAIN = {"core", "config", "errors", "geometry", "io", "losses", "metrics", "model", "data"}
+_ORDER = ["core", "errors", "config", "geometry", "rig", "io", "losses", "metrics", "model",
+          "data", "train", "retarget", "bench", "batch", "render", "cli"]  # fmt: skip
+
+
+def _above(layer: str) -> set[str]:
+    return set(_ORDER[: _ORDER.index(layer)])
+
+
 ALLOWED: dict[str, set[str]] = {
     "core": set(),
     "errors": set(),
-    "config": {"errors"},
+    "config": {"core", "errors"},
     "geometry": {"core"},
-    "io": {"core", "config", "errors", "geometry"},
-    "losses": {"core", "config", "errors", "geometry"},
-    "metrics": {"core", "geometry"},
-    "model": {"core", "config", "errors", "geometry"},
-    "data": {"core", "config", "errors", "geometry", "io", "metrics"},
-    "train": _BELOW_TRAIN,
-    "retarget": _BELOW_TRAIN | {"train"},
-    "bench": _BELOW_TRAIN | {"train", "retarget"},
-    "render": _BELOW_TRAIN | {"train", "retarget", "bench"},
-    "cli": _BELOW_TRAIN | {"train", "retarget", "bench", "render"},
+    "rig": {"core", "errors", "geometry"},
+    "io": {"core", "errors", "config", "geometry", "rig"},
+    "losses": {"core", "config", "geometry"},
+    "metrics": {"core", "config", "geometry"},
+    "model": {"core", "config", "errors", "geometry", "io"},
+    "data": _above("data"),
+    "train": _above("train"),
+    "retarget": _above("retarget") - {"train"},
+    "bench": _above("bench") - {"train"},
+    "batch": _above("retarget") - {"train"} | {"retarget"},
+    "render": _above("retarget") - {"train"} | {"retarget", "bench"},
+    "cli": _above("cli"),
 }
+
+
+def _style_table(text: str) -> dict[str, set[str]]:
+    """STYLE.md's layer table read back: package -> the packages it may import."""
+    rows: list[tuple[list[str], str]] = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0].startswith("`"):
+            names = [
+                n.strip("` ").removesuffix("/").removesuffix(".py") for n in cells[0].split(",")
+            ]
+            rows.append((names, cells[2]))
+    table: dict[str, set[str]] = {}
+    seen: list[str] = []
+    for names, rule in rows:
+        quoted = set(re.findall(r"`(\w+)`", rule))
+        for name in names:
+            if rule.startswith("nothing"):
+                # "nothing (config: core, errors)"
+                allowed = (
+                    set(re.findall(r"\w+", rule.split(f"{name}:")[1].split(")")[0]))
+                    if f"{name}:" in rule
+                    else set()
+                )
+            elif rule.startswith("everything above"):
+                allowed = set(seen) - quoted
+            elif rule == "everything":
+                allowed = set(seen) | {n for n in names if n != name}
+            elif rule.endswith("and below"):
+                lowest = min(_ORDER.index(q) for q in quoted)
+                allowed = set(_ORDER[:lowest]) - {"train"} | quoted
+            else:
+                allowed = quoted
+            table[name] = allowed
+        seen.extend(names)
+    return table
+
+
+@pytest.mark.skipif(not STYLE.is_file(), reason=f"{STYLE} not found (../shared beside the repo)")
+def test_the_table_is_style_md_s() -> None:
+    assert _style_table(STYLE.read_text(encoding="utf-8")) == ALLOWED
 
 
 def _layer(path: Path) -> str:

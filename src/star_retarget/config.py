@@ -11,6 +11,11 @@ or as typed on a command line (strings), and checks it:
 - a missing key keeps the field's default, or is refused when the field has none;
 - the dataclass's own ``__post_init__`` checks run, and their ``ValueError`` becomes the error.
 
+A nested section may also be given as the name of a preset: ``losses: paper`` reads the
+packaged ``configs/losses_paper.yaml`` into that section, and ``--set losses.lambda_lp=30``
+then changes one value of it. Presets are plain YAML files read by this same loader
+(``load_preset``).
+
 Every refusal is one ``StarInputError`` line naming the file (or the option) and the key.
 Used by the loss, optimize, benchmark, model and training configs.
 """
@@ -25,12 +30,21 @@ import types
 import typing
 from collections.abc import Mapping, Sequence
 from functools import cache
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
 from .errors import StarInputError
 
-__all__ = ["config_from_dict", "config_to_dict", "load_config", "parse_overrides"]
+__all__ = [
+    "config_from_dict",
+    "config_to_dict",
+    "load_config",
+    "load_preset",
+    "parse_overrides",
+    "preset_names",
+    "preset_path",
+]
 
 T = TypeVar("T")
 
@@ -77,8 +91,10 @@ def _convert(value: Any, kind: Any, key: str, source: str) -> Any:
             raise fail("a mapping")
         return {str(k): _convert(v, args[1], f"{key}.{k}", source) for k, v in value.items()}
     if dataclasses.is_dataclass(kind):
+        if isinstance(value, str):
+            value = _preset_values(key.rsplit(".", 1)[-1], value, source)
         if not isinstance(value, Mapping):
-            raise fail("a mapping")
+            raise fail("a mapping or a preset name")
         return _build(kind, value, source, prefix=f"{key}.")
     if kind is Any:
         return value
@@ -223,23 +239,82 @@ def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
     return merged
 
 
+def preset_names(kind: str) -> tuple[str, ...]:
+    """The packaged presets of a kind ("train", "losses"): ``configs/<kind>_<name>.yaml``."""
+    folder = resources.files("star_retarget") / "configs"
+    prefix = f"{kind}_"
+    return tuple(
+        sorted(
+            entry.name[len(prefix) : -len(".yaml")]
+            for entry in folder.iterdir()
+            if entry.name.startswith(prefix) and entry.name.endswith(".yaml")
+        )
+    )
+
+
+def preset_path(kind: str, name: str, source: str = "--config") -> Path:
+    """The packaged preset file ``configs/<kind>_<name>.yaml``.
+
+    Raises:
+        StarInputError: naming ``source`` and the known presets, for an unknown name.
+    """
+    names = preset_names(kind)
+    if name not in names:
+        close = difflib.get_close_matches(name, names, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise StarInputError(
+            source, f"unknown {kind} preset '{name}'{hint}; known: {', '.join(names)}"
+        )
+    return Path(str(resources.files("star_retarget") / "configs" / f"{kind}_{name}.yaml"))
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    import yaml
+
+    try:
+        values = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise StarInputError(path, f"cannot read config: {err}") from err
+    if values is None:
+        return {}
+    if not isinstance(values, Mapping):
+        raise StarInputError(path, "expected a mapping of settings at the top level")
+    return dict(values)
+
+
+def _preset_values(kind: str, name: str, source: str) -> dict[str, Any]:
+    return _read_yaml(preset_path(kind, name, source))
+
+
+def _expand_presets(cls: type, values: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """``values`` with every nested section given by preset name read into a mapping, so that
+    an override of one of its keys merges into the preset instead of replacing it."""
+    hints = _field_types(cls)
+    expanded = dict(values)
+    for key, value in values.items():
+        kind = hints.get(key)
+        if kind is None or not dataclasses.is_dataclass(kind):
+            continue
+        if isinstance(value, str):
+            value = _preset_values(key, value, source)
+        if isinstance(value, Mapping):
+            expanded[key] = _expand_presets(kind, value, source)
+    return expanded
+
+
+def load_preset(cls: type[T], kind: str, name: str, overrides: Sequence[str] = ()) -> T:
+    """A packaged preset (``preset_path``) read into ``cls``, with ``KEY=VALUE`` overrides."""
+    return load_config(cls, preset_path(kind, name), overrides)
+
+
 def load_config(cls: type[T], path: str | os.PathLike, overrides: Sequence[str] = ()) -> T:
     """Read a YAML config file into ``cls``, then apply ``KEY=VALUE`` overrides.
 
     Raises:
         StarInputError: if the file cannot be read or parsed, or as ``config_from_dict``.
     """
-    import yaml
-
     path = Path(path)
-    try:
-        values = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise StarInputError(path, f"cannot read config: {err}") from err
-    if values is None:
-        values = {}
-    if not isinstance(values, Mapping):
-        raise StarInputError(path, "expected a mapping of settings at the top level")
+    values = _expand_presets(cls, _read_yaml(path), str(path))
     if overrides:
-        values = _merge(dict(values), parse_overrides(overrides))
+        values = _merge(values, parse_overrides(overrides))
     return config_from_dict(cls, values, str(path))

@@ -59,5 +59,5 @@ def test_invalid_values_and_presets() -> None:
         LossConfig(lambda_j=-1.0)
     with pytest.raises(ValueError, match="num_limb_vertices"):
         LossConfig(num_limb_vertices=0)
-    with pytest.raises(StarInputError, match="unknown loss preset 'papr'"):
+    with pytest.raises(StarInputError, match="unknown losses preset 'papr'; did you mean 'paper'"):
         loss_preset("papr")

@@ -9,6 +9,9 @@ import pytest
 import torch
 from torch.nn import functional
 
+from star_retarget.errors import StarInputError
+from star_retarget.model import ModelConfig, StarNet
+from star_retarget.model.file import load_pct, save_model, save_pct
 from star_retarget.model.pct import (
     PCT,
     Local_op,
@@ -17,9 +20,7 @@ from star_retarget.model.pct import (
     farthest_point_sample,
     freeze,
     knn,
-    load_pct,
     pct_from_pytorch_state_dict,
-    pct_to_bytes,
     random_pct,
     sample_and_group,
     shape_points,
@@ -204,9 +205,9 @@ def test_bad_pct_pytorch_checkpoint_is_rejected(defect: str) -> None:
 def test_safetensors_round_trip(tmp_path) -> None:
     pct = random_pct(1)
     path = tmp_path / "pct.safetensors"
-    path.write_bytes(pct_to_bytes(pct, {"generator_seed": "5"}, torch.float32))
+    save_pct(path, pct, {"generator_seed": 5}, torch.float32)
     loaded, metadata = load_pct(path)
-    assert metadata["generator_seed"] == "5"
+    assert metadata["generator_seed"] == 5 and metadata["dtype"] == "torch.float32"
     head = ("linear", "bn6", "bn7")
     for key, value in pct.state_dict().items():
         if not key.startswith(head):
@@ -216,7 +217,10 @@ def test_safetensors_round_trip(tmp_path) -> None:
 def test_not_a_pct_file_is_rejected(tmp_path) -> None:
     path = tmp_path / "junk.safetensors"
     path.write_bytes(b"not safetensors")
-    with pytest.raises(ValueError, match=str(path)):
+    with pytest.raises(StarInputError, match="not a readable safetensors file"):
+        load_pct(path)
+    save_model(path, StarNet(ModelConfig()), random_pct(0), {}, {})
+    with pytest.raises(StarInputError, match="not a star-pct-encoder file"):
         load_pct(path)
 
 

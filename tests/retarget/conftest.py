@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from star_retarget.core import Character
+from star_retarget.model import save_model
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
 from star_retarget.model.star import StarNet
 from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
-from star_retarget.train import save_model
 
 
 @pytest.fixture(scope="session")

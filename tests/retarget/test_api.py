@@ -114,7 +114,7 @@ def test_star_uses_the_shipped_model_and_refuses_a_bad_file(clip, stout, tmp_pat
     assert result.num_frames == clip.num_frames
     checkpoint = tmp_path / "model.pt"
     checkpoint.write_bytes(b"not a network")
-    with pytest.raises(StarError, match=r"model\.pt: not a readable checkpoint"):
+    with pytest.raises(StarError, match=r"model\.pt: not a readable safetensors file"):
         retarget(clip, None, stout, method="star", checkpoint=checkpoint)
 
 

@@ -15,6 +15,7 @@ import star_retarget.model.pct as pct_module
 import star_retarget.retarget.star as star_method
 from star_retarget.core import Character
 from star_retarget.data.build import BUILD_FEATURES
+from star_retarget.model import save_model
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.star import StarNet
 from star_retarget.retarget.shape_cache import (
@@ -23,7 +24,6 @@ from star_retarget.retarget.shape_cache import (
     file_digest,
     mesh_digest,
 )
-from star_retarget.train import save_model
 
 CPU = torch.device("cpu")
 

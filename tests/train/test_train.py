@@ -22,10 +22,11 @@ from star_retarget.data.clips import training_set
 from star_retarget.data.protocol import load_benchmark
 from star_retarget.errors import StarInputError
 from star_retarget.losses import loss_preset, retarget_loss
+from star_retarget.model import load_model, save_model
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
 from star_retarget.model.star import Dropout, StarNet
-from star_retarget.train import TrainConfig, load_model, loop, save_model, train
+from star_retarget.train import TrainConfig, loop, train
 from star_retarget.train.data import TrainingData
 
 
@@ -156,7 +157,7 @@ def test_model_file_round_trip_is_bit_exact_and_bad_files_are_one_line(tmp_path:
     (tmp_path / "cut.safetensors").write_bytes(blob[: len(blob) // 2])
     (tmp_path / "junk.safetensors").write_bytes(b"not a checkpoint")
     for name in ("cut", "junk"):
-        with pytest.raises(StarInputError, match="not a readable checkpoint"):
+        with pytest.raises(StarInputError, match="not a readable safetensors file"):
             load_model(tmp_path / f"{name}.safetensors")
     # Weights of a narrower network under the default network's config.
     other = StarNet(ModelConfig(hidden_channels=32))

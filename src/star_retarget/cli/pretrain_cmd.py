@@ -12,7 +12,6 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ..errors import StarInputError
 from ..train.pretrain_shape import PretrainConfig, pretrain_shape, recalibrate_file
 
 __all__ = ["register", "run"]
@@ -50,10 +49,7 @@ def run(args: argparse.Namespace) -> int:
     given = {k: v for k, v in (("seed", args.seed), ("epochs", args.epochs)) if v is not None}
     config = dataclasses.replace(PretrainConfig(), **given)
     if args.recalibrate is not None:
-        try:
-            metadata = recalibrate_file(args.recalibrate, config, args.out)
-        except ValueError as err:
-            raise StarInputError(args.recalibrate, str(err)) from err
+        metadata = recalibrate_file(args.recalibrate, config, args.out)
         print(f"{args.out}: {metadata['batchnorm']}, weights of {args.recalibrate}")
         return 0
     result = pretrain_shape(config, args.out, args.float32_out)

@@ -9,17 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from importlib import resources
 from pathlib import Path
 
-import yaml
-
-from ..config import config_from_dict, load_config
-from ..errors import StarInputError
+from ..config import load_config, load_preset
 
 __all__ = ["LossConfig", "load_loss_config", "loss_preset"]
-
-PRESETS = ("code", "paper")
 
 
 @dataclass(frozen=True)
@@ -74,10 +68,9 @@ def load_loss_config(path: str | Path) -> LossConfig:
 
 
 def loss_preset(name: str = "code") -> LossConfig:
-    """The shipped preset ``code`` or ``paper`` (Decision 7)."""
-    if name not in PRESETS:
-        raise StarInputError(
-            "--losses", f"unknown loss preset '{name}'; expected one of {', '.join(PRESETS)}"
-        )
-    text = resources.files("star_retarget").joinpath(f"configs/losses_{name}.yaml").read_text()
-    return config_from_dict(LossConfig, yaml.safe_load(text), f"losses_{name}.yaml")
+    """The packaged preset ``configs/losses_<name>.yaml``: ``code`` or ``paper`` (Decision 7).
+
+    Raises:
+        StarInputError: for an unknown name, listing the known ones.
+    """
+    return load_preset(LossConfig, "losses", name)

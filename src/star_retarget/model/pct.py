@@ -17,39 +17,29 @@ statistics) with no gradients, and ``encode_shape`` refuses a network that is no
 from __future__ import annotations
 
 from collections.abc import Mapping
-from importlib import resources
-from pathlib import Path
 
 import torch
-from safetensors import SafetensorError, safe_open
-from safetensors.torch import load_file, save
 from torch import Tensor, nn
 from torch.nn import functional
 
 __all__ = [
     "PCT",
     "PCT_SCALE",
-    "PRETRAINED_PCT",
     "encode_shape",
     "encode_vertices",
     "encoder_state",
     "farthest_point_sample",
     "freeze",
     "knn",
-    "load_pct",
     "pct_from_pytorch_state_dict",
     "random_pct",
     "sample_and_group",
-    "pct_to_bytes",
     "shape_points",
 ]
 
 NUM_POINTS = 1024  # points per character (Decision 9)
 PCT_SCALE = 0.007  # [C]: centred cm x 0.007; a 186 cm character spans about +-0.65
 NUM_CLASSES = 40  # the pretraining head, as ModelNet40
-# The packaged, self-pretrained weights (Decision 9); see train/pretrain_shape.py.
-PRETRAINED_PCT = "pct_shape_v1.safetensors"
-FORMAT = "star-retarget/pct-shape"
 
 
 def square_distance(src: Tensor, dst: Tensor) -> Tensor:
@@ -387,49 +377,3 @@ def pct_from_pytorch_state_dict(state: Mapping[str, Tensor]) -> PCT:
             )
     pct.load_state_dict(plain, strict=False)
     return freeze(pct)
-
-
-def pct_to_bytes(pct: PCT, metadata: Mapping[str, str], dtype: torch.dtype) -> bytes:
-    """The encoder (head dropped) as safetensors bytes with string ``metadata``.
-
-    Floating tensors are stored as ``dtype`` (float16 keeps the packaged file small);
-    ``num_batches_tracked`` counters stay int64. The caller writes the bytes atomically.
-    """
-    tensors = {
-        k: (v.to(dtype) if v.is_floating_point() else v).contiguous()
-        for k, v in encoder_state(pct).items()
-    }
-    return save(tensors, metadata={"format": FORMAT, **metadata})
-
-
-def load_pct(path: str | Path | None = None) -> tuple[PCT, dict[str, str]]:
-    """A frozen float32 PCT encoder from a ``pct_to_bytes`` file, and the file's metadata.
-
-    Args:
-        path: a safetensors file; None for the packaged weights ``PRETRAINED_PCT``.
-    Returns:
-        (pct, metadata); the head is left at its random init and is not meant to be used.
-    Raises:
-        ValueError: if the file is not a PCT shape-encoder file or its tensors do not fit.
-    """
-    if path is None:
-        path = resources.files("star_retarget.model") / "weights" / PRETRAINED_PCT
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            metadata = dict(f.metadata() or {})
-        tensors = load_file(str(path))
-    except (OSError, SafetensorError) as err:
-        raise ValueError(f"{path}: not a readable safetensors file ({err})") from err
-    if metadata.get("format") != FORMAT:
-        raise ValueError(
-            f"{path}: not a PCT shape-encoder file (format {metadata.get('format')!r})"
-        )
-    pct = PCT()
-    expected = encoder_state(pct)
-    if set(tensors) != set(expected):
-        raise ValueError(f"{path}: its tensors are not those of the PCT encoder")
-    for key, value in tensors.items():
-        if value.shape != expected[key].shape:
-            raise ValueError(f"{path}: {key} has shape {tuple(value.shape)}")
-    pct.load_state_dict({k: v.to(expected[k].dtype) for k, v in tensors.items()}, strict=False)
-    return freeze(pct), metadata

@@ -1,6 +1,6 @@
 """The STaR network as retargeting methods: ``star`` and ``star_optimize`` (Decisions 3, 9).
 
-``star`` loads a model file once (``train.checkpoint``: weights, quaternion statistics and
+``star`` loads a model file once (``model.file``: weights, quaternion statistics and
 the frozen PCT shape encoder), encodes each character's shape once per built method (1024
 points drawn with a fixed seed, Decision 5; a mesh-less source has a zero code, Decision 6),
 keeping the codes on disk for later processes (``shape_cache``, keyed by mesh and model file),
@@ -47,8 +47,8 @@ from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
 from ..io import load_character
+from ..model.file import LoadedModel, load_model
 from ..model.pct import encode_vertices
-from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
 from .shape_cache import ShapeCodeCache, file_digest, mesh_digest

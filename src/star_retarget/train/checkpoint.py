@@ -1,148 +1,28 @@
-"""Checkpoints: one safetensors file with its JSON metadata, written atomically.
+"""Training states: what ``--resume`` needs to continue the very same loss curve.
 
-Two kinds share the format:
-- a **training state** (``save_training_state``): the network, the optimiser and the
-  scheduler, the step, the RNG states and the config, everything ``--resume`` needs to
-  continue the very same loss curve;
-- a **model** (``save_model``): the network's weights, its quaternion statistics (Decision 2:
-  the network is meaningless without them) and the frozen PCT encoder (Decision 9) in float16,
-  with the model config, the PCT's provenance and a free-form card; what ``--method star``
-  loads, self-contained.
-
-Tensors live in the safetensors table under prefixes (``model.``, ``pct.``, ``optim.``,
-``rng.``); everything else is JSON in its string metadata. A file that is not ours, truncated
-or of another format version gives one ``StarInputError`` line.
+The network, the optimiser and the scheduler, the step, the RNG states and the config, in the
+container of our model files (``model.file``: a safetensors table with JSON metadata, a kind
+and a format version, written atomically). Tensors live under prefixes (``model.``,
+``optim.``, ``rng.``). The model file a run ships is ``model.file.save_model``'s.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import asdict
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError, safe_open
-from safetensors.torch import load_file, save
 from torch import Tensor, nn
 
-from ..config import config_from_dict
 from ..errors import StarInputError
-from ..io import atomic_write
-from ..model.config import ModelConfig
-from ..model.pct import PCT, encoder_state, freeze
-from ..model.star import StarNet
+from ..model.file import prefixed, read_star_file, write_star_file
 
-__all__ = [
-    "FORMAT_VERSION",
-    "LoadedModel",
-    "load_model",
-    "load_training_state",
-    "save_model",
-    "save_training_state",
-]
+__all__ = ["load_training_state", "save_training_state"]
 
-FORMAT_VERSION = "1"
-_KIND_MODEL, _KIND_STATE = "star-model", "star-training-state"
-
-
-def _write(path: Path, tensors: dict[str, Tensor], metadata: Mapping[str, Any]) -> None:
-    text = {key: json.dumps(value) for key, value in metadata.items()}
-    blob = save({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, metadata=text)
-    with atomic_write(path, "wb") as stream:
-        stream.write(blob)
-
-
-def _read(path: Path, kind: str) -> tuple[dict[str, Tensor], dict[str, Any]]:
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            raw = dict(f.metadata() or {})
-        tensors = load_file(str(path))
-    except (OSError, SafetensorError) as err:
-        raise StarInputError(path, f"not a readable checkpoint ({err})") from err
-    try:
-        metadata = {key: json.loads(value) for key, value in raw.items()}
-    except json.JSONDecodeError as err:
-        raise StarInputError(path, f"checkpoint metadata is not JSON ({err})") from err
-    if metadata.get("kind") != kind:
-        raise StarInputError(path, f"not a {kind} file (kind: {metadata.get('kind')!r})")
-    if metadata.get("format_version") != FORMAT_VERSION:
-        raise StarInputError(
-            path, f"format version {metadata.get('format_version')!r}, expected {FORMAT_VERSION}"
-        )
-    return tensors, metadata
-
-
-def _prefixed(tensors: Mapping[str, Tensor], prefix: str) -> dict[str, Tensor]:
-    return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
-
-
-def save_model(
-    path: str | os.PathLike,
-    net: StarNet,
-    pct: PCT | None,
-    pct_metadata: Mapping[str, str],
-    card: Mapping[str, Any],
-) -> None:
-    """Write a self-contained model file (weights, statistics, float16 PCT, config, card).
-
-    A network with the descriptor shape encoder needs no PCT: pass None.
-    """
-    tensors = {f"model.{k}": v for k, v in net.state_dict().items()}
-    if pct is not None:
-        tensors.update({f"pct.{k}": v.half() if v.is_floating_point() else v
-                        for k, v in encoder_state(pct).items()})  # fmt: skip
-    _write(
-        Path(path),
-        tensors,
-        {
-            "kind": _KIND_MODEL,
-            "format_version": FORMAT_VERSION,
-            "star_version": version("star-retarget"),
-            "model_config": asdict(net.config),
-            "pct": dict(pct_metadata),
-            "card": dict(card),
-        },
-    )
-
-
-class LoadedModel:
-    """A model file's network (eval mode), frozen PCT (None with the descriptor encoder) and
-    metadata."""
-
-    def __init__(self, net: StarNet, pct: PCT | None, metadata: dict[str, Any]) -> None:
-        self.net, self.pct, self.metadata = net, pct, metadata
-
-
-def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> LoadedModel:
-    """Read a ``save_model`` file.
-
-    Raises:
-        StarInputError: if the file is unreadable, truncated, not a model file, of another
-            format version, or its tensors do not fit the network its config describes.
-    """
-    path = Path(path)
-    tensors, metadata = _read(path, _KIND_MODEL)
-    config = config_from_dict(ModelConfig, metadata.get("model_config"), f"{path} model_config")
-    net = StarNet(config)
-    pct = PCT() if config.shape_encoder == "pct" else None
-    try:
-        net.load_state_dict(_prefixed(tensors, "model."))
-        if pct is not None:
-            pct_state = {k: v.float() if v.is_floating_point() else v
-                         for k, v in _prefixed(tensors, "pct.").items()}  # fmt: skip
-            missing = set(encoder_state(pct)) - set(pct_state)
-            if missing:
-                raise RuntimeError(f"missing PCT tensors {sorted(missing)[:3]}")
-            pct.load_state_dict(pct_state, strict=False)
-            pct = freeze(pct).to(device)
-    except RuntimeError as err:
-        first = str(err).strip().splitlines()[0]
-        raise StarInputError(path, f"the weights do not fit the network: {first}") from err
-    return LoadedModel(net.to(device).eval(), pct, metadata)
+KIND_STATE = "star-training-state"
 
 
 def save_training_state(
@@ -167,13 +47,11 @@ def save_training_state(
                 slots[str(index)][name] = value
     tensors["rng.generator"] = generator.get_state()
     tensors["rng.torch"] = torch.get_rng_state()
-    _write(
-        Path(path),
+    write_star_file(
+        path,
+        KIND_STATE,
         tensors,
         {
-            "kind": _KIND_STATE,
-            "format_version": FORMAT_VERSION,
-            "star_version": version("star-retarget"),
             "config": asdict(config),
             "state": dict(state),
             "optimizer": {"param_groups": optim_state["param_groups"], "scalars": slots},
@@ -198,9 +76,9 @@ def load_training_state(
         StarInputError: for an unreadable file or weights that do not fit ``net``.
     """
     path = Path(path)
-    tensors, metadata = _read(path, _KIND_STATE)
+    tensors, metadata = read_star_file(path, KIND_STATE)
     try:
-        net.load_state_dict(_prefixed(tensors, "model."))
+        net.load_state_dict(prefixed(tensors, "model."))
     except RuntimeError as err:
         first = str(err).strip().splitlines()[0]
         raise StarInputError(path, f"the weights do not fit the network: {first}") from err
@@ -208,7 +86,7 @@ def load_training_state(
     state: dict[int, dict[str, Any]] = {}
     for index, scalars in optim["scalars"].items():
         state[int(index)] = dict(scalars)
-    for key, value in _prefixed(tensors, "optim.").items():
+    for key, value in prefixed(tensors, "optim.").items():
         index, name = key.split(".", 1)
         state.setdefault(int(index), {})[name] = value
     optimizer.load_state_dict({"state": state, "param_groups": optim["param_groups"]})

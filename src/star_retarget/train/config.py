@@ -1,25 +1,24 @@
 """``TrainConfig``: everything a training run depends on; stored in every checkpoint (STYLE §7).
 
 Read from YAML by the one config loader (``config.load_config``) with ``--set key=value``
-overrides. Two presets ship in ``star_retarget/configs`` (Decision 7): ``train_code.yaml``
-(the released code's recipe, default) and ``train_paper.yaml`` (the paper's printed λ).
+overrides, nested sections included (``--set losses.lambda_lp=30``, ``--set model.dropout=0``).
+Presets ship in ``star_retarget/configs`` (Decision 7): ``train_code.yaml`` (the released
+code's recipe, default), ``train_paper.yaml`` (the paper's printed λ) and ``train_v2.yaml``.
+Their ``losses:`` section names a loss preset (``losses_code.yaml``) or spells the weights out.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from ..config import load_config
+from ..config import load_config, preset_names, preset_path
 from ..data.build import BuildRange
-from ..errors import StarInputError
+from ..losses import LossConfig
 from ..model.config import ModelConfig
 
-__all__ = ["PRESETS", "TrainConfig", "load_train_config", "preset_path"]
-
-PRESETS = ("code", "paper", "v2")
+__all__ = ["TrainConfig", "load_train_config"]
 
 
 @dataclass(frozen=True)
@@ -28,7 +27,7 @@ class TrainConfig:
 
     data: str = "../shared/data"  # the shared data folder, relative to the working directory
     benchmark: str | None = None  # the protocol YAML; None: the packaged mixamo_v1.yaml
-    losses: Literal["code", "paper"] = "code"  # loss-weight preset (Decision 7)
+    losses: LossConfig = field(default_factory=LossConfig)  # defaults: the `code` λ (Decision 7)
     model: ModelConfig = field(default_factory=ModelConfig)
     pct: str | None = None  # frozen PCT weights; None: the packaged ones, "random": seeded init
     # Shape augmentation (data.build): bodies made from each target's mesh, parts inflated or
@@ -79,18 +78,10 @@ class TrainConfig:
             raise ValueError(f"max_clips must be >= 1 or null, got {self.max_clips}")
 
 
-def preset_path(name: str) -> Path:
-    """The shipped training preset file ``train_<name>.yaml`` (Decision 7)."""
-    if name not in PRESETS:
-        raise StarInputError(
-            "--config", f"unknown preset '{name}'; expected a YAML file or one of {PRESETS}"
-        )
-    return Path(str(resources.files("star_retarget").joinpath(f"configs/train_{name}.yaml")))
-
-
 def load_train_config(path: str | Path, overrides: tuple[str, ...] = ()) -> TrainConfig:
-    """A ``TrainConfig`` from a YAML file (or a preset name) and ``KEY=VALUE`` overrides."""
+    """A ``TrainConfig`` from a YAML file (or a preset name: ``code``, ``paper``, ``v2``) and
+    ``KEY=VALUE`` overrides."""
     path = Path(path)
-    if not path.suffix and str(path) in PRESETS:
-        path = preset_path(str(path))
+    if not path.suffix and str(path) in preset_names("train"):
+        path = preset_path("train", str(path))
     return load_config(TrainConfig, path, overrides)

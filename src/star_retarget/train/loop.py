@@ -47,11 +47,12 @@ from ..data.scoring import PenetrationScorer
 from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
 from ..io import atomic_write
-from ..losses import TERMS, loss_preset, retarget_loss
+from ..losses import TERMS, retarget_loss
 from ..metrics import joint_curvature
-from ..model.pct import PCT, load_pct, random_pct
+from ..model.file import load_pct, save_model
+from ..model.pct import PCT, random_pct
 from ..model.star import StarNet
-from .checkpoint import load_training_state, save_model, save_training_state
+from .checkpoint import load_training_state, save_training_state
 from .config import TrainConfig
 from .curves import plot_curves
 from .data import TrainBatch, TrainingData
@@ -100,10 +101,7 @@ def _pct(config: TrainConfig) -> tuple[PCT | None, dict[str, str]]:
         return None, {"weights": "none", "shape_code": "build descriptor"}
     if config.pct == "random":
         return random_pct(config.seed), {"weights": "random", "seed": str(config.seed)}
-    try:
-        return load_pct(config.pct)
-    except ValueError as err:
-        raise StarInputError(config.pct or "<packaged PCT>", str(err)) from err
+    return load_pct(config.pct)
 
 
 def _world() -> tuple[int, int]:
@@ -245,7 +243,7 @@ def train(
     benchmark = load_benchmark(config.benchmark or DEFAULT_BENCHMARK)
     if not Path(config.data).is_dir():
         raise StarInputError(config.data, "data folder not found (set data: in the config)")
-    losses = loss_preset(config.losses)
+    losses = config.losses
     pct, pct_metadata = _pct(config)
     data = TrainingData(
         training_set(benchmark, config.data, config.validation_fraction),

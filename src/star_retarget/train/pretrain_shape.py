@@ -26,8 +26,8 @@ from tqdm.auto import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..data.shapes import CLASS_NAMES, augment, make_shape_set
-from ..io._atomic import atomic_write
-from ..model.pct import PCT, freeze, load_pct, pct_to_bytes
+from ..model.file import load_pct, save_pct
+from ..model.pct import PCT, freeze
 
 __all__ = [
     "PretrainConfig",
@@ -113,8 +113,7 @@ def write_weights(
     freeze(pct)
     for path, dtype in ((out, torch.float16), (float32_out, torch.float32)):
         if path is not None:
-            with atomic_write(path) as stream:
-                stream.write(pct_to_bytes(pct, {**metadata, "dtype": str(dtype)}, dtype))
+            save_pct(path, pct, metadata, dtype)
 
 
 def pretrain_shape(
