@@ -94,3 +94,14 @@ def test_a_packaged_model_loads_by_its_name(tmp_path: Path, monkeypatch) -> None
     monkeypatch.chdir(tmp_path)  # no file of that name here
     network = star_method._Network("star_v1.safetensors", torch.device("cpu"))
     assert network.model.pct is not None  # v1 carries its PCT
+
+
+def test_star_optimize_runs_through_the_public_api(model_file, slim, stout) -> None:
+    # The network's start carries no graph: each step backpropagates through the fit only.
+    from star_retarget.retarget.procedural import walk_and_clap
+
+    motion = walk_and_clap(slim.skeleton, fps=10.0, walk_s=0.6, clap_s=0.6)
+    options = {"steps": 3, "min_steps": 3}
+    result = retarget(motion, slim, stout, "star_optimize", checkpoint=model_file, options=options)
+    assert result.num_frames == motion.num_frames
+    assert torch.isfinite(torch.as_tensor(result.rotations)).all()

@@ -172,6 +172,8 @@ class _Network:
             self._stand_ins[choice] = load_character(choice)
         return self.shape_code(self._stand_ins[choice])
 
+    # No graph: star_optimize's steps backpropagate from this start, not through the network.
+    @torch.no_grad()
     def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
         q_a = request.source.rotations
         shape_a = self.shape_code(request.source_character)[None]
