@@ -7,6 +7,7 @@ import json
 import shutil
 import socket
 import threading
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,13 @@ def test_the_folder_holds_the_page_the_glb_and_the_masks(viewer, glb) -> None:
     unpacked = np.unpackbits(rows, axis=1, count=entry["num_vertices"], bitorder="little")
     assert np.array_equal(unpacked.astype(bool), panel.penetrating)
     assert (viewer / entry["glb"]).read_bytes()[:4] == b"glTF"
+
+
+def test_vendored_three_says_its_licence_and_version() -> None:
+    vendored = resources.files("star_retarget.render") / "_vendor" / "three"
+    assert "MIT License" in (vendored / "LICENSE").read_text()
+    revision = (vendored / "VERSION").read_text().split()[1]  # "three.js r187 (npm ...)"
+    assert f"REVISION = '{revision.removeprefix('r')}'" in (vendored / "three.core.js").read_text()
 
 
 def test_a_second_run_replaces_the_folder_and_refuses_others(viewer, glb, tmp_path, capsys) -> None:

@@ -1,11 +1,12 @@
 """A self-contained browser viewer of panels: a folder of static files, and a local server.
 
-The folder holds ``index.html`` and ``viewer.js`` (ours), three.js r187 (vendored under
-``three/``, MIT licence kept), and per panel a skinned GLB (``retarget.save_result``) and
-its penetration masks; ``scene.json`` lists them with each frame's Pen. The masks are one
-row of ceil(V / 8) bytes per frame, the (T, V) bool of ``Panel.penetrating`` packed by
-``numpy.packbits(..., bitorder="little")``: vertex v of frame t is bit v % 8 of byte
-t · ceil(V / 8) + v // 8. Vertex order is the GLB's, which is the character's.
+The folder holds ``index.html`` and ``viewer.js`` (ours, from ``viewer_assets/``), three.js
+under ``three/`` (vendored in ``_vendor/three/`` with its MIT licence and version), and per
+panel a skinned GLB (``retarget.save_result``) and its penetration masks; ``scene.json``
+lists them with each frame's Pen. The masks are one row of ceil(V / 8) bytes per frame, the
+(T, V) bool of ``Panel.penetrating`` packed by ``numpy.packbits(..., bitorder="little")``:
+vertex v of frame t is bit v % 8 of byte t · ceil(V / 8) + v // 8. Vertex order is the
+GLB's, which is the character's.
 
 The page needs HTTP (browsers refuse ``fetch`` of ``file://``): ``serve`` binds 127.0.0.1
 only.
@@ -42,9 +43,12 @@ def _safe_name(label: str) -> str:
 
 
 def _copy_assets(folder: Path) -> None:
-    assets = resources.files(__package__) / "viewer_assets"
-    with resources.as_file(assets) as source:
-        shutil.copytree(source, folder, dirs_exist_ok=True)
+    package = resources.files(__package__)
+    # The page's import map loads three.js from ./three/ (viewer_assets/index.html).
+    vendored = package / "_vendor" / "three"
+    for assets, into in ((package / "viewer_assets", folder), (vendored, folder / "three")):
+        with resources.as_file(assets) as source:
+            shutil.copytree(source, into, dirs_exist_ok=True)
 
 
 def _write_panels(panels: Sequence[Panel], folder: Path) -> dict:
