@@ -4,9 +4,9 @@ One process splits each of the network's many small operations over all cores, w
 for each other at the end of every one; N processes of one thread each (DDP, ``torchrun
 --nproc_per_node N``) split the batch instead, each running its share alone, and average only
 the gradients (376,224 numbers). That is our reading of why N processes can be faster; on this
-2-core CPU they took 0.78-0.91 x one process's time in every run since each process gets an
-even share of the batch's L_lp items (0.76-1.06 x before; README). The two compute the same
-step (the DDP test in ``tests/train`` compares them), so the faster is the one to use.
+2-core CPU they took 0.78-0.91 x one process's time in every run with each process taking an
+even share of the batch's L_lp items (docs/results/2026-12-24-training.md). The two compute
+the same step (the DDP test in ``tests/train`` compares them), so the faster is the one to use.
 
 Runs the command below for one epoch (the `code` preset: batch 16 x 60 frames, Decision 4's
 sample counts, 34 steps on the shared data) in each setting, and prints the median of the

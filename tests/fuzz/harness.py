@@ -13,7 +13,7 @@ worker's address space is capped (``_MEMORY_LIMIT``), so runaway allocation fail
 instead of swapping the machine. A seeded subset of the cases (every ``cli_every``-th) also
 runs through the real command, ``python -m star_retarget inspect --json FILE`` in a fresh
 process: the same contract, no death by a signal, and the same exit status as in the worker.
-The long job (documented in README.md)::
+The long job (documented in docs/robustness.md)::
 
     nice -n 19 python -m tests.fuzz.harness --cases 10000 --format bvh --seed 1
 

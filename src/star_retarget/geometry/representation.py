@@ -142,9 +142,9 @@ def encode(
     ``chunk_frames`` frames at a time, writing into the one (T + 1, 22, 3) tensor that
     becomes ``local_positions``; only per-frame quantities ((T, 3), (T, 4)) span the clip.
     Every step is elementwise per frame (the facing filter per frame's window), so any
-    chunking gives the same numbers: the same bits on AVX-512, within float64 rounding on AVX2,
-    where torch's vector loops and their scalar tails round differently (measured: 5e-16 on
-    rotations, 9e-14 cm on positions).
+    chunking gives the same numbers up to float64 rounding: where a chunk's length moves a
+    frame between torch's vector loop and its scalar tail, the two round differently
+    (measured: at most 5e-16 on rotations, 9e-14 cm on positions).
 
     Args:
         rotations: (T, 22, 4) local rotations, joint 0's in world.

@@ -125,7 +125,7 @@ def pointwise(conv: nn.Conv1d, bn: nn.BatchNorm1d, x: Tensor) -> Tensor:
     """A kernel-1 ``conv`` then ``bn`` on channel-last features: (..., C_in) -> (..., C_out).
 
     Equal to PCT's (B, C, N) convolution and BatchNorm (statistics over every point), as one
-    matrix product: on this CPU, mkldnn's kernel-1 convolutions were the bulk of the time.
+    matrix product, because mkldnn's kernel-1 convolutions took most of PCT's time on the CPU.
     """
     y = functional.linear(x, conv.weight[:, :, 0], conv.bias)
     return bn(y.reshape(-1, y.shape[-1])).view(y.shape)

@@ -23,10 +23,10 @@ passes through the chest for 8 frames, 7.9 cm deep on average (its right-arm pen
 is 13,008 cm over 1,642 inside vertices). A vertex that deep has its nearest surface point
 anywhere, often on the far side, so the gradient of its depth points through the body; the
 spline carries that push to the neighbouring frames, where the arm was outside, and the arm
-is dragged in: 3,892 right-arm vertices inside after optimizing (L_lp alone: 2,790; L_con,
-which holds the joints near Copy, makes it worse, so it was the first suspect). Counting a
-vertex deeper than the cap as the cap (no gradient) leaves such crossings to the guard
-below and fixes what can be fixed locally: 3 cm gives 1,603 there, and Pen 1.94 %.
+is dragged in: 3,892 right-arm vertices inside after optimizing (L_lp alone: 2,790, so the
+cause is L_lp itself, not L_con holding the joints near Copy). Counting a vertex deeper than
+the cap as the cap (no gradient) leaves such crossings to the guard below and fixes what can
+be fixed locally: 3 cm gives 1,603 there, and Pen 1.94 %.
 
 Why a relative L_lp weight (``lp_relative_power``, not in [C]; ``star_optimize``'s default).
 Pen is judged as a ratio to Copy's, window by window and pooled, but one λ_lp weighs a
@@ -36,8 +36,8 @@ penetration hardly moves: on the 10 most penetrating clips of ``optimize_clips.p
 network's start has L_lp 0.09-0.39 cm, on the ordinary windows of ``star evaluate
 --max-pairs 2`` 0.007-0.35 (median 0.07). With the power p, a window's λ_lp is λ_lp ·
 (lp_reference_cm / L0)^p, L0 the start's L_lp on every frame: at p = 1 the objective weighs
-L_lp / L0, the fraction of the start's penetration that is left. README: what it buys on
-both sets and on a held-out one.
+L_lp / L0, the fraction of the start's penetration that is left. docs/methods.md: what it
+buys on both sets and on a held-out one.
 
 The guard. The loss counts depths of sampled vertices; the metric counts all vertices
 inside. After the fit, each window's Pen (the metric exactly, ``PenetrationScorer``) is
@@ -104,7 +104,7 @@ class OptimizeConfig:
     lr: float = 0.01
     knots_per_120_frames: int = 16  # B-spline control points per 120 frames
     # Limb penetration L_lp (cm). The trade-off curve is measured by
-    # benchmarks/optimize_clips.py --sweep (README).
+    # benchmarks/optimize_clips.py --sweep (docs/methods.md).
     lambda_lp: float = 10.0
     lambda_tc: float = 1.0  # temporal consistency L_tc
     lambda_con: float = 0.05  # constraint L_con to the anchor (cm² + quaternion term)

@@ -38,7 +38,8 @@ __all__ = [
 
 ROOT_POLICIES: tuple[str, ...] = ("height", "legs", "in_place", "source")
 BENCHMARK_ROOT = "height"  # the paper's protocol (Decision 2): Table 1 rows
-DEFAULT_ROOT = "legs"  # the product default: closer to Mixamo's own retargeting (README)
+# The product default: closer to Mixamo's own retargeting (docs/feet-and-root.md).
+DEFAULT_ROOT = "legs"
 
 _HIPS = CANONICAL_JOINTS.index("Hips")
 

@@ -1,6 +1,6 @@
 """The STaR network as retargeting methods: ``star`` and ``star_optimize`` (Decisions 3, 9).
 
-``star`` loads a model file once (``train.checkpoint``: weights, quaternion statistics and
+``star`` loads a model file once (``load_model``: weights, quaternion statistics and
 the frozen PCT shape encoder), encodes each character's shape once per built method (1024
 points drawn with a fixed seed, Decision 5; a mesh-less source has a zero code, Decision 6),
 keeping the codes on disk for later processes (``shape_cache``, keyed by mesh and model file),
@@ -12,19 +12,15 @@ attention is quadratic in the window). Global motion is not learned (Decision 12
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
 instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
 near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and keeps most of
-its penetration fixes. From that start 50 Adam steps of 0.05 per window (optimize: up to 100 of
-0.01), each measuring L_lp on 40 of the window's frames drawn anew (an unbiased estimate at
-about a third of its cost), with the exact nearest references searched every 17 steps
-(optimize: 10), end near optimize's trade-off in 0.40-0.42 x its time per clip. λ_lp is
-relative (``lp_relative_power`` 1): each window weighs L_lp / L0, the share of its start's
-penetration left, at λ_lp 15 · 0.1 cm (optimize: one λ_lp of 10 for every window), so deeply
-penetrating windows spend less MSE_lc and ordinary ones remove more. On the 10 clips of
-``benchmarks/optimize_clips.py``: Pen 0.45 x Copy, MSE_lc 1.051 x (optimize: 0.56 x / 1.055 x);
-the seeded slice of every subset: Pen 0.44 x Copy (optimize 0.50 x). On the full benchmark it
-is a little behind one λ_lp for every window on both figures (README). The step size does
-most of the speed-up: optimize from Copy with the same schedule ends near it; the warm start
-pays at smaller budgets (README). The earlier default, L_con holding the network's output
-(``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
+its penetration fixes. From that start it takes fewer, larger and cheaper steps: 50 Adam steps
+of 0.05 per window (optimize: up to 100 of 0.01), each measuring L_lp on 40 of the window's
+frames drawn anew (an unbiased estimate at about a third of its cost), with the exact nearest
+references searched every 17 steps (optimize: 10). λ_lp is relative (``lp_relative_power`` 1):
+each window weighs L_lp / L0, the share of its start's penetration left, at λ_lp 15 · 0.1 cm
+(optimize: one λ_lp of 10 for every window), so that deeply penetrating windows spend less
+MSE_lc and ordinary ones remove more. The larger steps, not the warm start, make most of the
+speed; the warm start pays at small budgets. docs/methods.md gives its figures against
+optimize and Copy.
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.

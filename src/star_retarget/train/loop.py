@@ -78,7 +78,7 @@ def _device(config: TrainConfig) -> torch.device:
 
 
 def _warn_if_bfloat16_is_emulated(config: TrainConfig, device: torch.device) -> None:
-    # Measured on a 2-core AVX2-only CPU (AMD EPYC), 2 torchrun processes: 5.3 s per step
+    # Measured with 2 torchrun processes on 2 cores without bfloat16 units: 5.3 s per step
     # with bfloat16 products against 1.1 s in float32; on a CPU with AMX, 0.83 x float32.
     if config.matmul != "bfloat16" or device.type != "cpu":
         return
