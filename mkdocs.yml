@@ -52,13 +52,30 @@ validation:
 
 nav:
   - Home: index.md
-  - shape_code.md
+  - Getting started: getting-started.md
+  - The methods: methods.md
+  - Training: training.md
+  - The benchmark: benchmark.md
+  - Formats and rigs: formats.md
+  - Feet and root: feet-and-root.md
+  - Batch and Ray: batch.md
+  - Render and viewer: render.md
+  - Robustness: robustness.md
+  - Development: development.md
   - Reference:
       - reference/index.md
       - star_retarget: reference/star_retarget.md
-      - retarget: reference/retarget.md
-      - io: reference/io.md
-      - geometry: reference/geometry.md
-      - losses: reference/losses.md
-      - metrics: reference/metrics.md
-      - model: reference/model.md
+      - star_retarget.retarget: reference/retarget.md
+      - star_retarget.io: reference/io.md
+      - star_retarget.geometry: reference/geometry.md
+      - star_retarget.losses: reference/losses.md
+      - star_retarget.metrics: reference/metrics.md
+      - star_retarget.model: reference/model.md
+  - Results:
+      - results/index.md
+      - "2026-12-24: star_optimize tuning": results/star-optimize.md
+      - "2026-12-24: training speed": results/training.md
+      - "2026-12-24: shape codes": results/shape-code.md
+      - "2026-12-24: speed and memory": results/speed.md
+      - "2026-12-15: feet and root": results/feet-and-root.md
+      - "2026-12-15: fuzzing": results/fuzzing.md

@@ -5,7 +5,7 @@ for each other at the end of every one; N processes of one thread each (DDP, ``t
 --nproc_per_node N``) split the batch instead, each running its share alone, and average only
 the gradients (376,224 numbers). That is our reading of why N processes can be faster; on this
 2-core CPU they took 0.78-0.91 x one process's time in every run with each process taking an
-even share of the batch's L_lp items (docs/results/2026-12-24-training.md). The two compute
+even share of the batch's L_lp items (docs/results/training.md). The two compute
 the same step (the DDP test in ``tests/train`` compares them), so the faster is the one to use.
 
 Runs the command below for one epoch (the `code` preset: batch 16 x 60 frames, Decision 4's

@@ -15,7 +15,8 @@ character's height h (Decision 2), so it describes proportions, not size:
 
 It holds only what limb penetration depends on and what shape augmentation varies: the
 training bodies come from seven characters, and a trained network read richer codes (every
-part radius, the bone lengths) as those characters' identities (docs/shape_code.md).
+part radius, the bone lengths) as those characters' identities
+(docs/results/shape-code.md).
 
 ``augment_build`` makes a new body from a character's own mesh: each part moves its vertices
 along their normals by a fraction of its own radius (``part_amounts``), blended by the skinning
