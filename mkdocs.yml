@@ -67,6 +67,7 @@ nav:
       - star_retarget: reference/star_retarget.md
       - star_retarget.retarget: reference/retarget.md
       - star_retarget.io: reference/io.md
+      - star_retarget.rig: reference/rig.md
       - star_retarget.geometry: reference/geometry.md
       - star_retarget.losses: reference/losses.md
       - star_retarget.metrics: reference/metrics.md
