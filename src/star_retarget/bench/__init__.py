@@ -1,6 +1,6 @@
 """The retargeting benchmark: a versioned definition, pairs, windows, a runner and reports."""
 
-from ..data.windows import window_starts
+from ..geometry.windows import window_starts
 from .definition import (
     DEFAULT_BENCHMARK,
     Benchmark,

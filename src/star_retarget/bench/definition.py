@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..data.protocol import DEFAULT_BENCHMARK, Benchmark, load_benchmark
-from ..data.windows import window_starts
 from ..errors import StarInputError
+from ..geometry.windows import window_starts
 from ..io._atomic import atomic_write
 
 __all__ = [

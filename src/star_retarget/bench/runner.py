@@ -43,7 +43,6 @@ from torch import Tensor
 
 from ..core import CANONICAL_PARENTS, Character
 from ..data.scoring import PenetrationScorer
-from ..data.windows import window_starts
 from ..errors import StarInputError
 from ..geometry import forward_kinematics
 from ..geometry.representation import (
@@ -53,6 +52,7 @@ from ..geometry.representation import (
     height_cm,
     put_in_world,
 )
+from ..geometry.windows import window_starts
 from ..io import load_character, load_motion
 from ..metrics import FootContacts, joint_curvature, mse, mse_sq
 from ..retarget.api import target_offsets

@@ -1,5 +1,5 @@
-"""The data layer: the Decision 12 protocol and training set, windows, batched tensors, and the
-procedural shape set of Decision 9."""
+"""The data layer: the Decision 12 protocol and training set, batched tensors, shape
+augmentation, and the penetration score of a character."""
 
 from .batch import MotionBatch
 from .protocol import (
@@ -12,7 +12,6 @@ from .protocol import (
     unseen_motion_names,
 )
 from .scoring import PenetrationScorer
-from .windows import random_window_start, window_starts
 
 __all__ = [
     "DEFAULT_BENCHMARK",
@@ -23,7 +22,5 @@ __all__ = [
     "PenetrationScorer",
     "RigSpec",
     "load_benchmark",
-    "random_window_start",
     "unseen_motion_names",
-    "window_starts",
 ]

@@ -1,4 +1,4 @@
-"""Pure torch kinematics: quaternions, forward kinematics, skinning."""
+"""Pure torch kinematics: quaternions, forward kinematics, skinning, windows of a clip."""
 
 from .fk import forward_kinematics, joint_vectors, rest_positions
 from .nearest import DEFAULT_NN_CHUNK_SIZE, nearest_neighbor, penetration_depth
@@ -25,8 +25,13 @@ from .quat import (
     rot6d_to_quat,
 )
 from .skinning import DEFAULT_CHUNK_SIZE, skin
+from .windows import join_windows, random_window_start, window_spans, window_starts
 
 __all__ = [
+    "join_windows",
+    "random_window_start",
+    "window_spans",
+    "window_starts",
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_NN_CHUNK_SIZE",
     "EULER_ORDERS",

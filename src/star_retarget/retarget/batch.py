@@ -47,17 +47,13 @@ from .batch_manifest import (
 )
 from .batch_worker import BatchSetup, ItemResult, WorkItem
 from .footlock import check_feet_mode
-from .methods import build_method
+from .methods import build_method, default_checkpoint
 from .root import DEFAULT_ROOT, check_root_policy
 from .selection import MotionSelection
-from .star import default_model
 
 __all__ = ["BatchItem", "motion_files", "retarget_folder"]
 
 log = logging.getLogger(__name__)
-
-# The methods whose default checkpoint is the packaged model (its hash is in the request).
-_MODEL_METHODS = ("star", "star_optimize")
 
 
 @dataclass(frozen=True)
@@ -261,8 +257,7 @@ def retarget_folder(
     folder, out_dir = Path(folder), Path(out_dir)
     files = motion_files(folder, exclude=out_dir)
     plan = _plan(files, folder, names, out_dir, formats)
-    checkpoint_file = Path(checkpoint) if checkpoint is not None else (
-        default_model() if method in _MODEL_METHODS else None)  # fmt: skip
+    checkpoint_file = Path(checkpoint) if checkpoint is not None else default_checkpoint(method)
     setup = BatchSetup(method, options, checkpoint_file, None, source, targets, root, feet,
                        selection or MotionSelection(), pen)  # fmt: skip
     shared = _request(setup, checkpoint_file)

@@ -1,12 +1,16 @@
 """Retargeting methods by name: one small interface for the API, the CLI and the benchmark.
 
 A method is built once and then called per clip (STYLE §8). Its factory, registered with
-``@register_method("name")``, takes ``(checkpoint, options, device)``, loads what the method
-needs (weights, caches) and returns a ``RetargetMethod``: a ``RetargetRequest`` (the source
+``@register_method("name", ...)``, takes ``(checkpoint, options, device)``, loads what the
+method needs (weights, caches) and returns a ``RetargetMethod``: a ``RetargetRequest`` (the source
 clip in the representation of Decision 2, the characters and the target skeleton gamma_B)
 -> the target's local rotations Q_B. ``build_method`` resolves a name; ``retarget()``, a
 folder batch and a benchmark run each build their method once. Global motion is never
 learned (Decision 12): every method shares D_B = (v_A h_B / h_A, r_A).
+
+A method declares what it needs where it is registered: the model file it loads when no
+checkpoint is given (``default_model``; a batch hashes it into its manifest) and the devices
+it runs on (``build_method`` refuses another one in one line).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from torch import Tensor
@@ -27,7 +32,9 @@ __all__ = [
     "MethodFactory",
     "RetargetMethod",
     "RetargetRequest",
+    "MethodSpec",
     "build_method",
+    "default_checkpoint",
     "method_names",
     "register_method",
 ]
@@ -58,19 +65,58 @@ MethodFactory = Callable[
 ]
 """(checkpoint, options, device) -> the built method. Options may be strings (command line)."""
 
-METHODS: dict[str, MethodFactory] = {}
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A registered method: its factory and what it needs.
+
+    Attributes:
+        factory: (checkpoint, options, device) -> the built method.
+        default_model: () -> the model file loaded when no checkpoint is given; None for a
+            method that loads none.
+        devices: the ``torch.device`` types it runs on.
+    """
+
+    factory: MethodFactory
+    default_model: Callable[[], Path] | None = None
+    devices: tuple[str, ...] = ("cpu",)
 
 
-def register_method(name: str) -> Callable[[MethodFactory], MethodFactory]:
-    """Decorator adding a method factory to ``METHODS`` under ``name``."""
+METHODS: dict[str, MethodSpec] = {}
+
+
+def register_method(
+    name: str,
+    *,
+    default_model: Callable[[], Path] | None = None,
+    devices: tuple[str, ...] = ("cpu",),
+) -> Callable[[MethodFactory], MethodFactory]:
+    """Decorator adding a method factory to ``METHODS`` under ``name`` (see ``MethodSpec``)."""
 
     def add(factory: MethodFactory) -> MethodFactory:
         if name in METHODS:
             raise ValueError(f"method {name!r} is registered twice")
-        METHODS[name] = factory
+        METHODS[name] = MethodSpec(factory, default_model, devices)
         return factory
 
     return add
+
+
+def _spec(name: str) -> MethodSpec:
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise StarError(f"unknown method {name!r}; known: {', '.join(method_names())}") from None
+
+
+def default_checkpoint(name: str) -> Path | None:
+    """The model file method ``name`` loads when given none (None: it loads no model).
+
+    Raises:
+        StarError: for an unknown name.
+    """
+    default_model = _spec(name).default_model
+    return None if default_model is None else default_model()
 
 
 def method_names() -> list[str]:
@@ -94,17 +140,16 @@ def build_method(
     Returns:
         request -> Q_B.
     Raises:
-        StarError: for an unknown name (listing the known ones), an unknown option or a
-            checkpoint the method cannot use.
+        StarError: for an unknown name (listing the known ones), an unknown option, a
+            checkpoint the method cannot use or a device it does not run on.
     """
-    try:
-        factory = METHODS[name]
-    except KeyError:
-        raise StarError(f"unknown method {name!r}; known: {', '.join(method_names())}") from None
-    return factory(checkpoint, dict(options or {}), torch.device(device))
+    spec, device = _spec(name), torch.device(device)
+    if device.type not in spec.devices:
+        raise StarError(f"method {name!r} runs on {' or '.join(spec.devices)}, not {device}")
+    return spec.factory(checkpoint, dict(options or {}), device)
 
 
-@register_method("copy")
+@register_method("copy", devices=("cpu", "cuda"))
 def build_copy(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:

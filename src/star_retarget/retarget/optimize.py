@@ -68,7 +68,8 @@ from tqdm.auto import tqdm
 from ..config import config_from_dict
 from ..core import LIMB_JOINTS
 from ..data.scoring import PenetrationScorer, PenetrationScorers
-from ..geometry import quat_conjugate, quat_mul, quat_normalize
+from ..geometry import quat_mul
+from ..geometry.windows import join_windows, window_spans
 from ..losses import (
     LossConfig,
     PenetrationGroup,
@@ -81,12 +82,8 @@ from .methods import RetargetMethod, RetargetRequest, register_method
 
 __all__ = [
     "OptimizeConfig",
-    "cross_fade",
-    "join_windows",
-    "limb_residual",
     "optimize_rotations",
     "spline_basis",
-    "window_spans",
 ]
 
 log = logging.getLogger(__name__)
@@ -215,54 +212,6 @@ def _exp_map(axis_angle: Tensor) -> Tensor:
     angle = torch.sqrt((axis_angle * axis_angle).sum(-1, keepdim=True) + 1e-12)
     half_sinc = 0.5 * torch.sinc(angle / (2.0 * math.pi))  # sin(θ/2) / θ
     return torch.cat((torch.cos(0.5 * angle), half_sinc * axis_angle), dim=-1)
-
-
-def window_spans(num_frames: int, window_frames: int, overlap_frames: int) -> list[tuple[int, int]]:
-    """[start, stop) of the windows fitted one after another; consecutive ones overlap.
-
-    One window for a clip of at most ``window_frames`` frames; otherwise windows of exactly
-    ``window_frames`` frames, ``window_frames − overlap_frames`` apart, the last one ending
-    at the clip's end.
-    """
-    if num_frames <= window_frames:
-        return [(0, num_frames)]
-    hop = window_frames - overlap_frames
-    starts = list(range(0, num_frames - window_frames, hop)) + [num_frames - window_frames]
-    return [(s, s + window_frames) for s in starts]
-
-
-def limb_residual(q_start: Tensor, q_b: Tensor) -> Tensor:
-    """(T, 10, 4) residual ΔQ = Q_S⁻¹ ⊗ Q_B of the limb joints, in the hemisphere of w >= 0."""
-    limbs = list(LIMB_JOINTS)
-    delta = quat_mul(quat_conjugate(q_start[:, limbs]), q_b[:, limbs])
-    return torch.where(delta[..., :1] < 0, -delta, delta)
-
-
-def cross_fade(q_start: Tensor, spans: list[tuple[int, int]], deltas: list[Tensor]) -> Tensor:
-    """Q_B of the whole clip from each window's limb residual, blended (nlerp) where windows
-    overlap: linear ramps that sum to 1 across each overlap."""
-    total = q_start.new_zeros(q_start.shape[0], len(LIMB_JOINTS), 4)
-    for i, ((start, stop), delta) in enumerate(zip(spans, deltas, strict=True)):
-        w = torch.ones(stop - start, dtype=q_start.dtype)
-        if i > 0 and (shared := spans[i - 1][1] - start) > 0:
-            w[:shared] = torch.arange(1, shared + 1, dtype=w.dtype) / (shared + 1)
-        if i + 1 < len(spans) and (shared := stop - spans[i + 1][0]) > 0:
-            w[-shared:] = 1.0 - torch.arange(1, shared + 1, dtype=w.dtype) / (shared + 1)
-        total[start:stop] += w[:, None, None] * delta
-    q_b = q_start.clone()
-    limbs = list(LIMB_JOINTS)
-    q_b[:, limbs] = quat_mul(q_start[:, limbs], quat_normalize(total))
-    return q_b
-
-
-def join_windows(q_start: Tensor, spans: list[tuple[int, int]], windows: list[Tensor]) -> Tensor:
-    """(T, 22, 4) Q_B of a clip from each span's (W, 22, 4) Q_B: a clip of one window is that
-    window bit for bit (a residual round trip can flip a penetrating vertex); longer clips
-    cross-fade the windows' limb residuals over Q_S (``cross_fade``)."""
-    if len(spans) == 1:
-        return windows[0]
-    deltas = [limb_residual(q_start[a:b], q_b) for (a, b), q_b in zip(spans, windows, strict=True)]
-    return cross_fade(q_start, spans, deltas)
 
 
 def optimize_rotations(

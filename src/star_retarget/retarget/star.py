@@ -42,11 +42,12 @@ from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
+from ..geometry.windows import join_windows, window_spans
 from ..io import load_character
 from ..model.file import LoadedModel, load_model
 from ..model.pct import encode_vertices
 from .methods import RetargetMethod, RetargetRequest, register_method
-from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
+from .optimize import OptimizeConfig, optimize_rotations
 from .shape_cache import ShapeCodeCache, file_digest, mesh_digest
 
 __all__ = [
@@ -184,7 +185,7 @@ class _Network:
         return join_windows(q_a, spans, outputs)
 
 
-@register_method("star")
+@register_method("star", default_model=default_model, devices=("cpu", "cuda"))
 def build_star(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
@@ -203,7 +204,7 @@ def build_star(
     return run
 
 
-@register_method("star_optimize")
+@register_method("star_optimize", default_model=default_model)
 def build_star_optimize(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from star_retarget.data.windows import window_starts
+from star_retarget.geometry.windows import window_starts
 
 
 @pytest.mark.parametrize(
