@@ -17,8 +17,8 @@ import pytest
 
 from star_retarget.cli import ExitStatus, main
 from star_retarget.io import MARKER_NAME
-from star_retarget.io.joint_maps import NAME_MAPS
 from star_retarget.retarget.star import default_model
+from star_retarget.rig.joint_maps import NAME_MAPS
 
 CLIP = "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
 TARGET = "mixamo/characters/Castle_Guard.npz"

@@ -13,7 +13,7 @@ import pytest
 from star_retarget.cli import ExitStatus, main
 from star_retarget.errors import StarInputError
 from star_retarget.io import read_name_map
-from star_retarget.io.joint_maps import NAME_MAPS
+from star_retarget.rig.joint_maps import NAME_MAPS
 
 BANDAI_CLIP = "mocap/bandai/dataset-1_walk_normal_001.bvh"
 

@@ -15,8 +15,8 @@ from safetensors.torch import load_file, save_file
 
 from star_retarget.cli import ExitStatus, main
 from star_retarget.errors import StarInputError
+from star_retarget.model.file import load_model
 from star_retarget.retarget.star import default_model
-from star_retarget.train import load_model
 
 WEIGHT = "model.decoder.out.weight"
 

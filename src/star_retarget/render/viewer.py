@@ -1,11 +1,12 @@
 """A self-contained browser viewer of panels: a folder of static files, and a local server.
 
-The folder holds ``index.html`` and ``viewer.js`` (ours), three.js r187 (vendored under
-``three/``, MIT licence kept), and per panel a skinned GLB (``retarget.save_result``) and
-its penetration masks; ``scene.json`` lists them with each frame's Pen. The masks are one
-row of ceil(V / 8) bytes per frame, the (T, V) bool of ``Panel.penetrating`` packed by
-``numpy.packbits(..., bitorder="little")``: vertex v of frame t is bit v % 8 of byte
-t · ceil(V / 8) + v // 8. Vertex order is the GLB's, which is the character's. The folder's
+The folder holds ``index.html`` and ``viewer.js`` (ours, from ``viewer_assets/``), three.js
+under ``three/`` (vendored in ``_vendor/three/`` with its MIT licence and version), and per
+panel a skinned GLB (``retarget.save_result``) and its penetration masks; ``scene.json``
+lists them with each frame's Pen. The masks are one row of ceil(V / 8) bytes per frame, the
+(T, V) bool of ``Panel.penetrating`` packed by ``numpy.packbits(..., bitorder="little")``:
+vertex v of frame t is bit v % 8 of byte t · ceil(V / 8) + v // 8. Vertex order is the
+GLB's, which is the character's. The folder's
 marker (``io.output_guard``) lists the files ``star view`` wrote there: a folder without it
 must be empty, and no other file in it is ever replaced or removed.
 
@@ -45,9 +46,11 @@ def _safe_name(label: str) -> str:
 
 
 def _asset_files() -> dict[str, bytes]:
-    """The page's own files (``viewer_assets``): relative path ("/") -> bytes."""
-    root = resources.files(__package__) / "viewer_assets"
-    files, pending = {}, [(root, "")]
+    """The page's own files: relative path ("/") -> bytes. The page's import map loads
+    three.js from ./three/ (viewer_assets/index.html), vendored in ``_vendor/three``."""
+    package = resources.files(__package__)
+    files = {}
+    pending = [(package / "viewer_assets", ""), (package / "_vendor" / "three", "three/")]
     while pending:
         node, prefix = pending.pop()
         for child in node.iterdir():

@@ -35,7 +35,7 @@ from ..core import Character
 from ..errors import StarError, StarInputError
 from ..io._documents import loads_json
 from ..io._stream import check_regular
-from ..io.joint_maps import NameMap
+from ..rig.joint_maps import NameMap
 
 __all__ = [
     "MANIFEST_NAME",

@@ -14,11 +14,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import io
+from .. import io, rig
 from ..core import Motion, Skeleton
 from ..errors import StarError, StarInputError
-from ..io.joint_maps import NameMap
-from ..io.rest_pose import canonicalize_motion
+from ..rig.joint_maps import NameMap
+from ..rig.rest_pose import canonicalize_motion
 
 __all__ = ["MotionSelection", "clip_choice", "frame_range", "load_selected_motion"]
 
@@ -98,7 +98,7 @@ def load_selected_motion(
     joint_map = selection.joint_map
     raw = io.load_motion(path, canonical=False, clip=clip_choice(path, selection.clip))
     motion = canonicalize_motion(raw, path, joint_map=joint_map, t_pose=t_pose)
-    folds = not io.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
+    folds = not rig.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
     full = raw if folds and raw.num_frames == motion.num_frames else None
     if selection.frames is None:
         return motion, full

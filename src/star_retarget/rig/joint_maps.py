@@ -1,8 +1,9 @@
 """Joint-name maps of other rigs onto the 22 canonical joints.
 
-The naming conventions ship as data, one JSON file each in ``io/rig_maps/`` (Mixamo, CMU
+The naming conventions ship as data, one JSON file each in ``rig/rig_maps/`` (Mixamo, CMU
 in both namings, Bandai, HumanIK, Biovision, Unreal mannequin, Rokoko, VRM, SMPL), read as
-``NameMap``s; ``read_name_map`` reads a user's file of the same form (``--joint-map``).
+``NameMap``s; ``name_map_from_document`` checks a user's file of the same form
+(``--joint-map``, read by ``io.read_name_map``).
 A ``NameMap`` may leave the spine, neck, clavicles and toes out: ``rig_mapping.map_rig``
 finds them from the tree and returns a complete ``JointMap`` for the rig.
 
@@ -14,7 +15,7 @@ the canonical T-pose. Names are compared after namespace stripping (spec §0).
 Rigs (``../shared/data/mocap/*/SOURCES.md``):
 
 - ``mixamo``: the canonical names themselves (SAN's ``Pelvis`` and ``*_split`` joints fold
-  as Decision 1 intermediates, ``io.canonical.to_canonical``); no rest alignment.
+  as Decision 1 intermediates, ``rig.to_canonical``); no rest alignment.
 - ``cmu_motionbuilder`` (CMU, cgspeed "Motionbuilder-friendly"): ``LowerBack``, ``Neck``,
   ``LHipJoint`` and ``LeftShoulder`` have zero offsets, so each is the joint that carries the
   bone to its child: the canonical spine starts at ``LowerBack``, the canonical clavicles are
@@ -45,8 +46,6 @@ from types import MappingProxyType
 
 from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS
 from ..errors import StarInputError
-from ._documents import loads_json
-from ._stream import check_regular
 from .joint_map_schema import check_joint_map_document
 
 __all__ = [
@@ -61,7 +60,7 @@ __all__ = [
     "JointMap",
     "NameMap",
     "match_joint_map",
-    "read_name_map",
+    "name_map_from_document",
     "unmapped_joints",
 ]
 
@@ -86,7 +85,7 @@ class JointMap:
         reference_frame: the pose aligned onto the canonical T-pose: a frame index, or None
             for the rig's zero pose (identity local rotations).
         aligns_rest_pose: False for rigs whose zero pose already is the canonical T-pose
-            (Mixamo): they fold by Decision 1 (``io.canonical.to_canonical``) instead.
+            (Mixamo): they fold by Decision 1 (``rig.to_canonical``) instead.
         has_rest_frame: the converter put a synthetic T-pose in frame 0, recognised by an
             exactly identity root rotation (CMU Motionbuilder-friendly files); it is not
             motion, and its pop into frame 1 (up to 136° on 01_01) is not either.
@@ -128,7 +127,7 @@ class JointMap:
 
 @dataclass(frozen=True)
 class NameMap:
-    """A naming convention of humanoid rigs, from a JSON map file (``io/rig_maps/*.json``).
+    """A naming convention of humanoid rigs, from a JSON map file (``rig/rig_maps/*.json``).
 
     Unlike a ``JointMap`` it may leave canonical joints out: ``rig_mapping.map_rig`` finds
     the spine, neck, clavicles and toes from the tree when the map does not name them or the
@@ -205,26 +204,19 @@ ANCHOR_JOINTS: tuple[str, ...] = tuple(
     if not name.startswith(("Spine", "Neck")) and not name.endswith(("Shoulder", "ToeBase"))
 )
 _MAP_KEYS = frozenset(NameMap.__dataclass_fields__) | {"order"}
-_MAX_MAP_BYTES = 1 << 20  # the packaged maps are under 4 KiB
 
 
-def read_name_map(path: str | os.PathLike) -> NameMap:
-    """A map from a JSON file: ``{"name": ..., "joints": {"Hips": "pelvis", ...}, ...}``.
+def name_map_from_document(document: object, source: str | os.PathLike) -> NameMap:
+    """A map from a parsed joint-map file: ``{"name": ..., "joints": {"Hips": "pelvis", ...}}``.
 
     Keys: those of ``NameMap`` (``joints`` values are a name or a list of alternatives);
-    ``name`` defaults to the file stem. ``star retarget --joint-map FILE.json`` reads one.
+    ``name`` defaults to the file stem. Every value is checked (``joint_map_schema``);
+    ``io.read_name_map`` reads the file (``star retarget --joint-map FILE.json``).
 
     Raises:
-        StarInputError: for unreadable JSON, an unknown key or a bad value.
+        StarInputError: for an unknown key or a bad value, naming ``source``.
     """
-    path = Path(path)
-    check_regular(path)  # a FIFO or /dev/zero is refused before it is opened
-    try:
-        with path.open("rb") as stream:
-            data = stream.read(_MAX_MAP_BYTES + 1)
-    except OSError as err:
-        raise StarInputError(path, f"cannot read the joint map: {err.strerror or err}") from err
-    document = loads_json(data, path, "joint map", max_bytes=_MAX_MAP_BYTES)
+    path = Path(source)
     if not isinstance(document, dict) or not isinstance(document.get("joints"), dict):
         raise StarInputError(path, 'a joint map is a JSON object with a "joints" object')
     if unknown := sorted(set(document) - _MAP_KEYS):
@@ -232,10 +224,10 @@ def read_name_map(path: str | os.PathLike) -> NameMap:
             path, f"unknown key {unknown[0]!r}; known: {', '.join(sorted(_MAP_KEYS))}"
         )
     check_joint_map_document(path, document)
-    document.pop("order", None)
-    document.setdefault("name", path.stem)
+    fields = {k: v for k, v in document.items() if k != "order"}
+    fields.setdefault("name", path.stem)
     try:
-        return NameMap(**document)
+        return NameMap(**fields)
     except (TypeError, ValueError) as err:
         raise StarInputError(path, f"bad joint map: {err}") from err
 

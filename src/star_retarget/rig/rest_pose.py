@@ -185,7 +185,7 @@ def _source_frames(motion: Motion, joint_map: JointMap) -> tuple[Tensor, Tensor]
 
 def _check_map(motion: Motion, joint_map: JointMap, source: Path) -> None:
     if not joint_map.aligns_rest_pose:
-        raise ValueError(f"{joint_map.name} rigs fold by Decision 1: use io.canonical.to_canonical")
+        raise ValueError(f"{joint_map.name} rigs fold by Decision 1: use rig.to_canonical")
     if missing := unmapped_joints(motion.skeleton.joint_names, joint_map):
         raise StarInputError(
             source,
@@ -335,7 +335,7 @@ def canonicalize_motion(
     Args:
         motion: a clip of the file's full rig.
         source: the file it came from, for error messages.
-        joint_map: use this naming convention only (``joint_maps.read_name_map``).
+        joint_map: use this naming convention only (``io.read_name_map``).
         t_pose: see ``align_to_canonical``; unused for Mixamo rigs.
     Raises:
         StarInputError: for a rig that cannot be mapped (the message says what is missing),
