@@ -57,10 +57,12 @@ nav:
   - Training: training.md
   - The benchmark: benchmark.md
   - Formats and rigs: formats.md
+  - Rigs in other axes: rig-axes.md
   - Feet and root: feet-and-root.md
   - Batch and Ray: batch.md
   - Render and viewer: render.md
   - Robustness: robustness.md
+  - Outputs and limits: outputs.md
   - Development: development.md
   - Reference:
       - reference/index.md

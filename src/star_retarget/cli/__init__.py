@@ -95,13 +95,13 @@ def _command(argv: list[str]) -> str | None:
     return next((a for a in argv if a in _COMMANDS), "")
 
 
-# Options whose value may start with "-" (a frame counted from the end, "-5:10").
-_DASH_VALUE_OPTIONS = frozenset({"--frames"})
+# Options whose value may start with "-" (a frame counted from the end, "-5:10"; an axis, "-z").
+_DASH_VALUE_OPTIONS = frozenset({"--frames", "--up", "--forward"})
 
 
 def _attach_dash_values(argv: list[str]) -> list[str]:
-    """``--frames -5:10`` as ``--frames=-5:10``: argparse takes a value that starts with "-"
-    and is not a plain number for an option (a usage error), however the help shows it."""
+    """``--frames -5:10`` as ``--frames=-5:10`` (and ``--up -z``): argparse takes a value that
+    starts with "-" and is not a plain number for an option (a usage error)."""
     joined: list[str] = []
     pending = iter(argv)
     for arg in pending:
@@ -110,7 +110,7 @@ def _attach_dash_values(argv: list[str]) -> list[str]:
             break
         if arg in _DASH_VALUE_OPTIONS:
             value = next(pending, None)
-            if value is not None and value[:1] == "-" and value[1:2] in "0123456789.":
+            if value is not None and value[:1] == "-" and value[1:2] not in ("", "-"):
                 joined.append(f"{arg}={value}")
                 continue
             joined += [arg] if value is None else [arg, value]

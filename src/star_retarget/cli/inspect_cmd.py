@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--contacts", action="store_true", help="a motion's foot contacts, frame by frame"
     )
-    add_motion_options(parser, frames=False)
+    add_motion_options(parser, frames=False, axes=False)
     parser.set_defaults(run=run)
 
 

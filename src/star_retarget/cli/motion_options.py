@@ -17,7 +17,9 @@ if TYPE_CHECKING:  # the readers import torch, which a command's --help does not
 __all__ = ["add_motion_options", "load_chosen_motion", "motion_selection"]
 
 
-def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) -> None:
+def add_motion_options(
+    parser: argparse.ArgumentParser, *, frames: bool = True, axes: bool = True
+) -> None:
     parser.add_argument(
         "--clip",
         metavar="NAME|INDEX",
@@ -31,6 +33,14 @@ def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) 
             help="keep frames A to B-1 (e.g. 100:400, :200, 120:); in seconds with s"
             " (1.5s:4s); negative ends count from the end (-60:, -1s:) (default: the whole clip)",
         )
+    if axes:
+        for name, found in (("up", "head above the feet"), ("forward", "left x up")):
+            parser.add_argument(
+                f"--{name}",
+                choices=("x", "y", "z", "-x", "-y", "-z"),
+                help=f"the source rig's {name} axis (default: found from its pose, {found};"
+                " a Z-up rig is turned Y up)",
+            )
     parser.add_argument(
         "--joint-map",
         type=Path,
@@ -46,7 +56,10 @@ def motion_selection(args: argparse.Namespace) -> MotionSelection:
     from ..retarget.selection import MotionSelection
 
     joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)
-    return MotionSelection(args.clip, getattr(args, "frames", None), joint_map)
+    return MotionSelection(
+        args.clip, getattr(args, "frames", None), joint_map, getattr(args, "up", None),
+        getattr(args, "forward", None),
+    )  # fmt: skip
 
 
 def load_chosen_motion(

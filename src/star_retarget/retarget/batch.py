@@ -203,6 +203,8 @@ def _request(setup: BatchSetup, checkpoint_file: Path | None) -> dict[str, objec
         "frames": selection.frames,
         "joint_map_sha256": None if selection.joint_map is None
         else name_map_sha256(selection.joint_map),
+        # Only when given, so that the requests of earlier manifests still match.
+        **{k: v for k, v in (("up", selection.up), ("forward", selection.forward)) if v},
         "star_version": version("star-retarget"),
     }  # fmt: skip
 

@@ -34,11 +34,14 @@ class MotionSelection:
         frames: an ``A:B`` frame range (see ``frame_range``), or None.
         joint_map: a rig naming read by ``io.read_name_map``, or None (the packaged
             conventions, then the automatic mapper).
+        up, forward: the rig's axes (``--up z``; ``rig.up_axis``), or None to find them.
     """
 
     clip: str | None = None
     frames: str | None = None
     joint_map: NameMap | None = None
+    up: str | None = None
+    forward: str | None = None
 
 
 def clip_choice(path: Path, text: str | None) -> int | str | None:
@@ -97,7 +100,8 @@ def load_selected_motion(
     """
     joint_map = selection.joint_map
     raw = io.load_motion(path, canonical=False, clip=clip_choice(path, selection.clip))
-    motion = canonicalize_motion(raw, path, joint_map=joint_map, t_pose=t_pose)
+    motion = canonicalize_motion(raw, path, joint_map=joint_map, t_pose=t_pose,
+                                 up=selection.up, forward=selection.forward)  # fmt: skip
     folds = not rig.map_rig(raw.skeleton, path, name_map=joint_map).joint_map.aligns_rest_pose
     full = raw if folds and raw.num_frames == motion.num_frames else None
     if selection.frames is None:

@@ -55,6 +55,7 @@ from ..geometry.posing import motion_fk
 from .canonical import MAX_INTERMEDIATE_ANGLE_RAD, to_canonical
 from .joint_maps import JointMap, NameMap, unmapped_joints
 from .rig_mapping import RigMapping, map_rig
+from .up_axis import to_our_axes
 
 __all__ = [
     "REFERENCE_T_POSE",
@@ -323,6 +324,8 @@ def canonicalize_motion(
     *,
     joint_map: NameMap | None = None,
     t_pose: Skeleton | None = None,
+    up: str | None = None,
+    forward: str | None = None,
 ) -> Motion:
     """Any humanoid rig's motion on the canonical 22 joints.
 
@@ -337,6 +340,8 @@ def canonicalize_motion(
         source: the file it came from, for error messages.
         joint_map: use this naming convention only (``io.read_name_map``).
         t_pose: see ``align_to_canonical``; unused for Mixamo rigs.
+        up, forward: the rig's axes ("z", "-y", ...), or None to find them from the
+            skeleton (``up_axis.to_our_axes``: a Z-up rig is turned Y up first).
     Raises:
         StarInputError: for a rig that cannot be mapped (the message says what is missing),
             or as ``to_canonical``.
@@ -345,6 +350,7 @@ def canonicalize_motion(
         return motion
     mapping = map_rig(motion.skeleton, source, name_map=joint_map)
     full = mapping.apply(motion)
+    full = to_our_axes(full, mapping.joint_map, up, forward)  # a Z-up rig turned Y up
     if mapping.joint_map.aligns_rest_pose:
         canonical = align_to_canonical(full, mapping.joint_map, source, t_pose=t_pose)
     else:
