@@ -43,7 +43,7 @@ from pathlib import Path
 
 from .mutators import FORMATS, fuzz_case, load_seeds
 
-__all__ = ["CaseResult", "Worker", "check", "run_cases"]
+__all__ = ["CaseResult", "Worker", "check", "command", "run_cases"]
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED_DATA = ROOT.parent / "shared" / "data"
@@ -52,6 +52,26 @@ HANG_S = 30.0
 _START_S = 600.0  # seconds a worker may take to import everything
 CLI_EVERY = 500  # every this many-th case also runs through the real command
 _CLI_START_CPU_S = 60.0  # CPU seconds a fresh command may spend importing (torch, twice for FBX)
+
+
+# What runs a case, by format: ``star inspect --json FILE`` for the motion and character
+# readers; a joint map is read by inspecting a shared clip with it; a model file by a star
+# retarget of 3 frames (--json: the summary on stdout).
+_MAP_CLIP = "mocap/cmu/02_01.bvh"
+_MODEL_CLIP = "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
+_MODEL_TARGET = "mixamo/characters/Castle_Guard.npz"
+
+
+def command(fmt: str, path: Path) -> list[str]:
+    """The ``star`` arguments of one case of ``fmt`` on the mutated file ``path``."""
+    if fmt == "jointmap":
+        return ["inspect", "--json", str(SHARED_DATA / _MAP_CLIP), "--joint-map", str(path)]
+    if fmt == "model":
+        clip, target = str(SHARED_DATA / _MODEL_CLIP), str(SHARED_DATA / _MODEL_TARGET)
+        out = str(path.parent / "out.bvh")
+        return ["retarget", clip, "--target", target, "--frames=0:3", "--method", "star",
+                "--checkpoint", str(path), "--json", "-o", out]  # fmt: skip
+    return ["inspect", "--json", str(path)]
 
 
 def _reject_constant(name: str) -> float:
@@ -84,7 +104,8 @@ def check(path: Path, rc: int, out: str, err: str) -> str | None:
 
 
 def _worker() -> None:
-    """Read one path per stdin line, inspect it in-process, answer one JSON line per path."""
+    """Read one JSON list of ``star`` arguments per stdin line, run it in-process, answer one
+    JSON line per case."""
     resource.setrlimit(resource.RLIMIT_AS, (_MEMORY_LIMIT, _MEMORY_LIMIT))
     import torch  # noqa: F401  (imported up front: a slow start is not a slow case)
 
@@ -95,12 +116,12 @@ def _worker() -> None:
     sys.__stdout__.write("ready\n")
     sys.__stdout__.flush()
     for line in sys.stdin:
-        path = line.rstrip("\n")
+        argv = json.loads(line)
         out, err = io.StringIO(), io.StringIO()
         logging.root.handlers.clear()  # main's basicConfig then logs into this case's stderr
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
-                rc = main(["inspect", "--json", path])
+                rc = main(argv)
             except SystemExit as exit_:
                 rc = exit_.code if isinstance(exit_.code, int) else 2
             except BaseException as error:  # reported as the case's failure, not the worker's
@@ -138,7 +159,7 @@ class Worker:
         children of the fork server)."""
         return _tree_cpu_s(self.process.pid)
 
-    def run(self, path: Path, timeout_s: float) -> tuple[int, str, str] | str:
+    def run(self, argv: list[str], timeout_s: float) -> tuple[int, str, str] | str:
         """(rc, stdout, stderr) of one case, or "hang" / "worker died" when the worker is lost.
 
         A hang is ``timeout_s`` of CPU time (an endless loop computes), or ten times that
@@ -146,7 +167,7 @@ class Worker:
         can take minutes of wall time at nice 19, so ``run_cases`` tries a stalled case again.
         """
         assert self.process.stdin is not None and self.process.stdout is not None
-        self.process.stdin.write(f"{path}\n")
+        self.process.stdin.write(json.dumps(argv) + "\n")
         self.process.stdin.flush()
         start_cpu, start_wall = self.cpu_s(), time.perf_counter()
         while not select.select([self.process.stdout], [], [], 1.0)[0]:
@@ -194,12 +215,12 @@ def _tree_cpu_s(pid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
-def run_cli(path: Path, timeout_s: float = HANG_S) -> tuple[int, str, str] | str:
-    """(rc, stdout, stderr) of ``star inspect --json path`` in a fresh process, or why it
-    failed: death by a signal, or a hang. A hang is ``timeout_s`` CPU seconds of the process
-    tree beyond ``_CLI_START_CPU_S`` (a fresh command first imports torch, and FBX's fork
-    server again), or ``_START_S`` plus ten times ``timeout_s`` of wall time."""
-    command = [sys.executable, "-m", "star_retarget", "inspect", "--json", str(path)]
+def run_cli(argv: list[str], timeout_s: float = HANG_S) -> tuple[int, str, str] | str:
+    """(rc, stdout, stderr) of ``star ARGV`` in a fresh process, or why it failed: death by
+    a signal, or a hang. A hang is ``timeout_s`` CPU seconds of the process tree beyond
+    ``_CLI_START_CPU_S`` (a fresh command first imports torch, and FBX's fork server
+    again), or ``_START_S`` plus ten times ``timeout_s`` of wall time."""
+    command = [sys.executable, "-m", "star_retarget", *argv]
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         process = subprocess.Popen(
             command, cwd=ROOT, env=_env(), stdout=out, stderr=err, start_new_session=True
@@ -280,11 +301,12 @@ def run_cases(
             path.write_bytes(mutated.data)
             if mutated.sidecar is not None:
                 (case_dir / mutated.sidecar[0]).write_bytes(mutated.sidecar[1])
-            outcome = worker.run(path, timeout_s)
+            argv = command(fmt, path)
+            outcome = worker.run(argv, timeout_s)
             retried = isinstance(outcome, str) and outcome.startswith("stalled")
             if retried:  # a starved machine, or a read that blocks: the second try tells
                 worker.restart()
-                outcome = worker.run(path, timeout_s)
+                outcome = worker.run(argv, timeout_s)
             if isinstance(outcome, str):
                 if outcome.startswith("stalled"):  # on both tries: a read that blocks
                     outcome = f"hang: {outcome}, twice"
@@ -296,7 +318,7 @@ def run_cases(
                 failure = check(path, rc, out, err)
                 through_cli = cli_every is not None and case % cli_every == 0
                 if through_cli and failure is None:
-                    failure = _cli_failure(path, rc, timeout_s)
+                    failure = _cli_failure(path, argv, rc, timeout_s)
                 results.append(
                     CaseResult(fmt, seed, case, mutated.what, rc, failure, through_cli, retried)
                 )
@@ -320,9 +342,9 @@ def run_cases(
     return results
 
 
-def _cli_failure(path: Path, worker_rc: int, timeout_s: float) -> str | None:
+def _cli_failure(path: Path, argv: list[str], worker_rc: int, timeout_s: float) -> str | None:
     """Why the real command fails the contract on ``path`` or disagrees with the worker."""
-    outcome = run_cli(path, timeout_s)
+    outcome = run_cli(argv, timeout_s)
     if isinstance(outcome, str):
         return outcome
     rc, out, err = outcome

@@ -1,4 +1,5 @@
-"""Seeded mutators of real shared files, one per reader (BVH, .bvh.gz, glTF/GLB, FBX, npz).
+"""Seeded mutators of real shared files, one per reader (BVH, .bvh.gz, glTF/GLB, FBX, npz),
+and of the packaged joint maps and model file (``file_mutators``).
 
 Every case is a pure function of (format, seed, case number): ``mutate(fmt, seeds, rng)``
 draws a seed file and one to three mutations from ``rng``, so a failing case is replayed
@@ -26,9 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from .file_mutators import load_file_seeds, mutate_joint_map, mutate_model
+
 __all__ = ["FORMATS", "Case", "build_glb", "fuzz_case", "load_seeds", "mutate", "split_glb"]
 
-FORMATS = ("bvh", "bvh.gz", "glb", "gltf", "npz", "fbx")
+FORMATS = ("bvh", "bvh.gz", "glb", "gltf", "npz", "fbx", "jointmap", "model")
+# The file name suffix of a format's cases, where it is not ".FORMAT".
+_SUFFIXES = {"jointmap": ".json", "model": ".safetensors"}
 
 _SEED_FRAMES = 12  # frames kept of each BVH seed
 _INTERESTING_INTS = (0, 1, -1, 2, 255, 256, 65535, 2**31 - 1, -(2**31), 2**32 - 1, 2**63 - 1)
@@ -80,6 +85,8 @@ def load_seeds(data: Path, fmt: str) -> list[tuple[str, bytes]]:
         return cut + [(p.name, _cut_bvh(p.read_text(), _SEED_FRAMES).encode()) for p in mocap]
     if fmt in ("glb", "gltf"):
         return [(p.name, p.read_bytes()) for p in sorted((data / "gltf").glob("*.glb"))]
+    if fmt in ("jointmap", "model"):
+        return load_file_seeds(fmt)
     if fmt == "npz":
         names = ("Castle_Guard", "XBot")
         return [(f"{n}.npz", (data / f"mixamo/characters/{n}.npz").read_bytes()) for n in names]
@@ -408,6 +415,8 @@ _BYTE_MUTATORS: dict[str, Callable[[bytes, np.random.Generator], tuple[bytes, li
     "bvh.gz": _mutate_bvh_gz,
     "npz": _mutate_npz,
     "fbx": _mutate_bytes_only,
+    "jointmap": mutate_joint_map,
+    "model": mutate_model,
 }
 
 
@@ -418,7 +427,7 @@ def mutate(fmt: str, seeds: list[tuple[str, bytes]], rng: np.random.Generator) -
         case = _mutate_gltf(seed, rng, f".{fmt}")
         return Case(case.suffix, case.data, f"{label}: {case.what}", case.sidecar)
     data, whats = _BYTE_MUTATORS[fmt](seed, rng)
-    return Case(f".{fmt}", data, f"{label}: {'; '.join(whats)}")
+    return Case(_SUFFIXES.get(fmt, f".{fmt}"), data, f"{label}: {'; '.join(whats)}")
 
 
 def fuzz_case(fmt: str, seeds: list[tuple[str, bytes]], seed: int, case: int) -> Case:
