@@ -251,14 +251,22 @@ def test_train_into_an_existing_run_without_resume_is_refused(
     assert snapshot(run) == before
 
 
-@pytest.mark.parametrize("kind", ["file", "under_a_file"])
-def test_train_out_that_is_no_folder(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+@pytest.mark.parametrize(
+    ("kind", "cause"),
+    [("file", "is a file"), ("under_a_file", "is a file, not a folder"), ("proc", "cannot write")],
+)
+def test_train_out_that_cannot_be_a_run_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str, cause: str
 ) -> None:
     (tmp_path / "file").write_text("mine")
-    out = tmp_path / "file" if kind == "file" else tmp_path / "file" / "run"
+    out = {"file": tmp_path / "file", "under_a_file": tmp_path / "file" / "run"}.get(
+        kind, Path("/proc/star-run")
+    )
+    if kind == "proc" and os.geteuid() != 0:
+        (tmp_path / "locked").mkdir(mode=0o555)  # where no file can be made, as /proc for root
+        out = tmp_path / "locked" / "run"
     assert main(["train", "--out", str(out)]) == ExitStatus.ERROR
-    assert_one_line(capsys, out, "file")
+    assert_one_line(capsys, out, cause)
     assert (tmp_path / "file").read_text() == "mine"
 
 
