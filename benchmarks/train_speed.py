@@ -28,11 +28,11 @@ import star_retarget.losses.penetration as penetration
 import star_retarget.losses.total as total
 from star_retarget.data.clips import training_set
 from star_retarget.data.protocol import load_benchmark
+from star_retarget.data.training import TrainingData
 from star_retarget.losses import loss_preset, retarget_loss
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
 from star_retarget.model.star import StarNet
-from star_retarget.train.data import TrainingData
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 SECONDS: dict[str, list[float]] = defaultdict(list)

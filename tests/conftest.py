@@ -5,6 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
+
+from star_retarget.core import Character
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.model import save_model
+from star_retarget.model.config import ModelConfig
+from star_retarget.model.pct import random_pct
+from star_retarget.model.star import StarNet
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
@@ -40,3 +48,23 @@ def thin_target_pair(shared_data: Path):
         mixamo / "characters" / "Kaya.npz",
         mixamo / "characters" / "Sporty_Granny.npz",
     )
+
+
+# The procedural humanoids at both ends of their build, and a model file of random weights
+# with its PCT (retarget, batch and CLI tests).
+@pytest.fixture(scope="session")
+def model_file(tmp_path_factory) -> Path:
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("model") / "m.safetensors"
+    save_model(path, StarNet(ModelConfig()).eval(), random_pct(0), {"weights": "random"}, {})
+    return path
+
+
+@pytest.fixture(scope="session")
+def slim() -> Character:
+    return make_humanoid(SLIM)
+
+
+@pytest.fixture(scope="session")
+def stout() -> Character:
+    return make_humanoid(STOUT)

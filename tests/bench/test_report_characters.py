@@ -21,7 +21,7 @@ from star_retarget.bench import (
     write_plots,
     write_report,
 )
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 
 CHARACTER_KEYS = {"Pen", "MSE_lc", "Curv", "windows", "windows_above_baseline"}
 

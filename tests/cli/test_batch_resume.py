@@ -12,7 +12,7 @@ from pathlib import Path
 
 import star_retarget
 from star_retarget.cli import ExitStatus, main
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from star_retarget.cli import ExitStatus, main
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.errors import StarError
 from star_retarget.io import gltf_write, load_character, load_motion
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.selection import frame_range
 
 from ..retarget._files import write_clip, write_npz

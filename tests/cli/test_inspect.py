@@ -12,8 +12,8 @@ import pytest
 
 from star_retarget import io
 from star_retarget.cli import main
+from star_retarget.data.humanoid import SLIM, make_humanoid
 from star_retarget.errors import StarInputError
-from star_retarget.retarget.humanoid import SLIM, make_humanoid
 
 from ..io._bvh_samples import (
     MIXAMO_LIKE_RIG,

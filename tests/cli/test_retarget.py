@@ -12,10 +12,10 @@ import torch
 import star_retarget.io as star_io
 from star_retarget.cli import ExitStatus, main
 from star_retarget.core import Motion, Skeleton
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf, gltf_write, load_motion, save_motion
 from star_retarget.io._stream import open_binary
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.rig import to_canonical
 
 from ..retarget._files import write_clip, write_npz

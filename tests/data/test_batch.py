@@ -8,9 +8,9 @@ import pytest
 import torch
 
 from star_retarget.data.batch import MotionBatch
+from star_retarget.data.humanoid import SLIM, humanoid_skeleton
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.geometry.representation import encode_motion
-from star_retarget.retarget.humanoid import SLIM, humanoid_skeleton
-from star_retarget.retarget.procedural import walk_and_clap
 
 
 def _clip(frames: int):

@@ -134,8 +134,8 @@ def test_bvh_end_sites_are_not_zero(shared_data: Path, tmp_path: Path) -> None:
 
 
 def test_end_sites_reach_the_end_of_the_mesh(tmp_path: Path) -> None:
-    from star_retarget.retarget.humanoid import STOUT, make_humanoid
-    from star_retarget.retarget.procedural import walk_and_clap
+    from star_retarget.data.humanoid import STOUT, make_humanoid
+    from star_retarget.data.procedural import walk_and_clap
 
     stout = make_humanoid(STOUT)
     path = io.save(

@@ -5,9 +5,9 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.io.gltf_write import write_glb
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
-from star_retarget.retarget.procedural import walk_and_clap
 
 NUM_FRAMES = 21
 # Frames of the clip (20 fps): the swinging arms touch the belly (Pen 5.8 %), standing

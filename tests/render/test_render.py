@@ -12,6 +12,7 @@ import torch
 from PIL import Image
 
 from star_retarget.cli import ExitStatus, main
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import load_character, load_motion, save_motion
@@ -19,7 +20,6 @@ from star_retarget.metrics import penetration_rate
 from star_retarget.render.raster import Camera, PanelRenderer, is_red
 from star_retarget.render.scene import pose_panel
 from star_retarget.render.video import parse_frames, video_frames
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 from ._files import CLAP, STANDING, WALK, write_clap_glb

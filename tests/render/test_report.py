@@ -10,9 +10,9 @@ from PIL import Image
 
 from star_retarget.bench.definition import Pair
 from star_retarget.bench.runner import Runner
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.render.raster import gl_unavailable, is_red
 from star_retarget.render.report import write_html_report
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 

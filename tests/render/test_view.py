@@ -15,10 +15,10 @@ import pytest
 from PIL import Image
 
 from star_retarget.cli import ExitStatus, main
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.render.raster import is_red
 from star_retarget.render.scene import glb_panel
 from star_retarget.render.viewer import serve
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 from ._files import CLAP, NUM_FRAMES, STANDING, write_clap_glb

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from star_retarget.core import CANONICAL_JOINTS, Character
+from star_retarget.data.humanoid import HumanoidBuild, make_humanoid
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.io import save_motion
-from star_retarget.retarget.humanoid import HumanoidBuild, make_humanoid
-from star_retarget.retarget.procedural import walk_and_clap
 
 
 def write_npz(character: Character, path: Path) -> Path:

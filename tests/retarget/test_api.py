@@ -8,12 +8,12 @@ import torch
 
 import star_retarget.io as star_io
 from star_retarget.core import CANONICAL_JOINTS, Character, Motion, Skeleton
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.errors import StarError, StarInputError
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import bvh, gltf_write, load_motion
 from star_retarget.retarget import METHODS, retarget, save_result
 from star_retarget.retarget.feet import motion_contacts, motion_foot_report
-from star_retarget.retarget.procedural import walk_and_clap
 
 
 @pytest.fixture(scope="module")

@@ -7,12 +7,13 @@ import pytest
 import torch
 
 from star_retarget.core import Motion
+from star_retarget.data.humanoid import STOUT, make_humanoid
+from star_retarget.data.scoring import score_motion
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import gltf, load_motion
 from star_retarget.io._stream import open_binary
-from star_retarget.retarget.demo import run_demo, score_motion
-from star_retarget.retarget.humanoid import STOUT, make_humanoid
+from star_retarget.retarget.demo import run_demo
 from star_retarget.rig import to_canonical
 
 

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from star_retarget.core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion
+from star_retarget.data.humanoid import SLIM, make_humanoid
 from star_retarget.geometry import (
     axis_angle_to_quat,
     forward_kinematics,
@@ -19,7 +20,6 @@ from star_retarget.metrics import FootContacts
 from star_retarget.retarget import feet
 from star_retarget.retarget.feet import ANKLES, FootGeometry, foot_report
 from star_retarget.retarget.footlock import REACH, foot_lock, two_bone_ik
-from star_retarget.retarget.humanoid import SLIM, make_humanoid
 
 FPS = 30.0
 FRAMES = 31

@@ -9,20 +9,20 @@ import torch
 from torch.testing import assert_close
 
 from star_retarget.core import LIMB_JOINTS
+from star_retarget.data.humanoid import SLIM, STOUT, humanoid_skeleton, make_humanoid
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.errors import StarError, StarInputError
 from star_retarget.geometry import axis_angle_to_quat, quat_mul
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.geometry.windows import cross_fade, window_spans
 from star_retarget.metrics import penetration_rate
 from star_retarget.retarget import retarget
-from star_retarget.retarget.humanoid import SLIM, STOUT, humanoid_skeleton, make_humanoid
 from star_retarget.retarget.optimize import (
     OptimizeConfig,
     _exp_map,
     optimize_rotations,
     spline_basis,
 )
-from star_retarget.retarget.procedural import walk_and_clap
 
 
 def test_spline_basis_is_a_smooth_partition_of_unity() -> None:

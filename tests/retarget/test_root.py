@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.errors import StarError
 from star_retarget.geometry.representation import height_cm, scale_displacement
 from star_retarget.retarget import retarget
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
-from star_retarget.retarget.procedural import walk_and_clap
 from star_retarget.retarget.root import (
     ROOT_POLICIES,
     leg_length_cm,

@@ -18,13 +18,13 @@ import torch
 
 from star_retarget.core import LIMB_JOINTS, Character
 from star_retarget.data.build import BUILD_FEATURES, build_descriptor
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.geometry import quat_angle, quat_conjugate, quat_mul, quat_normalize
 from star_retarget.model import save_model
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.star import StarNet
 from star_retarget.retarget import build_method, retarget
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
-from star_retarget.retarget.procedural import walk_and_clap
 from tests._benchmarks import benchmark_module
 
 OTHER_JOINTS = [j for j in range(22) if j not in LIMB_JOINTS]

@@ -98,7 +98,7 @@ def test_a_packaged_model_loads_by_its_name(tmp_path: Path, monkeypatch) -> None
 
 def test_star_optimize_runs_through_the_public_api(model_file, slim, stout) -> None:
     # The network's start carries no graph: each step backpropagates through the fit only.
-    from star_retarget.retarget.procedural import walk_and_clap
+    from star_retarget.data.procedural import walk_and_clap
 
     motion = walk_and_clap(slim.skeleton, fps=10.0, walk_s=0.6, clap_s=0.6)
     options = {"steps": 3, "min_steps": 3}

@@ -19,11 +19,11 @@ import torch
 
 from star_retarget import io
 from star_retarget.core import CANONICAL_JOINTS, Character, Motion, Skeleton
+from star_retarget.data.humanoid import STOUT, make_humanoid
 from star_retarget.errors import StarInputError
 from star_retarget.geometry import axis_angle_to_quat, forward_kinematics, quat_normalize
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.retarget import retarget
-from star_retarget.retarget.humanoid import STOUT, make_humanoid
 from star_retarget.rig.canonical import to_canonical
 from star_retarget.rig.joint_maps import NAME_MAPS, read_name_map
 from star_retarget.rig.rest_pose import canonicalize_motion

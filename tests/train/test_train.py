@@ -20,6 +20,7 @@ from safetensors.torch import load_file, save_file
 from star_retarget.cli import main
 from star_retarget.data.clips import training_set
 from star_retarget.data.protocol import load_benchmark
+from star_retarget.data.training import TrainingData
 from star_retarget.errors import StarInputError
 from star_retarget.losses import loss_preset, retarget_loss
 from star_retarget.model import load_model, save_model
@@ -27,7 +28,6 @@ from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
 from star_retarget.model.star import Dropout, StarNet
 from star_retarget.train import TrainConfig, loop, train
-from star_retarget.train.data import TrainingData
 
 
 def _config(shared_data: Path, **changes) -> TrainConfig:

@@ -17,8 +17,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..core import Character, Motion
+from ..data.scoring import score_motion
 from ..retarget import retarget
-from ..retarget.demo import score_motion
 from ..retarget.feet import FootReport, motion_contacts, motion_foot_report
 from ..retarget.root import DEFAULT_ROOT
 

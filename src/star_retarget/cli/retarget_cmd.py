@@ -38,10 +38,11 @@ import time
 from pathlib import Path
 
 from .. import io
+from ..batch import retarget_folder
+from ..batch.executors import EXECUTORS, core_count
 from ..errors import StarError
-from ..retarget import METHODS, retarget, retarget_folder, save_result
+from ..retarget import METHODS, retarget, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
-from ..retarget.batch_executors import EXECUTORS, core_count
 from ..retarget.footlock import FEET_MODES
 from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
 from .batch_summary import print_batch_summary

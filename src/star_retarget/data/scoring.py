@@ -1,4 +1,5 @@
-"""The penetration metric on a character: per-frame Pen of a pose, exactly as the benchmark.
+"""The metrics on a character: per-frame Pen of a pose exactly as the benchmark, and a clip's
+Pen, Curv and MSE_lc (``score_motion``: the demo, ``--metrics`` and a batch's ``--pen``).
 
 One implementation for everything that measures Pen on a ``Character``: the benchmark runner
 (``bench.runner``), the guard of the test-time optimisation (``retarget.optimize``), which
@@ -9,14 +10,18 @@ reference, phi > 0).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import Tensor
 
-from ..core import CANONICAL_PARENTS, Character, Skeleton
+from ..core import CANONICAL_PARENTS, Character, Motion, Skeleton
 from ..geometry import forward_kinematics, skin
-from ..metrics import penetration_rate
+from ..geometry.posing import motion_fk, skin_character
+from ..geometry.representation import encode_motion
+from ..metrics import curvature, mse, penetration_rate
 
-__all__ = ["PenetrationScorer", "PenetrationScorers"]
+__all__ = ["MotionScores", "PenetrationScorer", "PenetrationScorers", "score_motion"]
 
 
 class PenetrationScorer:
@@ -88,3 +93,47 @@ class PenetrationScorers:
         if id(character) not in self._scorers:
             self._scorers[id(character)] = PenetrationScorer(character)
         return self._scorers[id(character)]
+
+
+@dataclass(frozen=True)
+class MotionScores:
+    """Decision 5 metrics of one clip on one character.
+
+    Attributes:
+        pen_pct: share of limb vertices inside another body part, mean over frames, %.
+        curv: mean acceleration of the 12 limb joints' local trajectories, m/s².
+        mse_lc: local MSE (L2 / h) against the copy result, or None (copy and source rows).
+    """
+
+    pen_pct: float
+    curv: float
+    mse_lc: float | None = None
+
+
+def _local_positions(motion: Motion) -> torch.Tensor:
+    """(T, 22, 3) local joint positions X of Decision 2 (facing +Z, no global motion), cm."""
+    return encode_motion(motion).local_positions
+
+
+def score_motion(
+    motion: Motion, character: Character, reference: Motion | None = None
+) -> MotionScores:
+    """Pen, Curv and (given a reference clip) MSE_lc of a clip on its character.
+
+    Args:
+        motion: a canonical clip on ``character.skeleton``.
+        character: its canonical skinned character.
+        reference: optional clip on the same character to compare local positions with.
+    Returns:
+        the clip's ``MotionScores``.
+    """
+    global_rotations, positions = motion_fk(motion)
+    vertices, normals = skin_character(character, global_rotations, positions, with_normals=True)
+    groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
+    pen = float(penetration_rate(vertices, normals, groups).mean()) * 100.0
+    local = _local_positions(motion)
+    curv = float(curvature(local, motion.fps))
+    mse_lc = None
+    if reference is not None:
+        mse_lc = float(mse(local, _local_positions(reference), character.height_cm))
+    return MotionScores(pen, curv, mse_lc)

@@ -4,7 +4,7 @@ The classification network of PCT_Pytorch as STaR's [C] uses it: point embedding
 sample-and-group stages (farthest point sampling, k nearest neighbours, ``Local_op``), four
 offset-attention layers (``Point_Transformer_Last``), ``conv_fuse`` and a max over points,
 which is the (B, 1024) global feature STaR feeds to its shape tokens. The 40-way head exists
-for pretraining only (``data/shapes.py``, ``train/pretrain_shape.py``).
+for pretraining only (``train/shape_set.py``, ``train/pretrain_shape.py``).
 
 Module and parameter names are PCT_Pytorch's, so its checkpoints load after stripping the
 DataParallel ``module.`` prefix (``pct_from_pytorch_state_dict``). Points are (B, N, 3) here;

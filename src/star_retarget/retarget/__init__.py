@@ -14,7 +14,6 @@ glTF/FBX formats when their readers are registered). Units: cm, seconds; quatern
 
 from ..io import load, load_character, load_motion, save_motion
 from .api import retarget, save_result, target_offsets
-from .batch import BatchItem, motion_files, retarget_folder
 from .feet import FootReport, motion_contacts, motion_foot_report
 from .footlock import FEET_MODES, foot_lock
 from .methods import (
@@ -34,7 +33,6 @@ __all__ = [
     "FEET_MODES",
     "METHODS",
     "ROOT_POLICIES",
-    "BatchItem",
     "FootReport",
     "MotionSelection",
     "OptimizeConfig",
@@ -48,12 +46,10 @@ __all__ = [
     "load_motion",
     "method_names",
     "motion_contacts",
-    "motion_files",
     "motion_foot_report",
     "optimize_rotations",
     "register_method",
     "retarget",
-    "retarget_folder",
     "save_motion",
     "save_result",
     "target_offsets",

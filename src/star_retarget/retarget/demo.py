@@ -17,36 +17,17 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-
-from ..core import Character, Motion
-from ..geometry.posing import motion_fk, skin_character
-from ..geometry.representation import encode_motion
-from ..metrics import curvature, mse, penetration_rate
+from ..core import Character
+from ..data.humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
+from ..data.procedural import walk_and_clap
+from ..data.scoring import MotionScores, score_motion
 from .api import retarget, save_result
-from .humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
 from .methods import build_method
-from .procedural import walk_and_clap
 
-__all__ = ["DEMO_METHODS", "DemoResult", "MotionScores", "run_demo", "score_motion"]
+__all__ = ["DEMO_METHODS", "DemoResult", "run_demo"]
 
 # Copy (the reference of MSE_lc) and the penetration-aware test-time optimisation.
 DEMO_METHODS: tuple[str, ...] = ("copy", "optimize")
-
-
-@dataclass(frozen=True)
-class MotionScores:
-    """Decision 5 metrics of one clip on one character.
-
-    Attributes:
-        pen_pct: share of limb vertices inside another body part, mean over frames, %.
-        curv: mean acceleration of the 12 limb joints' local trajectories, m/s².
-        mse_lc: local MSE (L2 / h) against the copy result, or None (copy and source rows).
-    """
-
-    pen_pct: float
-    curv: float
-    mse_lc: float | None = None
 
 
 @dataclass(frozen=True)
@@ -68,35 +49,6 @@ class DemoResult:
     fps: float
     source: Character
     target: Character
-
-
-def _local_positions(motion: Motion) -> torch.Tensor:
-    """(T, 22, 3) local joint positions X of Decision 2 (facing +Z, no global motion), cm."""
-    return encode_motion(motion).local_positions
-
-
-def score_motion(
-    motion: Motion, character: Character, reference: Motion | None = None
-) -> MotionScores:
-    """Pen, Curv and (given a reference clip) MSE_lc of a clip on its character.
-
-    Args:
-        motion: a canonical clip on ``character.skeleton``.
-        character: its canonical skinned character.
-        reference: optional clip on the same character to compare local positions with.
-    Returns:
-        the clip's ``MotionScores``.
-    """
-    global_rotations, positions = motion_fk(motion)
-    vertices, normals = skin_character(character, global_rotations, positions, with_normals=True)
-    groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
-    pen = float(penetration_rate(vertices, normals, groups).mean()) * 100.0
-    local = _local_positions(motion)
-    curv = float(curvature(local, motion.fps))
-    mse_lc = None
-    if reference is not None:
-        mse_lc = float(mse(local, _local_positions(reference), character.height_cm))
-    return MotionScores(pen, curv, mse_lc)
 
 
 def run_demo(

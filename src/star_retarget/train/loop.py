@@ -44,6 +44,7 @@ from ..data.build import BUILD_FEATURES
 from ..data.clips import training_set
 from ..data.protocol import DEFAULT_BENCHMARK, load_benchmark
 from ..data.scoring import PenetrationScorer
+from ..data.training import TrainBatch, TrainingData
 from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
 from ..io import atomic_write
@@ -55,7 +56,6 @@ from ..model.star import StarNet
 from .checkpoint import load_training_state, save_training_state
 from .config import TrainConfig
 from .curves import plot_curves
-from .data import TrainBatch, TrainingData
 
 __all__ = ["lr_at", "train"]
 

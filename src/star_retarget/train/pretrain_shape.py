@@ -25,9 +25,9 @@ from torch.nn import functional
 from tqdm.auto import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from ..data.shapes import CLASS_NAMES, augment, make_shape_set
 from ..model.file import load_pct, save_pct
 from ..model.pct import PCT, freeze
+from .shape_set import CLASS_NAMES, augment, make_shape_set
 
 __all__ = [
     "PretrainConfig",

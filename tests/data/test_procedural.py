@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from star_retarget.core import Skeleton
+from star_retarget.data.humanoid import SLIM, STOUT, hand_contact_cm, humanoid_skeleton
+from star_retarget.data.procedural import walk_and_clap
 from star_retarget.geometry import quat_rotate
 from star_retarget.geometry.posing import motion_fk
-from star_retarget.retarget.humanoid import SLIM, STOUT, hand_contact_cm, humanoid_skeleton
-from star_retarget.retarget.procedural import walk_and_clap
 
 
 def _world(motion):

@@ -26,13 +26,13 @@ from pathlib import Path
 
 from .. import io
 from ..core import Character, Motion
+from ..data.scoring import score_motion
 from ..errors import StarInputError
-from .api import retarget
-from .demo import score_motion
-from .methods import build_method
-from .root import DEFAULT_ROOT
-from .selection import MotionSelection, load_selected_motion
-from .threads import one_torch_thread
+from ..retarget.api import retarget
+from ..retarget.methods import build_method
+from ..retarget.root import DEFAULT_ROOT
+from ..retarget.selection import MotionSelection, load_selected_motion
+from ..retarget.threads import one_torch_thread
 
 __all__ = ["BatchSetup", "BatchWorker", "ItemResult", "WorkItem"]
 

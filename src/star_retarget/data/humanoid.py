@@ -385,5 +385,5 @@ def make_humanoid(build: HumanoidBuild) -> Character:
         np.concatenate(vertices),
         np.concatenate(faces),
         np.concatenate(weights),
-        metadata={"generator": "star_retarget.retarget.humanoid", "build": repr(build)},
+        metadata={"generator": "star_retarget.data.humanoid", "build": repr(build)},
     )

@@ -6,10 +6,9 @@ import json
 
 import pytest
 
-from star_retarget.retarget import retarget_folder
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
-
-from ._files import write_clip
+from star_retarget.batch import retarget_folder
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
+from tests.retarget._files import write_clip
 
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'star-retarget[ray]')")
 

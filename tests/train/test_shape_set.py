@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from star_retarget.data.shapes import CLASS_NAMES, augment, make_shape, make_shape_set
+from star_retarget.train.shape_set import CLASS_NAMES, augment, make_shape, make_shape_set
 
 
 def test_forty_distinct_classes_each_in_the_unit_sphere() -> None:

@@ -10,14 +10,13 @@ import sys
 
 import pytest
 
+from star_retarget.batch import motion_files, retarget_folder
+from star_retarget.batch.manifest import ManifestWriter
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.errors import StarError, StarInputError
 from star_retarget.io import load_character, load_motion
-from star_retarget.retarget import motion_files, retarget_folder
-from star_retarget.retarget.batch_manifest import ManifestWriter
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.retarget.selection import MotionSelection
-
-from ._files import write_clip
+from tests.retarget._files import write_clip
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +210,7 @@ _AFTER_OPENMP = """
 import sys, numpy as np, torch
 from pathlib import Path
 from pykdtree.kdtree import KDTree
-from star_retarget.retarget import retarget_folder
+from star_retarget.batch import retarget_folder
 from star_retarget.retarget.humanoid import STOUT, make_humanoid
 torch.set_num_threads(2)
 x = torch.randn(512, 512)

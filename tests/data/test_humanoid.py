@@ -11,8 +11,7 @@ import scipy.sparse.csgraph
 import torch
 
 from star_retarget.core import CANONICAL_JOINTS
-from star_retarget.metrics import penetration_rate
-from star_retarget.retarget.humanoid import (
+from star_retarget.data.humanoid import (
     SLIM,
     STOUT,
     HumanoidBuild,
@@ -21,6 +20,7 @@ from star_retarget.retarget.humanoid import (
     humanoid_skeleton,
     make_humanoid,
 )
+from star_retarget.metrics import penetration_rate
 
 BUILDS = (SLIM, STOUT, HumanoidBuild("Average"))
 

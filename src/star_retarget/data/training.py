@@ -27,14 +27,14 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from ..core import Character
-from ..data.batch import MotionBatch
-from ..data.build import BuildRange, augment_build, build_descriptor, random_part_amounts
-from ..data.clips import TrainingClip, TrainingSet
 from ..geometry.representation import MotionTensors, encode_motion
 from ..geometry.windows import random_window_start
 from ..io import load_character, load_motion
 from ..losses import LimbSamples, LossConfig, PenetrationGroup, sample_limb_vertices
 from ..model.pct import PCT, encode_vertices
+from .batch import MotionBatch
+from .build import BuildRange, augment_build, build_descriptor, random_part_amounts
+from .clips import TrainingClip, TrainingSet
 
 __all__ = ["TrainBatch", "TrainingData", "quaternion_statistics"]
 

@@ -42,7 +42,7 @@ from multiprocessing.process import BaseProcess
 from threadpoolctl import threadpool_limits
 
 from ..errors import StarDependencyError, StarInputError
-from .batch_worker import BatchSetup, BatchWorker, ItemResult, WorkItem
+from .worker import BatchSetup, BatchWorker, ItemResult, WorkItem
 
 __all__ = ["EXECUTORS", "core_count", "local_results", "ray_results"]
 

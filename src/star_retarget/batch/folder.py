@@ -3,8 +3,8 @@
 The source tree is mirrored: ``SRC/walks/Angry.bvh.gz`` -> ``OUT/walks/Angry.bvh`` with one
 target, ``OUT/<target>/walks/Angry.bvh`` with several (one folder per target's name). Each
 (clip, target) is a work item, run here, in worker processes or on Ray
-(``batch_executors``); the outputs come back as bytes and this process writes them
-atomically, then appends the item's line to ``OUT/manifest.jsonl`` (``batch_manifest``).
+(``batch.executors``); the outputs come back as bytes and this process writes them
+atomically, then appends the item's line to ``OUT/manifest.jsonl`` (``batch.manifest``).
 A rerun skips what the manifest shows done with the same request (same input bytes,
 target, method, options, checkpoint and settings) and outputs still in place, redoes the
 rest, and ``force`` redoes all; a run killed at any moment and rerun writes exactly the
@@ -32,9 +32,13 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from .. import io
 from ..core import Character
 from ..errors import StarError, StarInputError
-from .api import OUTPUT_FORMATS
-from .batch_executors import EXECUTORS, core_count, local_results, ray_results
-from .batch_manifest import (
+from ..retarget.api import OUTPUT_FORMATS
+from ..retarget.footlock import check_feet_mode
+from ..retarget.methods import build_method, default_checkpoint
+from ..retarget.root import DEFAULT_ROOT, check_root_policy
+from ..retarget.selection import MotionSelection
+from .executors import EXECUTORS, core_count, local_results, ray_results
+from .manifest import (
     MANIFEST_NAME,
     SUMMARY_NAME,
     ManifestRecord,
@@ -45,11 +49,7 @@ from .batch_manifest import (
     read_manifest,
     write_summary,
 )
-from .batch_worker import BatchSetup, ItemResult, WorkItem
-from .footlock import check_feet_mode
-from .methods import build_method, default_checkpoint
-from .root import DEFAULT_ROOT, check_root_policy
-from .selection import MotionSelection
+from .worker import BatchSetup, ItemResult, WorkItem
 
 __all__ = ["BatchItem", "motion_files", "retarget_folder"]
 
