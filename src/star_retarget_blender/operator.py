@@ -60,6 +60,14 @@ class STAR_RETARGET_OT_retarget(bpy.types.Operator):  # noqa: N801 (Blender's CA
     )
     frame_start: bpy.props.IntProperty(name="Start", default=1)
     frame_end: bpy.props.IntProperty(name="End", default=250)
+    joint_map: bpy.props.StringProperty(
+        name="Joint map",
+        description=(
+            'a JSON file naming the source rig\'s joints ({"joints": {"Hips": "pelvis", '
+            "...}}) when star-retarget cannot map it; empty: its own conventions"
+        ),
+        subtype="FILE_PATH",
+    )
     keep_files: bpy.props.StringProperty(
         name="Keep files in",
         description=(
@@ -123,7 +131,12 @@ class STAR_RETARGET_OT_retarget(bpy.types.Operator):  # noqa: N801 (Blender's CA
                 name, bone.use_inherit_rotation, bone.inherit_scale, bone.use_local_location
             )
         command = functools.partial(
-            retarget_command, star, method=self.method, root=self.root, feet_lock=self.feet_lock
+            retarget_command,
+            star,
+            method=self.method,
+            root=self.root,
+            feet_lock=self.feet_lock,
+            joint_map=bpy.path.abspath(self.joint_map) if self.joint_map else "",
         )
         return _Job(source, BoneTree(source), action, frames, target, target_tree, meshes,
                     command, prefs.timeout_s)  # fmt: skip
@@ -178,10 +191,18 @@ def _run(
     write_bvh(bvh_rig(tree.names, tree.parents, rest, posed, fps), source_path)
     export_glb(context, job.target, job.meshes, target_path)
     progress(0.4)
-    run = run_star(job.command(source_path, target_path, result_path), job.timeout_s)
+    try:
+        run = run_star(job.command(source_path, target_path, result_path), job.timeout_s)
+    except RetargetError as err:  # star names its inputs by path: say which armature it was
+        message = str(err).replace(source_path, f"source '{job.source.name}'")
+        message = message.replace(target_path, f"target '{job.target.name}'")
+        message = message.replace("--joint-map FILE.json", "a Joint map file")  # this panel's
+        raise RetargetError(message) from err
     progress(0.9)
     exported, result = read_glb_nodes(target_path), read_glb_nodes(result_path)
-    if len(result.frames_world) != len(job.frames):
+    # star drops the synthetic T-pose frame 0 of a CMU conversion (its rig map's rest frame).
+    dropped = len(job.frames) - len(result.frames_world)
+    if dropped not in (0, 1):
         raise RetargetError(
             f"{result_path}: {len(result.frames_world)} frames for a clip of {len(job.frames)}"
         )
@@ -201,6 +222,6 @@ def _run(
         bone_rest,
     )
     basis = bone_basis(pose, bone_rest, job.target_tree.parents)
-    new = write_action(job.target, job.action.name, names, job.frames.start, basis)
+    new = write_action(job.target, job.action.name, names, job.frames.start + dropped, basis)
     progress(1.0)
     return f"'{new.name}' on '{job.target.name}': {run.summary}"

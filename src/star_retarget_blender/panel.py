@@ -9,6 +9,12 @@ from .star_process import METHODS, ROOT_POLICIES
 __all__ = ["STAR_RETARGET_PT_retarget", "StarRetargetSettings"]
 
 
+# The settings the panel hands to the operator, by the same names.
+_OPERATOR_SETTINGS = (
+    "method", "root", "feet_lock", "use_frame_range", "frame_start", "frame_end", "joint_map",
+)  # fmt: skip
+
+
 def _is_armature(_settings: bpy.types.PropertyGroup, obj: bpy.types.Object) -> bool:
     return obj.type == "ARMATURE"
 
@@ -32,6 +38,11 @@ class StarRetargetSettings(bpy.types.PropertyGroup):
     )
     frame_start: bpy.props.IntProperty(name="Start", default=1)
     frame_end: bpy.props.IntProperty(name="End", default=250)
+    joint_map: bpy.props.StringProperty(
+        name="Joint map",
+        description="a JSON file naming the source rig's joints, for a rig star cannot map",
+        subtype="FILE_PATH",
+    )
 
 
 class STAR_RETARGET_PT_retarget(bpy.types.Panel):  # noqa: N801 (Blender's CATEGORY_PT_name)
@@ -67,6 +78,7 @@ class STAR_RETARGET_PT_retarget(bpy.types.Panel):  # noqa: N801 (Blender's CATEG
             column = layout.column(align=True)
             column.prop(settings, "frame_start")
             column.prop(settings, "frame_end")
+        layout.prop(settings, "joint_map")
         row = layout.row()
         row.scale_y = 1.5
         row.enabled = source is not None and settings.target is not None
@@ -75,5 +87,5 @@ class STAR_RETARGET_PT_retarget(bpy.types.Panel):  # noqa: N801 (Blender's CATEG
         )
         op.source = source.name if source is not None else ""
         op.target = settings.target.name if settings.target is not None else ""
-        for name in ("method", "root", "feet_lock", "use_frame_range", "frame_start", "frame_end"):
+        for name in _OPERATOR_SETTINGS:
             setattr(op, name, getattr(settings, name))

@@ -90,8 +90,16 @@ def retarget_command(
     method: str,
     root: str,
     feet_lock: bool,
+    joint_map: str = "",
 ) -> list[str]:
     """The argv of ``star retarget SOURCE --target TARGET -o OUTPUT ...``.
+
+    Args:
+        star: the executable.
+        source, target, output: the motion, the character and the result file.
+        method, root: ``--method`` and ``--root``.
+        feet_lock: ``--feet lock``.
+        joint_map: ``--joint-map`` (a JSON file), or "" for none.
 
     Raises:
         RetargetError: for a method or root policy that star does not have.
@@ -102,7 +110,8 @@ def retarget_command(
         raise RetargetError(f"unknown root policy {root!r}")
     command = [star, "retarget", source, "--target", target, "-o", output]
     command += ["--method", method, "--root", root]
-    return command + (["--feet", "lock"] if feet_lock else [])
+    command += ["--feet", "lock"] if feet_lock else []
+    return command + (["--joint-map", joint_map] if joint_map else [])
 
 
 def _last_line(text: str) -> str:

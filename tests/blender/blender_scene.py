@@ -78,7 +78,7 @@ def _error(**kwargs) -> str:
     try:
         bpy.ops.star_retarget.retarget(**kwargs)
     except RuntimeError as err:
-        return str(err)
+        return str(err).strip()
     return "no error"
 
 
@@ -89,7 +89,7 @@ def _failures(module: str, target: bpy.types.Object, source: bpy.types.Object) -
     messages = {}
     star = os.environ.pop("STAR_RETARGET_STAR")
     path = os.environ["PATH"]
-    os.environ["PATH"] = os.path.dirname(sys.executable) + os.pathsep + "/nonexistent"
+    os.environ["PATH"] = "/nonexistent"
     messages["no_star"] = _error(source=source.name, **common)
     os.environ["PATH"] = path
     os.environ["STAR_RETARGET_STAR"] = "/nonexistent/star"

@@ -16,6 +16,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -185,7 +186,39 @@ def test_failures_are_one_clear_message_and_change_nothing(
     assert all("\n" not in m and "Traceback" not in m for m in messages.values())
     assert "'star' command was not found" in messages["no_star"]
     assert "/nonexistent/star" in messages["bad_star_path"]
-    assert "source.bvh" in messages["unmappable_rig"]  # star's own line, naming its input
+    # star's own line, its input named as the armature it came from
+    assert "source 'Stick': unknown rig" in messages["unmappable_rig"]
     assert "has no action" in messages["no_action"]
     assert "265 frames long" in messages["long_clip"] and "limit of 10" in messages["long_clip"]
     assert record["target_untouched"]
+
+
+def _validate_extension(path: Path) -> subprocess.CompletedProcess:
+    """Blender's own extension validator (bl_pkg's ``blender_ext.py validate``) on a zip."""
+    bpy_folder = Path(next(iter(importlib.util.find_spec("bpy").submodule_search_locations)))
+    (validator,) = bpy_folder.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py")
+    return subprocess.run(
+        [sys.executable, str(validator), "validate", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_zip_is_a_valid_extension(tmp_path: Path) -> None:
+    path = tmp_path / "addon.zip"
+    assert main(["-q", "blender-addon", "-o", str(path)]) == 0
+    done = _validate_extension(path)
+    assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
+    # The validator does refuse a bad manifest (a tagline may not end with punctuation).
+    broken = tmp_path / "broken.zip"
+    with zipfile.ZipFile(path) as source, zipfile.ZipFile(broken, "w") as target:
+        for name in source.namelist():
+            data = source.read(name)
+            if name.endswith("blender_manifest.toml"):
+                data = data.replace(b'tagline = "', b'tagline = "Broken. ').replace(
+                    b'star-retarget"\n', b'star-retarget."\n'
+                )
+            target.writestr(name, data)
+    assert _validate_extension(broken).returncode != 0
