@@ -16,6 +16,7 @@ import json
 import os
 import sys
 import traceback
+from unittest import mock
 
 import bpy
 import numpy as np
@@ -122,6 +123,26 @@ def _failures(module: str, target: bpy.types.Object, source: bpy.types.Object) -
     }
 
 
+def _panel(source: bpy.types.Object, target: bpy.types.Object) -> dict:
+    """What the sidebar panel draws for this source and target (a recording layout: a
+    headless Blender has no window to draw in)."""
+    settings = bpy.context.scene.star_retarget
+    settings.source, settings.target, settings.method = source, target, "copy"
+    panel = bpy.types.STAR_RETARGET_PT_retarget
+    layout = mock.MagicMock()
+    panel.draw(mock.Mock(layout=layout), bpy.context)
+    operator = layout.row.return_value.operator
+    return {
+        "where": [panel.bl_space_type, panel.bl_region_type, panel.bl_category],
+        "props": [call.args[1] for call in layout.prop.call_args_list],
+        "labels": [c.kwargs["text"] for c in layout.column.return_value.label.call_args_list],
+        "button": [operator.call_args.args[0], operator.call_args.kwargs["text"]],
+        "operator": {
+            name: getattr(operator.return_value, name) for name in ("source", "target", "method")
+        },
+    }
+
+
 def main(spec_path: str) -> None:
     with open(spec_path, encoding="utf-8") as stream:
         spec = json.load(stream)
@@ -144,6 +165,7 @@ def _scene(spec: dict, module: str) -> None:
         return
     operator = bpy.types.STAR_RETARGET_OT_retarget
     record["bl_options"] = sorted(operator.bl_options)
+    record["panel"] = _panel(source, target)
     arrays = {"source_before": _state(source)}
     # By name after each run: an undo push (the operator is REGISTER, UNDO) can leave Python's
     # references to data blocks dangling (a stale Action crashed bpy 4.2 here).

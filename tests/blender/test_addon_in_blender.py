@@ -111,6 +111,17 @@ def _check_runs(record: dict, arrays: dict) -> None:
     np.testing.assert_array_equal(arrays["source_after"], arrays["source_before"])
 
 
+def _check_panel(record: dict) -> None:
+    """The N panel: tab STaR, every setting, the target's meshes, one Retarget button."""
+    panel = record["panel"]
+    assert panel["where"] == ["VIEW_3D", "UI", "STaR"]
+    settings = ["source", "action", "target", "method", "root", "feet_lock", "use_frame_range"]
+    assert panel["props"] == [*settings, "joint_map"]
+    assert panel["labels"] == ["Beta_Joints", "Beta_Surface"]  # x_bot's two meshes
+    assert panel["button"] == ["star_retarget.retarget", "Retarget"]
+    assert panel["operator"] == {"source": "Armature.001", "target": "Armature", "method": "copy"}
+
+
 def _canonical_positions(path: Path, **kwargs) -> np.ndarray:
     _, positions = motion_fk(io.load_motion(path, **kwargs))
     return positions.numpy()
@@ -127,6 +138,7 @@ def test_fbx_clip_onto_fbx_character_equals_star_output(shared_data: Path, tmp_p
     }
     record, arrays = _run_scene(tmp_path, spec)
     _check_runs(record, arrays)
+    _check_panel(record)
     reference = _reference_positions(work, ["--method", "star", "--root", "height", "--feet",
                                             "lock"], tmp_path)  # fmt: skip
     error = _max_error_cm(record, arrays, reference)
