@@ -77,6 +77,14 @@ class STAR_RETARGET_OT_retarget(bpy.types.Operator):  # noqa: N801 (Blender's CA
         subtype="DIR_PATH",
     )
 
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        # Edit mode holds bone changes that the armature data does not have yet.
+        if context.mode in {"OBJECT", "POSE"}:
+            return True
+        cls.poll_message_set("STaR Retarget works in Object or Pose mode")
+        return False
+
     def execute(self, context: bpy.types.Context) -> set[str]:
         window_manager = context.window_manager
         window_manager.progress_begin(0, 100)
@@ -124,6 +132,12 @@ class STAR_RETARGET_OT_retarget(bpy.types.Operator):  # noqa: N801 (Blender's CA
                 f"target '{target.name}' has no mesh bound to it (an Armature modifier): "
                 "star-retarget needs the character's mesh"
             )
+        for obj in (source, target, *meshes):
+            if obj.name not in context.view_layer.objects:
+                raise RetargetError(
+                    f"'{obj.name}' is not in the view layer (an excluded collection?): "
+                    "Blender neither plays nor exports it"
+                )
         target_tree = BoneTree(target)
         for name in target_tree.names:
             bone = target.data.bones[name]

@@ -113,6 +113,11 @@ def _failures(module: str, target: bpy.types.Object, source: bpy.types.Object) -
         stick.pose.bones["b"].rotation_quaternion = (1, 0, 0, 0) if frame == 1 else (0.9, 0.4, 0, 0)
         stick.pose.bones["b"].keyframe_insert("rotation_quaternion", frame=frame)
     messages["unmappable_rig"] = _error(source="Stick", **common)
+    bpy.ops.object.mode_set(mode="EDIT")
+    messages["edit_mode"] = _error(source="Stick", **common)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.context.scene.collection.objects.unlink(stick)
+    messages["not_in_view_layer"] = _error(source="Stick", **common)
     prefs = bpy.context.preferences.addons[module].preferences
     prefs.max_frames = 10
     messages["long_clip"] = _error(source=source.name, **common)

@@ -201,6 +201,8 @@ def test_failures_are_one_clear_message_and_change_nothing(
     # star's own line, its input named as the armature it came from
     assert "source 'Stick': unknown rig" in messages["unmappable_rig"]
     assert "has no action" in messages["no_action"]
+    assert "works in Object or Pose mode" in messages["edit_mode"]
+    assert "'Stick' is not in the view layer" in messages["not_in_view_layer"]
     assert "265 frames long" in messages["long_clip"] and "limit of 10" in messages["long_clip"]
     assert record["target_untouched"]
 
