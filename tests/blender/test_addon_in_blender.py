@@ -25,6 +25,7 @@ import pytest
 from star_retarget import io
 from star_retarget.cli import main
 from star_retarget.geometry.posing import motion_fk
+from star_retarget.rig import strip_namespace
 
 pytestmark = [
     pytest.mark.slow,
@@ -95,7 +96,7 @@ def _reference_positions(work: Path, options: list[str], tmp_path: Path) -> dict
 
 def _max_error_cm(record: dict, arrays: dict, reference: dict[str, np.ndarray]) -> float:
     heads = arrays["heads_cm"]  # (T, J, 3), Blender bone order
-    names = [io.strip_namespace(name) for name in record["bone_names"]]
+    names = [strip_namespace(name) for name in record["bone_names"]]
     assert sorted(names) == sorted(reference), "the action and star's output differ in joints"
     assert len(heads) == len(next(iter(reference.values())))
     return max(float(np.abs(heads[:, j] - reference[name]).max()) for j, name in enumerate(names))

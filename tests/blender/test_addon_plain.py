@@ -21,6 +21,7 @@ from star_retarget.geometry.posing import motion_fk
 from star_retarget.retarget import METHODS
 from star_retarget.retarget.footlock import FEET_MODES
 from star_retarget.retarget.root import ROOT_POLICIES
+from star_retarget.rig import strip_namespace
 from star_retarget_blender import bvh_write, glb_anim, pose_math, star_process
 from star_retarget_blender.errors import RetargetError
 
@@ -108,7 +109,7 @@ def test_written_bvh_reads_back_in_star_retarget(tmp_path: Path) -> None:
     assert motion.skeleton.joint_names == ("Hips", "Spine", "Head", "Leg", "Neck", "Arm")
     assert motion.fps == pytest.approx(29.97, rel=1e-9)
     _, positions = motion_fk(motion)
-    order = [[io.strip_namespace(n) for n in names].index(n) for n in motion.skeleton.joint_names]
+    order = [[strip_namespace(n) for n in names].index(n) for n in motion.skeleton.joint_names]
     # %.6f of degrees and cm: 1e-6 cm, and 1.7e-8 rad over a 30 cm arm.
     np.testing.assert_allclose(positions.numpy(), _fk(still)[:, order], atol=1e-5)
 
