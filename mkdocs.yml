@@ -60,6 +60,7 @@ nav:
   - Feet and root: feet-and-root.md
   - Batch and Ray: batch.md
   - Render and viewer: render.md
+  - Blender add-on: blender.md
   - Robustness: robustness.md
   - Development: development.md
   - Reference:
