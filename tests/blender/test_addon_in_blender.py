@@ -144,7 +144,7 @@ def test_fbx_clip_onto_fbx_character_equals_star_output(shared_data: Path, tmp_p
                                             "lock"], tmp_path)  # fmt: skip
     error = _max_error_cm(record, arrays, reference)
     print(
-        f"FBX pair: max world position error {error:.3g} cm over {len(arrays['heads_cm'])} frames"
+        f"FBX pair: max world position error {error:.6g} cm over {len(arrays['heads_cm'])} frames"
     )
     assert error <= POSITION_TOL_CM
 
@@ -175,7 +175,7 @@ def test_cmu_bvh_imported_in_blender_onto_fbx_character(shared_data: Path, tmp_p
     _check_runs(record, arrays)
     reference = _reference_positions(work, ["--method", "star"], tmp_path)
     error = _max_error_cm(record, arrays, reference)
-    print(f"CMU BVH: max world position error {error:.3g} cm over {len(arrays['heads_cm'])} frames")
+    print(f"CMU BVH: max world position error {error:.6g} cm over {len(arrays['heads_cm'])} frames")
     assert error <= POSITION_TOL_CM
     handed = _canonical_positions(work / "source.bvh")
     original = _canonical_positions(shared_data / CMU_CLIP)
