@@ -211,7 +211,7 @@ import sys, numpy as np, torch
 from pathlib import Path
 from pykdtree.kdtree import KDTree
 from star_retarget.batch import retarget_folder
-from star_retarget.retarget.humanoid import STOUT, make_humanoid
+from star_retarget.data.humanoid import STOUT, make_humanoid
 torch.set_num_threads(2)
 x = torch.randn(512, 512)
 (x @ x).sum()  # this process's OpenMP pools have run threads: a fork inherits their state

@@ -22,7 +22,7 @@ from star_retarget.data.clips import training_set
 from star_retarget.data.protocol import load_benchmark
 from star_retarget.data.training import TrainingData
 from star_retarget.errors import StarInputError
-from star_retarget.losses import loss_preset, retarget_loss
+from star_retarget.losses import LossConfig, loss_preset, retarget_loss
 from star_retarget.model import load_model, save_model
 from star_retarget.model.config import ModelConfig
 from star_retarget.model.pct import random_pct
@@ -103,42 +103,31 @@ def test_pct_codes_of_augmented_bodies_stack_with_the_originals_draws(shared_dat
     assert not torch.equal(data.shapes[0, 0], data.shapes[0, 1])  # two draws of an original
 
 
+# Slow job: the loss this test settles at depends on the CPU's float rounding path (9.65 on
+# an AVX-512 machine, 10.8 on an AVX2 one, against Copy's 13.1), so it can fail by machine.
+@pytest.mark.slow
 def test_a_tiny_network_overfits_one_batch(shared_data: Path) -> None:
     torch.manual_seed(0)
-    losses = loss_preset("code")
+    config = TrainConfig(model=ModelConfig(dropout=0.0), grad_clip=1e9)
     data = TrainingData(
-        training_set(load_benchmark(), shared_data), random_pct(0), losses, 1, max_clips=4
+        training_set(load_benchmark(), shared_data), random_pct(0), config.losses, 1, max_clips=4
     )
     data.resample_limbs(torch.Generator().manual_seed(0))
     batch = data.batch(torch.Generator().manual_seed(0), 4, 16, 0.5, 4)
-    net = StarNet(ModelConfig(dropout=0.0))
+    net = StarNet(config.model)
     net.set_quat_stats(*data.stats)
     optimizer = torch.optim.Adam(net.parameters(), lr=2e-3, betas=(0.5, 0.999))
     # At a constant rate the loss still jumps by several units in the last steps; decayed to
     # zero it settles.
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, 150)
-    history = []
-    for _ in range(150):
-        q_a = batch.source.rotations
-        q_b = net(q_a, batch.shape_a, batch.shape_b, batch.source.mask)
-        loss, _ = retarget_loss(
-            losses, q_b, q_a, batch.target_offsets, batch.source.offsets,
-            batch.source.local_positions, data.penetration_groups(batch, torch.arange(4), "cpu"),
-            batch.source.mask, batch.is_self,
-        )  # fmt: skip
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        schedule.step()
-        history.append(loss.item())
+    run = loop.Run(config, data, net, net, optimizer, schedule, torch.Generator(), 1, 150)
+    history = [loop.train_step(run, batch)[0].item() for _ in range(150)]
+    assert run.step == 150
     copy, _ = retarget_loss(
-        losses, batch.source.rotations, batch.source.rotations, batch.target_offsets,
+        config.losses, batch.source.rotations, batch.source.rotations, batch.target_offsets,
         batch.source.offsets, batch.source.local_positions,
         data.penetration_groups(batch, torch.arange(4), "cpu"), batch.source.mask, batch.is_self,
     )  # fmt: skip
-    # Measured: 69.8 at the start and Copy's 13.1 on this batch; the median of the last 20
-    # steps 9.65 on an AVX-512 AMD EPYC (at a constant 1e-3 it was 14.1 there, above Copy,
-    # and 10.8 on an AVX2 one: each CPU's float rounding takes another path).
     settled = statistics.median(history[-20:])
     assert settled < 0.2 * history[0] and settled < copy.item()
 
@@ -295,3 +284,18 @@ def test_two_ddp_processes_match_one_process(tmp_path: Path, shared_data: Path) 
         # two steps of lr 1e-3 it may differ by up to 4e-3. Measured: 1.3e-4 there, 4e-6 on
         # every weight matrix.
         torch.testing.assert_close(two[key], one[key], rtol=1e-3, atol=2.5e-4, msg=key)
+
+
+def test_set_reaches_a_loss_weight_and_the_model_file_records_every_weight(
+    tmp_path: Path, shared_data: Path
+) -> None:
+    sets = ["losses.lambda_lp=30", "epochs=1", f"data={shared_data}", "pct=random",
+            "batch_size=4", "window_frames=12", "lp_frames=4", "shape_draws=1", "max_clips=4",
+            "val_windows=1", "model.hidden_channels=16"]  # fmt: skip
+    code = main(["train", "--out", str(tmp_path / "run"), *[a for s in sets for a in ("--set", s)]])
+    assert code == 0
+    with safe_open(str(tmp_path / "run" / "model.safetensors"), framework="pt") as f:
+        card = json.loads(f.metadata()["card"])
+    recorded = card["config"]["losses"]
+    assert recorded == {**asdict(LossConfig()), "lambda_lp": 30.0}
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["losses"] == recorded

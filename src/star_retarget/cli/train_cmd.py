@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
-        "--config", default="code", help="a YAML file, or a preset: code, paper (default code)"
+        "--config", default="code", help="a YAML file, or a preset: code, paper, v2 (default code)"
     )
     parser.add_argument("--out", type=Path, required=True, help="the run folder, e.g. runs/NAME")
     parser.add_argument("--resume", action="store_true", help="continue OUT/last.safetensors")

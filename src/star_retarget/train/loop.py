@@ -28,7 +28,7 @@ import math
 import os
 import time
 from collections.abc import Iterator
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +57,7 @@ from .checkpoint import load_training_state, save_training_state
 from .config import TrainConfig
 from .curves import plot_curves
 
-__all__ = ["lr_at", "train"]
+__all__ = ["Run", "lr_at", "train", "train_step"]
 
 log = logging.getLogger(__name__)
 
@@ -212,6 +212,215 @@ def _tensorboard(out: Path) -> Any:
     return SummaryWriter(str(out / "tb"))
 
 
+@dataclass
+class Run:
+    """What one training run holds between steps.
+
+    Attributes:
+        config: the run's settings.
+        data: the training set's tensors, shape codes and L_lp samples.
+        net: the network (the unwrapped module under DDP).
+        model: what the step calls: ``net``, or its DDP wrapper.
+        optimizer, scheduler: Adam and the per-step MultiStepLR of Decision 7.
+        generator: draws the global batches, the same on every process.
+        steps_per_epoch, total_steps: the schedule.
+        step: the next step's index; best_score: the lowest validation score so far.
+        rank, world: this process and the process count (0, 1 without torchrun).
+    """
+
+    config: TrainConfig
+    data: TrainingData
+    net: StarNet
+    model: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    generator: torch.Generator
+    steps_per_epoch: int
+    total_steps: int
+    step: int = 0
+    best_score: float | None = None
+    rank: int = 0
+    world: int = 1
+
+    @property
+    def state(self) -> dict[str, Any]:
+        """The loop state a resume checkpoint and a model card record."""
+        return {"step": self.step, "best_score": self.best_score}
+
+    def card(self) -> dict[str, Any]:
+        return {"config": asdict(self.config), "step": self.step, "best": self.best_score}
+
+
+def train_step(run: Run, batch: TrainBatch) -> tuple[Tensor, dict[str, Tensor]]:
+    """One optimisation step on a global batch (Decision 7), and ``run.step`` advanced.
+
+    This process's share of the batch (``_share``) goes through the network; L_all
+    (``losses.retarget_loss``), backward, the gradient clipped to ``grad_clip``, Adam and
+    the learning-rate schedule. Under DDP the gradients are averaged over the processes.
+
+    Returns:
+        (L_all, its terms by short name), detached from the graph.
+    """
+    device = next(run.net.parameters()).device
+    if run.rank:
+        torch.manual_seed(_dropout_seed(run.config.seed, run.rank, run.step))
+    mine = _share(batch.mesh, run.rank, run.world)
+    batch = batch.to(device)
+    source = batch.source
+    q_a = source.rotations[mine]
+    q_b = run.model(q_a, batch.shape_a, batch.shape_b, source.mask[mine], mine.to(device))
+    loss, terms = retarget_loss(
+        run.config.losses,
+        q_b,
+        q_a,
+        batch.target_offsets[mine],
+        source.offsets[mine],
+        source.local_positions[mine],
+        run.data.penetration_groups(batch, mine, device),
+        source.mask[mine],
+        batch.is_self[mine],
+    )
+    run.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(run.net.parameters(), run.config.grad_clip)
+    run.optimizer.step()
+    run.scheduler.step()
+    run.step += 1
+    return loss.detach(), {k: v.detach() for k, v in terms.items()}
+
+
+def _batches(run: Run, stop: int) -> Iterator[TrainBatch]:
+    """The global batches of steps ``run.step`` .. ``stop - 1``, one per step."""
+    config, data = run.config, run.data
+    for step in range(run.step, stop):
+        if step % run.steps_per_epoch == 0 or not data.samples:
+            # Decision 4: L_lp vertices drawn once per epoch; its own seed per epoch, so a
+            # resumed run draws the same ones.
+            data.resample_limbs(
+                torch.Generator().manual_seed(config.seed + step // run.steps_per_epoch)
+            )
+        yield data.batch(
+            run.generator, config.batch_size, config.window_frames, config.self_prob,
+            config.lp_frames, config.augment_prob,
+        )  # fmt: skip
+
+
+def _load_data(config: TrainConfig) -> tuple[TrainingData, PCT | None, dict[str, Any]]:
+    benchmark = load_benchmark(config.benchmark or DEFAULT_BENCHMARK)
+    if not Path(config.data).is_dir():
+        raise StarInputError(config.data, "data folder not found (set data: in the config)")
+    pct, pct_metadata = _pct(config)
+    data = TrainingData(
+        training_set(benchmark, config.data, config.validation_fraction),
+        pct,
+        config.losses,
+        config.shape_draws,
+        config.max_clips,
+        augment_bodies=config.augment_bodies,
+        val_bodies=config.val_bodies,
+        build_range=config.build_range,
+    )
+    return data, pct, pct_metadata
+
+
+def _start(config: TrainConfig, data: TrainingData, out: Path, resume: bool) -> Run:
+    """The network, optimiser and schedule, fresh or from ``OUT/last.safetensors``."""
+    rank, world = _world()
+    device = _device(config)
+    if rank == 0:
+        _warn_if_bfloat16_is_emulated(config, device)
+    if config.batch_size % world:
+        raise StarError(f"batch_size {config.batch_size} does not split over {world} processes")
+    net = StarNet(config.model)
+    net.set_quat_stats(*data.stats)
+    if config.model.shape_encoder == "descriptor":
+        net.set_shape_stats(*data.shape_statistics())
+    net.set_matmul_dtype(torch.bfloat16 if config.matmul == "bfloat16" else None)
+    net.to(device)
+    model: torch.nn.Module = net
+    if world > 1:
+        model = torch.nn.parallel.DistributedDataParallel(net)
+    steps_per_epoch = math.ceil(len(data.train_clips) / config.batch_size)
+    optimizer = torch.optim.Adam(
+        net.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay
+    )
+    scheduler = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda step: lr_at(step, steps_per_epoch, config) / config.lr
+    )
+    generator = torch.Generator().manual_seed(config.seed)  # the global batches: every rank
+    run = Run(config, data, net, model, optimizer, scheduler, generator, steps_per_epoch,
+              steps_per_epoch * config.epochs, rank=rank, world=world)  # fmt: skip
+    if resume:
+        last = out / "last.safetensors"
+        if not last.is_file():
+            raise StarInputError(last, "no checkpoint to resume from")
+        state, saved = load_training_state(last, net, optimizer, scheduler, generator)
+        if config_from_dict(TrainConfig, saved, str(last)) != config:
+            raise StarInputError(
+                last, "the config differs from the resumed run's (config.json); use a new --out"
+            )
+        run.step, run.best_score = state["step"], state["best_score"]
+    return run
+
+
+def _open_run_folder(run: Run, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_write(out / "config.json", "w") as stream:
+        json.dump(asdict(run.config), stream, indent=1)
+    _truncate_log(out / "log.csv", run.step)
+    _truncate_log(out / "val.csv", run.step)
+
+
+class _Recorder:
+    """Rank 0's side of the loop: the logs, validations, best model and resume checkpoints."""
+
+    def __init__(self, run: Run, out: Path, pct: PCT | None, pct_metadata: dict[str, Any]):
+        self.run, self.out, self.pct, self.pct_metadata = run, out, pct, pct_metadata
+        self.board = _tensorboard(out)
+        self.validate = _Validation(run.data, run.config)
+
+    def step(self, loss: Tensor, terms: dict[str, Tensor], seconds: float) -> dict[str, Any]:
+        run, step = self.run, self.run.step - 1
+        row = {"step": step, "epoch": step // run.steps_per_epoch,
+               "lr": run.scheduler.get_last_lr()[0], "loss": loss.item(),
+               **{k: v.item() for k, v in terms.items()}, "seconds": seconds}  # fmt: skip
+        _log_rows(self.out / "log.csv", _LOG_COLUMNS, [row])
+        if self.board is not None:
+            for key in ("loss", *terms):
+                self.board.add_scalar(f"loss/{key}", row[key], step)
+        if run.step % run.config.val_every == 0 or run.step == run.total_steps:
+            self.validation()
+        return row
+
+    def validation(self) -> None:
+        run = self.run
+        scores = self.validate(run.net, run.data, run.config)
+        _log_rows(self.out / "val.csv", ("step", "pen_pct", "curv_gap", "score"),
+                  [{"step": run.step, **scores}])  # fmt: skip
+        if self.board is not None:
+            self.board.add_scalar("val/pen_pct", scores["pen_pct"], run.step)
+            self.board.add_scalar("val/curv_gap", scores["curv_gap"], run.step)
+        log.info("step %d: validation Pen %.2f %%, curvature gap %.3f, score %.3f",
+                 run.step, scores["pen_pct"], scores["curv_gap"], scores["score"])  # fmt: skip
+        if run.best_score is None or scores["score"] < run.best_score:
+            run.best_score = scores["score"]
+            self.save_model("best.safetensors")
+
+    def checkpoint(self) -> None:
+        run = self.run
+        save_training_state(self.out / "last.safetensors", run.net, run.optimizer,
+                            run.scheduler, run.state, run.config, run.generator)  # fmt: skip
+
+    def save_model(self, name: str) -> None:
+        save_model(self.out / name, self.run.net, self.pct, self.pct_metadata, self.run.card())
+
+    def close(self) -> None:
+        self.save_model("model.safetensors")
+        plot_curves(self.out)
+        if self.board is not None:
+            self.board.close()
+
+
 def train(
     config: TrainConfig,
     out: str | os.PathLike,
@@ -233,156 +442,33 @@ def train(
         StarError: for an impossible setting (CUDA absent, a batch that does not split).
     """
     out = Path(out)
-    rank, world = _world()
-    device = _device(config)
-    if rank == 0:
-        _warn_if_bfloat16_is_emulated(config, device)
     torch.manual_seed(config.seed)
-    generator = torch.Generator().manual_seed(config.seed)  # the global batches: every rank
-
-    benchmark = load_benchmark(config.benchmark or DEFAULT_BENCHMARK)
-    if not Path(config.data).is_dir():
-        raise StarInputError(config.data, "data folder not found (set data: in the config)")
-    losses = config.losses
-    pct, pct_metadata = _pct(config)
-    data = TrainingData(
-        training_set(benchmark, config.data, config.validation_fraction),
-        pct,
-        losses,
-        config.shape_draws,
-        config.max_clips,
-        augment_bodies=config.augment_bodies,
-        val_bodies=config.val_bodies,
-        build_range=config.build_range,
-    )
-    steps_per_epoch = math.ceil(len(data.train_clips) / config.batch_size)
-    total_steps = steps_per_epoch * config.epochs
-
-    net = StarNet(config.model)
-    net.set_quat_stats(*data.stats)
-    if config.model.shape_encoder == "descriptor":
-        net.set_shape_stats(*data.shape_statistics())
-    net.set_matmul_dtype(torch.bfloat16 if config.matmul == "bfloat16" else None)
-    net.to(device)
-    model: torch.nn.Module = net
-    if world > 1:
-        model = torch.nn.parallel.DistributedDataParallel(net)
-    optimizer = torch.optim.Adam(
-        net.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay
-    )
-    scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimizer, lambda step: lr_at(step, steps_per_epoch, config) / config.lr
-    )
-    state: dict[str, Any] = {"step": 0, "best_score": None}
-    if resume:
-        last = out / "last.safetensors"
-        if not last.is_file():
-            raise StarInputError(last, "no checkpoint to resume from")
-        state, saved = load_training_state(last, net, optimizer, scheduler, generator)
-        if config_from_dict(TrainConfig, saved, str(last)) != config:
-            raise StarInputError(
-                last, "the config differs from the resumed run's (config.json); use a new --out"
-            )
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        with atomic_write(out / "config.json", "w") as stream:
-            json.dump(asdict(config), stream, indent=1)
-        _truncate_log(out / "log.csv", state["step"])
-        _truncate_log(out / "val.csv", state["step"])
-    board = _tensorboard(out) if rank == 0 else None
-    validate = _Validation(data, config)
-    if config.batch_size % world:
-        raise StarError(f"batch_size {config.batch_size} does not split over {world} processes")
-    info = f"{len(data.train_clips)} clips, {steps_per_epoch} steps per epoch, {total_steps} steps"
-    log.info("training on %s, %d process(es): %s", device, world, info)
-
-    def card() -> dict[str, Any]:
-        return {"config": asdict(config), "step": state["step"], "best": state["best_score"]}
-
-    def batches() -> Iterator[tuple[int, TrainBatch]]:
-        stop = total_steps if max_steps is None else min(total_steps, max_steps)
-        for step in range(state["step"], stop):
-            if step % steps_per_epoch == 0 or not data.samples:
-                # Decision 4: L_lp vertices drawn once per epoch; its own seed per epoch, so a
-                # resumed run draws the same ones.
-                data.resample_limbs(
-                    torch.Generator().manual_seed(config.seed + step // steps_per_epoch)
-                )
-            yield step, data.batch(
-                generator, config.batch_size, config.window_frames, config.self_prob,
-                config.lp_frames, config.augment_prob,
-            )  # fmt: skip
-
-    net.train()
-    bar = tqdm(total=total_steps, initial=state["step"], desc="train", unit="step",
-               disable=None if rank == 0 else True)  # fmt: skip
+    data, pct, pct_metadata = _load_data(config)
+    run = _start(config, data, out, resume)
+    if run.rank == 0:
+        _open_run_folder(run, out)
+    recorder = _Recorder(run, out, pct, pct_metadata) if run.rank == 0 else None
+    log.info("training on %s, %d process(es): %d clips, %d steps per epoch, %d steps",
+             next(run.net.parameters()).device, run.world, len(data.train_clips),
+             run.steps_per_epoch, run.total_steps)  # fmt: skip
+    stop = run.total_steps if max_steps is None else min(run.total_steps, max_steps)
+    run.net.train()
+    bar = tqdm(total=run.total_steps, initial=run.step, desc="train", unit="step",
+               disable=None if recorder is not None else True)  # fmt: skip
     with logging_redirect_tqdm():
-        for step, batch in batches():
+        for batch in _batches(run, stop):
             started = time.perf_counter()
-            if rank:
-                torch.manual_seed(_dropout_seed(config.seed, rank, step))
-            mine = _share(batch.mesh, rank, world)
-            batch = batch.to(device)
-            source = batch.source
-            q_a = source.rotations[mine]
-            q_b = model(q_a, batch.shape_a, batch.shape_b, source.mask[mine], mine.to(device))
-            loss, terms = retarget_loss(
-                losses,
-                q_b,
-                q_a,
-                batch.target_offsets[mine],
-                source.offsets[mine],
-                source.local_positions[mine],
-                data.penetration_groups(batch, mine, device),
-                source.mask[mine],
-                batch.is_self[mine],
-            )
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
-            optimizer.step()
-            scheduler.step()
-            state["step"] = step + 1
-            if rank != 0:
+            loss, terms = train_step(run, batch)
+            if recorder is None:
                 continue
-            row = {"step": step, "epoch": step // steps_per_epoch, "lr": scheduler.get_last_lr()[0],
-                   "loss": loss.item(), **{k: v.item() for k, v in terms.items()},
-                   "seconds": time.perf_counter() - started}  # fmt: skip
-            _log_rows(out / "log.csv", _LOG_COLUMNS, [row])
-            if board is not None:
-                for key in ("loss", *terms):
-                    board.add_scalar(f"loss/{key}", row[key], step)
+            row = recorder.step(loss, terms, time.perf_counter() - started)
             bar.update()
             bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", *terms)})
-            if state["step"] % config.val_every == 0 or state["step"] == total_steps:
-                scores = validate(net, data, config)
-                _log_rows(out / "val.csv", ("step", "pen_pct", "curv_gap", "score"),
-                          [{"step": state["step"], **scores}])  # fmt: skip
-                if board is not None:
-                    board.add_scalar("val/pen_pct", scores["pen_pct"], state["step"])
-                    board.add_scalar("val/curv_gap", scores["curv_gap"], state["step"])
-                log.info(
-                    "step %d: validation Pen %.2f %%, curvature gap %.3f, score %.3f",
-                    state["step"],
-                    scores["pen_pct"],
-                    scores["curv_gap"],
-                    scores["score"],
-                )
-                if state["best_score"] is None or scores["score"] < state["best_score"]:
-                    state["best_score"] = scores["score"]
-                    save_model(out / "best.safetensors", net, pct, pct_metadata, card())
-            if state["step"] % config.checkpoint_every == 0 or state["step"] in (
-                total_steps,
-                max_steps,
-            ):
-                save_training_state(out / "last.safetensors", net, optimizer, scheduler, state,
-                                    config, generator)  # fmt: skip
+            if run.step % config.checkpoint_every == 0 or run.step in (run.total_steps, stop):
+                recorder.checkpoint()
     bar.close()
-    if rank == 0:
-        save_model(out / "model.safetensors", net, pct, pct_metadata, card())
-        plot_curves(out)
-        if board is not None:
-            board.close()
-    if world > 1:
+    if recorder is not None:
+        recorder.close()
+    if run.world > 1:
         dist.barrier()
     return out / "model.safetensors"
