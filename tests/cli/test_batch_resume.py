@@ -10,11 +10,12 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 import star_retarget
 from star_retarget.cli import ExitStatus, main
 from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
-
-from ..retarget._files import write_clip, write_npz
+from tests.retarget._files import write_clip, write_npz
 
 NUM_CLIPS = 16
 
@@ -42,6 +43,10 @@ def _processes_naming(path: Path) -> list[int]:
     return pids
 
 
+# Slow job: whether the kill lands mid-batch depends on the machine's speed (a fast one can
+# finish all 16 items between two polls). The deterministic resume cases (torn manifest lines,
+# outputs removed, a changed request) are in tests/batch/test_folder.py.
+@pytest.mark.slow
 def test_kill_9_and_resume(tmp_path: Path, capsys) -> None:
     clips = tmp_path / "clips"
     for i in range(NUM_CLIPS):
