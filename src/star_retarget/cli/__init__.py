@@ -1,6 +1,7 @@
 """star: retarget character animation between skinned characters of different builds.
 
-Each subcommand is a module with ``register(subparsers)`` that sets ``run`` on its parser.
+Each subcommand is a module with ``add_arguments(parser)`` and ``run(args)``; its parser's
+description is the module's docstring.
 Only the module of the command given is imported (torch loads in a second or more), so
 ``star --help`` and a usage error answer at once; errors are one line, exit codes below.
 SIGTERM is handled like Ctrl-C (``Terminated`` is a ``KeyboardInterrupt``, so every cleanup
@@ -85,7 +86,15 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module, summary) in _COMMANDS.items():
         if command is None or name == command:
-            importlib.import_module(f"{__name__}.{module}").register(subparsers)
+            commands = importlib.import_module(f"{__name__}.{module}")
+            sub = subparsers.add_parser(
+                name,
+                help=summary,
+                description=commands.__doc__,
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+            )
+            commands.add_arguments(sub)
+            sub.set_defaults(run=commands.run)
         else:
             subparsers.add_parser(name, help=summary)
     return parser
@@ -116,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("star: interrupted", file=sys.stderr)
         return ExitStatus.INTERRUPTED
-    except Exception as err:  # the only broad catch in the code base
+    except Exception as err:  # the boundary: any other error is a bug, said in one line
         if args.traceback:
             raise
         print(

@@ -17,22 +17,15 @@ from pathlib import Path
 from .. import io
 from ..errors import StarError, StarInputError
 
-__all__ = ["ADDON_PACKAGE", "addon_files", "register", "run"]
+__all__ = ["ADDON_PACKAGE", "addon_files", "add_arguments", "run"]
 
 ADDON_PACKAGE = "star_retarget_blender"
 # Fixed entry times, so that the same add-on gives the same bytes (zip's epoch is 1980).
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "blender-addon",
-        help="write the Blender add-on as a zip (Blender 4.2+)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="the .zip to write")
-    parser.set_defaults(run=run)
 
 
 def addon_files() -> list[Path]:

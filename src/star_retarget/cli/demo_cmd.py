@@ -15,15 +15,10 @@ from pathlib import Path
 from ..retarget import METHODS
 from ..retarget.demo import DEMO_METHODS, run_demo
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "demo",
-        help="retarget a generated clip between two generated characters",
-        description=__doc__,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-o",
         "--output",
@@ -44,7 +39,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--checkpoint", type=Path, help="trained model, for --method star (default: none)"
     )
-    parser.set_defaults(run=run)
 
 
 # What the printed numbers are, and which way is better.

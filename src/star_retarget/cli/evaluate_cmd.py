@@ -43,15 +43,12 @@ from ..retarget.methods import METHODS
 from ..retarget.root import BENCHMARK_ROOT, ROOT_POLICIES
 from .method_options import add_method_options, method_options
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 log = logging.getLogger(__name__)
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "evaluate", help="benchmark a retargeting method", description=__doc__
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method", required=True, help=f"method to evaluate ({GT_METHOD} or a registered one)"
     )
@@ -118,7 +115,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="worst windows in report.html, each a still and a viewer page (default 5; 0: none)",
     )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.set_defaults(run=run)
 
 
 def _select(pairs: list, subsets: str | None, max_pairs: int | None) -> list:

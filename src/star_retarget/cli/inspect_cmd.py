@@ -26,16 +26,10 @@ from typing import Any
 from ..errors import StarInputError
 from .motion_options import add_motion_options
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "inspect",
-        help="describe a motion or character file (or each file of a folder)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "path", type=Path, help="a file (.bvh, .bvh.gz, .npz, .glb, .fbx) or folder"
     )
@@ -47,7 +41,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--contacts", action="store_true", help="a motion's foot contacts, frame by frame"
     )
     add_motion_options(parser, frames=False)
-    parser.set_defaults(run=run)
 
 
 def _strict_json(report: dict[str, Any], path: Path) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..train.pretrain_shape import PretrainConfig, pretrain_shape, recalibrate_file
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
 def _positive(text: str) -> int:
@@ -24,10 +24,7 @@ def _positive(text: str) -> int:
     return value
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "pretrain-shape", help="pretrain the PCT shape encoder (Decision 9)", description=__doc__
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, required=True, help="the .safetensors file to write (float16)"
     )
@@ -42,7 +39,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="PCT_FILE",
         help="recompute this encoder's BatchNorm statistics only (no training)",
     )
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -33,7 +33,7 @@ from ..render.video import (
 from ..retarget import METHODS
 from .method_options import add_method_options, method_options
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 _GLB_SUFFIXES = (".glb", ".gltf")
 
@@ -66,13 +66,7 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     add_method_options(parser, "a method setting, e.g. --option lambda_lp=30 for --method optimize")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "render",
-        help="render the source and methods side by side to MP4, GIF or PNG",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "paths",
         type=Path,
@@ -90,7 +84,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--size", type=_size, default=(640, 360), help="pixels per panel, WxH (default 640x360)"
     )
     parser.add_argument("--camera", choices=CAMERAS, default="front", help="camera (front)")
-    parser.set_defaults(run=run)
 
 
 def split_paths(paths: list[Path]) -> tuple[list[Path], list[Path]]:

@@ -50,16 +50,10 @@ from .clip_summary import add_summary_options, print_summary, summarise
 from .method_options import add_method_options, method_options
 from .motion_options import add_motion_options, load_chosen_motion, motion_selection
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "retarget",
-        help="retarget a motion file or a folder of them onto a character",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("motion", type=Path, help="a motion file, or a folder of them")
     parser.add_argument(
         "--target",
@@ -127,12 +121,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDR",
         help="the Ray cluster (auto, ray://HEAD:10001; default: a local Ray for this batch)",
     )
-    parser.set_defaults(run=run)
-
-
-def _say(args: argparse.Namespace, line: str) -> None:
-    if not args.quiet:
-        print(line)
 
 
 def run(args: argparse.Namespace) -> int:

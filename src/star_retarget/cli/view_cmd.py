@@ -22,22 +22,15 @@ from ..render.viewer import serve, write_viewer
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "view",
-        help="write and serve a browser viewer of the source and methods",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("glbs", type=Path, nargs="*", metavar="RESULT.glb", help="GLBs to view")
     add_scene_arguments(parser)
     parser.add_argument("-o", "--output", type=Path, required=True, help="the folder to write")
     parser.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (8000)")
     parser.add_argument("--no-serve", action="store_true", help="only write the folder")
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
