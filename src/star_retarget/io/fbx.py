@@ -39,14 +39,7 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
-from ..rig.bind import (
-    bind_skeleton,
-    clip_index,
-    depth_first_order,
-    fold_character,
-    rig_motion,
-    trs_matrices,
-)
+from ..rig import bind
 from ._limits import MAX_ABS_CM, check_finite_cm
 
 __all__ = ["read_character", "read_motion", "clip_names"]
@@ -123,7 +116,7 @@ class _Rig:
         for c, p in sorted(parent.items()):
             if is_bone[c]:
                 children.setdefault(p, []).append(c)
-        self.nodes = depth_first_order(tops, children)
+        self.nodes = bind.depth_first_order(tops, children)
         index = {n: j for j, n in enumerate(self.nodes)}
         self.parents = [-1] + [index[parent[n]] for n in self.nodes[1:]]
         self.names = [scene.nodes[n].name for n in self.nodes]
@@ -170,7 +163,7 @@ def read_character(
         _parse_character, stream.read(), source
     )
     check_finite_cm(source, "bind pose", bind_world)
-    skeleton, _ = bind_skeleton(names, parents, bind_world, 1.0)
+    skeleton, _ = bind.bind_skeleton(names, parents, bind_world, 1.0)
     character = Character(
         source.name.split(".")[0],
         skeleton,
@@ -179,7 +172,7 @@ def read_character(
         weights,
         {"source_unit": f"{unit_m:g} m"},
     )
-    return fold_character(character, source) if canonical else character
+    return bind.fold_character(character, source) if canonical else character
 
 
 def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
@@ -294,8 +287,8 @@ def read_motion(
     names, parents, bind_world, world, fps = _isolated(_parse_motion, stream.read(), source, clip)
     check_finite_cm(source, "bind pose", bind_world)
     check_finite_cm(source, "animation", world)
-    skeleton, bind_rotations = bind_skeleton(names, parents, bind_world, 1.0)
-    return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
+    skeleton, bind_rotations = bind.bind_skeleton(names, parents, bind_world, 1.0)
+    return bind.rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
 
 
 def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[Any, ...]:
@@ -307,7 +300,7 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
             raise scene.error("no animation stack")
         if clip is None:
             clip = names.index("mixamo.com") if "mixamo.com" in names else 0
-        stack = stacks[clip_index(clip, names, "animation stack", scene.error)]
+        stack = stacks[bind.clip_index(clip, names, "animation stack", scene.error)]
         fps = float(scene.scene.settings.frames_per_second)
         first, last = round(stack.time_begin * fps), round(stack.time_end * fps)
         rig = _Rig(scene)
@@ -321,7 +314,7 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
                 local = evaluate(anim, node, (first + t) / fps)  # FBX's node_to_parent
                 trs[t, j] = (*local.translation, *local.rotation, *local.scale)
         # ufbx.transform_to_matrix crashes in 0.0.5; the same T · R · S product, batched.
-        local = trs_matrices(trs[..., :3], trs[..., 3:7], trs[..., 7:])  # (T, J, 4, 4)
+        local = bind.trs_matrices(trs[..., :3], trs[..., 3:7], trs[..., 7:])  # (T, J, 4, 4)
         world = np.empty_like(local)
         world[:, 0] = rig.above_root @ local[:, 0]
         for j in range(1, len(nodes)):

@@ -29,14 +29,7 @@ import torch
 
 from ..core import Character, Motion
 from ..geometry import quat_normalize, quat_slerp
-from ..rig.bind import (
-    bind_skeleton,
-    clip_index,
-    depth_first_order,
-    fold_character,
-    rig_motion,
-    trs_matrices,
-)
+from ..rig import bind
 from ..rig.canonical import strip_namespace
 from ._gltf_doc import GltfFile, JsonObject, load_document
 
@@ -71,7 +64,7 @@ def _local_matrix(node: JsonObject) -> np.ndarray:
     trs = _node_trs(node)
     if trs is None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T  # column-major
-    return trs_matrices(*trs)
+    return bind.trs_matrices(*trs)
 
 
 def _parents(gltf: JsonObject) -> dict[int, int]:
@@ -92,7 +85,7 @@ def _world_matrices(file: GltfFile, local: np.ndarray) -> np.ndarray:
     roots = [i for i in range(len(gltf.nodes)) if i not in parents]
     world = local.copy()
     with np.errstate(over="ignore", invalid="ignore"):  # checked just below
-        for i in depth_first_order(roots, children):
+        for i in bind.depth_first_order(roots, children):
             if i in parents:
                 world[..., i, :, :] = world[..., parents[i], :, :] @ local[..., i, :, :]
     if not np.isfinite(world).all():
@@ -137,7 +130,7 @@ def _rig(file: GltfFile, rest_world: np.ndarray) -> _Rig:
         raise file.error(f"expected one skeleton root, found {len(tops)}: {names}")
     children = {i: [c for c in n.children or () if gltf.nodes[c].mesh is None]
                 for i, n in enumerate(gltf.nodes)}  # fmt: skip
-    nodes = depth_first_order(tops, children)
+    nodes = bind.depth_first_order(tops, children)
     index = {n: j for j, n in enumerate(nodes)}
     if outside := [n for n in bind_of if n not in index]:
         raise file.error(f"skin joint node {outside[0]} is not in the skeleton under its root")
@@ -260,7 +253,7 @@ def read_character(
     if not vertices:
         raise file.error("the skinned meshes have no primitives")
     try:
-        skeleton, _ = bind_skeleton(
+        skeleton, _ = bind.bind_skeleton(
             _joint_names(gltf, rig), rig.parents, rig.bind_world, CM_PER_METRE
         )
         character = Character(
@@ -273,7 +266,7 @@ def read_character(
         )
     except ValueError as err:  # core's checks: duplicate joint names, non-finite values
         raise file.error(f"malformed character: {err}") from err
-    return fold_character(character, source) if canonical else character
+    return bind.fold_character(character, source) if canonical else character
 
 
 def clip_names(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> list[str]:
@@ -357,7 +350,7 @@ def read_motion(
     file = load_document(stream, source)
     gltf = file.gltf
     names = [a.name or f"animation{k}" for k, a in enumerate(gltf.animations)]
-    clip = clip_index(clip, names, "animation", file.error)
+    clip = bind.clip_index(clip, names, "animation", file.error)
     animation = gltf.animations[clip]
     _, rig = _rest(file)
     times, fps = _frame_times(file, animation)
@@ -379,13 +372,13 @@ def read_motion(
         tracks[node][slot[path]] = _sample(file, sampler, path, times)
     local = np.empty((num_frames, len(gltf.nodes), 4, 4))
     for i, node in enumerate(gltf.nodes):
-        local[:, i] = trs_matrices(*tracks[i]) if i in tracks else _local_matrix(node)
+        local[:, i] = bind.trs_matrices(*tracks[i]) if i in tracks else _local_matrix(node)
     world = _world_matrices(file, local)[:, rig.nodes]  # (T, J, 4, 4)
     try:
-        skeleton, bind = bind_skeleton(
+        skeleton, bind_rotations = bind.bind_skeleton(
             _joint_names(gltf, rig), rig.parents, rig.bind_world, CM_PER_METRE
         )
-        return rig_motion(skeleton, bind, world, CM_PER_METRE, fps, names[clip])
+        return bind.rig_motion(skeleton, bind_rotations, world, CM_PER_METRE, fps, names[clip])
     except ValueError as err:  # core's checks: duplicate joint names, non-finite values
         raise file.error(f"malformed animation: {err}") from err
 
