@@ -36,7 +36,7 @@ from star_retarget.core import CURVATURE_JOINTS
 from star_retarget.errors import StarInputError
 from star_retarget.retarget.methods import METHODS, RetargetRequest, build_method
 from star_retarget.retarget.optimize import OptimizeConfig
-from star_retarget.retarget.star import STAR_OPTIMIZE_DEFAULTS
+from star_retarget.retarget.star import StarOptimizeConfig
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mixamo"
 PER_FAMILY = 5
@@ -214,8 +214,8 @@ def main() -> None:
     for lambda_lp in weights:
         run_options = options if lambda_lp is None else {**options, "lambda_lp": lambda_lp}
         rows = evaluate(clips, args.method, run_options, args.checkpoint)
-        defaults = STAR_OPTIMIZE_DEFAULTS if args.method == "star_optimize" else {}
-        label = f"{args.method} {OptimizeConfig.from_options({**defaults, **run_options}, '--set')}"
+        settings = StarOptimizeConfig if args.method == "star_optimize" else OptimizeConfig
+        label = f"{args.method} {settings.from_options(run_options, '--set')}"
         curve.append({"lambda_lp": lambda_lp, **_print_table(rows, label), "rows": rows})
         (args.out / "results.json").write_text(json.dumps(curve, indent=1))
     if len(curve) > 1:

@@ -52,7 +52,7 @@ from .shape_cache import ShapeCodeCache, file_digest, mesh_digest
 
 __all__ = [
     "DEFAULT_MODEL",
-    "STAR_OPTIMIZE_DEFAULTS",
+    "StarOptimizeConfig",
     "StarOptions",
     "build_star",
     "build_star_optimize",
@@ -61,17 +61,6 @@ __all__ = [
 ]
 
 DEFAULT_MODEL = "star_v1.safetensors"
-# star_optimize's own defaults, under any ``--option`` (module docstring).
-STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {
-    "steps": 50,
-    "min_steps": 50,
-    "lr": 0.05,
-    "lambda_lp": 15.0,
-    "lp_frames": 40,
-    "refresh_every": 17,
-    "lp_relative_power": 1.0,
-    "lp_reference_cm": 0.1,
-}
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
@@ -83,6 +72,21 @@ def packaged_model(name: str) -> Path:
 def default_model() -> Path:
     """The packaged model file."""
     return packaged_model(DEFAULT_MODEL)
+
+
+@dataclass(frozen=True)
+class StarOptimizeConfig(OptimizeConfig):
+    """Settings of ``star_optimize`` (``--option KEY=VALUE``): optimize's, with its own
+    defaults for a start that is already near the answer (module docstring)."""
+
+    steps: int = 50
+    min_steps: int = 50
+    lr: float = 0.05
+    lambda_lp: float = 15.0
+    lp_frames: int | None = 40
+    refresh_every: int = 17
+    lp_relative_power: float = 1.0
+    lp_reference_cm: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -209,8 +213,8 @@ def build_star_optimize(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
     """Test-time optimisation warm-started at the network's output; ``options`` are
-    ``OptimizeConfig`` fields over ``STAR_OPTIMIZE_DEFAULTS``."""
-    config = OptimizeConfig.from_options({**STAR_OPTIMIZE_DEFAULTS, **options})
+    ``StarOptimizeConfig`` fields."""
+    config = StarOptimizeConfig.from_options(options)
     network = _Network(checkpoint, device)
     scorers = PenetrationScorers()
 
