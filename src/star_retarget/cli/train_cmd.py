@@ -17,18 +17,12 @@ from pathlib import Path
 from ..train.config import load_train_config
 from ..train.loop import train
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "train",
-        help="train the STaR network",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--config", default="code", help="a YAML file, or a preset: code, paper (default code)"
+        "--config", default="code", help="a YAML file, or a preset: code, paper, v2 (default code)"
     )
     parser.add_argument("--out", type=Path, required=True, help="the run folder, e.g. runs/NAME")
     parser.add_argument("--resume", action="store_true", help="continue OUT/last.safetensors")
@@ -40,7 +34,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override a config key (repeatable), e.g. --set epochs=10",
     )
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -13,47 +13,21 @@ Nothing here reads a file: the characters and the motion are made by our own cod
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-
-from ..core import Character, Motion
-from ..geometry.posing import motion_fk, skin_character
-from ..geometry.representation import encode_motion
-from ..metrics import curvature, mse, penetration_rate
+from ..core import Character
+from ..data.humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
+from ..data.procedural import walk_and_clap
+from ..data.scoring import MotionScores, score_motion
 from .api import retarget, save_result
-from .humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
 from .methods import build_method
-from .procedural import walk_and_clap
 
-__all__ = ["DEMO_METHODS", "DemoResult", "MotionScores", "run_demo", "score_motion"]
+__all__ = ["DEMO_METHODS", "DemoResult", "run_demo"]
 
 # Copy (the reference of MSE_lc) and the penetration-aware test-time optimisation.
 DEMO_METHODS: tuple[str, ...] = ("copy", "optimize")
-
-
-# Frames skinned at once for Pen: 64 frames of Ortiz (24,798 vertices), vertices and normals
-# in float64, are 76 MB, where a 100k-frame clip skinned whole needed 39 GB (issue 35).
-_FRAMES_PER_CHUNK = 64
-
-
-@dataclass(frozen=True)
-class MotionScores:
-    """Decision 5 metrics of one clip on one character.
-
-    Attributes:
-        pen_pct: share of limb vertices inside another body part, mean over frames, %.
-        curv: mean acceleration of the 12 limb joints' local trajectories, m/s²; NaN for
-            a clip under 3 frames, which has no acceleration.
-        mse_lc: local MSE (L2 / h) against the copy result, or None (copy and source rows).
-    """
-
-    pen_pct: float
-    curv: float
-    mse_lc: float | None = None
 
 
 @dataclass(frozen=True)
@@ -75,42 +49,6 @@ class DemoResult:
     fps: float
     source: Character
     target: Character
-
-
-def _local_positions(motion: Motion) -> torch.Tensor:
-    """(T, 22, 3) local joint positions X of Decision 2 (facing +Z, no global motion), cm."""
-    return encode_motion(motion).local_positions
-
-
-def score_motion(
-    motion: Motion, character: Character, reference: Motion | None = None
-) -> MotionScores:
-    """Pen, Curv and (given a reference clip) MSE_lc of a clip on its character.
-
-    Args:
-        motion: a canonical clip on ``character.skeleton``.
-        character: its canonical skinned character.
-        reference: optional clip on the same character to compare local positions with.
-    Returns:
-        the clip's ``MotionScores``.
-    """
-    global_rotations, positions = motion_fk(motion)
-    groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
-    rates = []
-    for start in range(0, motion.num_frames, _FRAMES_PER_CHUNK):  # a long clip, a chunk at once
-        frames = slice(start, start + _FRAMES_PER_CHUNK)
-        vertices, normals = skin_character(
-            character, global_rotations[frames], positions[frames], with_normals=True
-        )
-        rates.append(penetration_rate(vertices, normals, groups))
-    pen = float(torch.cat(rates).mean()) * 100.0
-    local = _local_positions(motion)
-    # A second difference needs 3 frames; a shorter clip has Pen but no Curv.
-    curv = float(curvature(local, motion.fps)) if motion.num_frames >= 3 else math.nan
-    mse_lc = None
-    if reference is not None:
-        mse_lc = float(mse(local, _local_positions(reference), character.height_cm))
-    return MotionScores(pen, curv, mse_lc)
 
 
 def run_demo(

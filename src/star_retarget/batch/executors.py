@@ -43,7 +43,7 @@ from multiprocessing.process import BaseProcess
 from threadpoolctl import threadpool_limits
 
 from ..errors import StarDependencyError, StarError, StarInputError
-from .batch_worker import BatchSetup, BatchWorker, ItemResult, WorkItem
+from .worker import BatchSetup, BatchWorker, ItemResult, WorkItem
 
 __all__ = ["EXECUTORS", "check_ray_address", "core_count", "local_results", "ray_results"]
 

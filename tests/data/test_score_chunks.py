@@ -6,11 +6,11 @@ from pathlib import Path
 
 import torch
 
+from star_retarget.data.scoring import score_motion
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import load_character, load_motion
 from star_retarget.metrics import penetration_rate
 from star_retarget.retarget import retarget
-from star_retarget.retarget.demo import score_motion
 
 
 def test_chunked_pen_equals_the_whole_clips(shared_data: Path) -> None:
