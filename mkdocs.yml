@@ -73,6 +73,7 @@ nav:
       - star_retarget.losses: reference/losses.md
       - star_retarget.metrics: reference/metrics.md
       - star_retarget.model: reference/model.md
+      - star_retarget.batch: reference/batch.md
   - Results:
       - results/index.md
       - "2026-12-24: star_optimize tuning": results/star-optimize.md

@@ -21,7 +21,7 @@ PAGES = {
     "star_retarget": "star_retarget",
     **{
         name: f"star_retarget.{name}"
-        for name in ("retarget", "io", "rig", "geometry", "losses", "metrics", "model")
+        for name in ("retarget", "io", "rig", "geometry", "losses", "metrics", "model", "batch")
     },
 }
 
