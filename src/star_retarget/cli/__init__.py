@@ -65,6 +65,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "pretrain-shape": ("pretrain_cmd", "pretrain the PCT shape encoder (Decision 9)"),
     "render": ("render_cmd", "render the source and methods side by side to MP4, GIF or PNG"),
     "view": ("view_cmd", "write and serve a browser viewer of the source and methods"),
+    "export-onnx": ("export_onnx_cmd", "write the STaR networks as ONNX files"),
 }
 
 

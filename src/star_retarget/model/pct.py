@@ -16,7 +16,7 @@ statistics) with no gradients, and ``encode_shape`` refuses a network that is no
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
 
@@ -85,6 +85,10 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     return chosen
 
 
+Sampler = Callable[[Tensor, int], Tensor]
+"""(B, N, 3) points, npoint -> (B, npoint) long indices of the sampled centres."""
+
+
 def knn(k: int, xyz: Tensor, centres: Tensor) -> Tensor:
     """Indices of the k nearest points of each centre, the centre itself included.
 
@@ -101,7 +105,9 @@ def _gather(points: Tensor, idx: Tensor) -> Tensor:
     return points[rows, idx]
 
 
-def sample_and_group(npoint: int, nsample: int, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+def sample_and_group(
+    npoint: int, nsample: int, xyz: Tensor, sample: Sampler = farthest_point_sample
+) -> tuple[Tensor, Tensor, Tensor]:
     """PCT's ``sample_and_group`` as indices: FPS centres and their kNN groups.
 
     PCT groups the features as [neighbour - centre, centre] (2D channels) per neighbour;
@@ -113,10 +119,12 @@ def sample_and_group(npoint: int, nsample: int, xyz: Tensor) -> tuple[Tensor, Te
         npoint: number of centres S.
         nsample: neighbours per centre k.
         xyz: (B, N, 3) positions.
+        sample: the centre sampler, ``farthest_point_sample`` or an equal form of it (the
+            ONNX export's loop, ``model.onnx_export``).
     Returns:
         (B, S, 3) centre positions, (B, S) centre indices and (B, S, k) neighbour indices.
     """
-    centre_idx = farthest_point_sample(xyz, npoint)
+    centre_idx = sample(xyz, npoint)
     centres = _gather(xyz, centre_idx)
     return centres, centre_idx, knn(nsample, xyz, centres)
 
@@ -247,15 +255,16 @@ class PCT(nn.Module):
         self.dp2 = nn.Dropout(p=dropout)
         self.linear3 = nn.Linear(256, num_classes)
 
-    def global_feature(self, points: Tensor) -> Tensor:
-        """(B, N, 3) points (N >= 512) -> (B, 1024) max-pooled feature."""
+    def global_feature(self, points: Tensor, sample: Sampler = farthest_point_sample) -> Tensor:
+        """(B, N, 3) points (N >= 512) -> (B, 1024) max-pooled feature; ``sample`` picks the
+        centres (``sample_and_group``)."""
         if points.ndim != 3 or points.shape[-1] != 3 or points.shape[1] < 512:
             raise ValueError(f"points must be (B, N >= 512, 3), got {tuple(points.shape)}")
         x = functional.relu(pointwise(self.conv1, self.bn1, points))
         x = functional.relu(pointwise(self.conv2, self.bn2, x))  # (B, N, 64)
-        xyz, centre_idx, group_idx = sample_and_group(512, 32, points)
+        xyz, centre_idx, group_idx = sample_and_group(512, 32, points, sample)
         feature_0 = self.gather_local_0(x, centre_idx, group_idx)  # (B, 512, 128)
-        _, centre_idx, group_idx = sample_and_group(256, 32, xyz)
+        _, centre_idx, group_idx = sample_and_group(256, 32, xyz, sample)
         feature_1 = self.gather_local_1(feature_0, centre_idx, group_idx)  # (B, 256, 256)
         x = torch.cat((self.pt_last(feature_1), feature_1), dim=-1)  # (B, 256, 1280)
         fuse, norm, act = self.conv_fuse

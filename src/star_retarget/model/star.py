@@ -134,16 +134,29 @@ class Attn(nn.Module):
         self.proj = Linear(d_in, d_out)
         self.drop = Dropout(dropout)
 
-    def forward(self, x: Tensor, key_valid: Tensor | None = None) -> Tensor:
-        """(N, L, d_in) tokens -> (N, L, d_out); ``key_valid`` (N, L) bool hides padded keys."""
+    def project(self, x: Tensor) -> Tensor:
+        """(N, L, d_in) tokens -> (3, N, H, L, d_in / H): q, k and v, split into heads."""
         N, L, C = x.shape
         # (N, L, 3, H, C/H) -> three (N, H, L, C/H): [q | k | v], contiguous head groups.
-        q, k, v = self.qkv(x).view(N, L, 3, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
+        return self.qkv(x).view(N, L, 3, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
+
+    def attend(self, q: Tensor, k: Tensor, v: Tensor, key_valid: Tensor | None = None) -> Tensor:
+        """Queries (N, H, L_q, C/H) over keys and values (N, H, L, C/H) -> (N, L_q, d_out).
+
+        ``key_valid`` (N, L) bool hides padded keys. Split from ``forward`` so that a sliding
+        window (``model.stream``) can keep each frame's k and v and query one frame.
+        """
+        N, H, L_q, c = q.shape
         attn_mask = None if key_valid is None else key_valid[:, None, None, :]
         out = functional.scaled_dot_product_attention(
             q, k, v, attn_mask=attn_mask, scale=self.scale
         )
-        return self.drop(self.proj(out.transpose(1, 2).reshape(N, L, C)))
+        return self.drop(self.proj(out.transpose(1, 2).reshape(N, L_q, H * c)))
+
+    def forward(self, x: Tensor, key_valid: Tensor | None = None) -> Tensor:
+        """(N, L, d_in) tokens -> (N, L, d_out); ``key_valid`` (N, L) bool hides padded keys."""
+        q, k, v = self.project(x)
+        return self.attend(q, k, v, key_valid)
 
 
 class MLP(nn.Module):
@@ -176,7 +189,10 @@ class TLayer(nn.Module):
 
     def forward(self, x: Tensor, key_valid: Tensor | None = None) -> Tensor:
         """(N, L, d_in) -> (N, L, d_out)."""
-        a = self.attn(x, key_valid)
+        return self.merge(x, self.attn(x, key_valid))
+
+    def merge(self, x: Tensor, a: Tensor) -> Tensor:
+        """The layer's output from its input x (N, L, d_in) and attention a (N, L, d_out)."""
         x = x + a if self.residual else a
         return x + self.mlp(self.norm(x))
 
@@ -451,6 +467,24 @@ class StarNet(nn.Module):
         self.shape_encoder.feature_mean.copy_(mean)
         self.shape_encoder.feature_std.copy_(torch.where(std < 1e-6, torch.ones_like(std), std))
 
+    def frame_features(self, q_a: Tensor, f_a: Tensor, f_b: Tensor) -> Tensor:
+        """Each frame's fused joint features, before the temporal encoder (frames independent).
+
+        Args:
+            q_a: (B, T, 22, 4) raw source quaternions.
+            f_a, f_b: (B, 22, embed_channels) shape tokens of A and B (``shape_encoder``).
+        Returns:
+            (B, T, 22, fused_channels) spatial-encoder output.
+        """
+        B, T, K, _ = q_a.shape
+        x = (q_a - self.quat_mean) / self.quat_std
+        f_q = self.quat_encoder(x.reshape(B * T, K, 4)).view(B, T, K, -1)
+        f_a = f_a[:, None].expand(B, T, K, -1)
+        f_b = f_b[:, None].expand(B, T, K, -1)
+        x = torch.cat((f_q, f_a, f_b), dim=-1)  # (B, T, K, C)
+        C = x.shape[-1]
+        return self.spatial_encoder(x.reshape(B * T, K, C)).view(B, T, K, C)
+
     def raw_output(
         self,
         q_a: Tensor,
@@ -477,17 +511,12 @@ class StarNet(nn.Module):
         """
         _check_inputs(q_a, shape_a, shape_b, mask, self.config.shape_feature_dim, shape_index)
         B, T, K, _ = q_a.shape
-        x = (q_a - self.quat_mean) / self.quat_std
-        f_q = self.quat_encoder(x.reshape(B * T, K, 4)).view(B, T, K, -1)
         # Two calls, as [C]: in training mode BatchNorm sees A's and B's batches separately.
         f_a, f_b = self.shape_encoder(shape_a), self.shape_encoder(shape_b)
         if shape_index is not None:
             f_a, f_b = f_a[shape_index], f_b[shape_index]
-        f_a = f_a[:, None].expand(B, T, K, -1)
-        f_b = f_b[:, None].expand(B, T, K, -1)
-        x = torch.cat((f_q, f_a, f_b), dim=-1)  # (B, T, K, C)
+        x = self.frame_features(q_a, f_a, f_b)  # (B, T, K, C)
         C = x.shape[-1]
-        x = self.spatial_encoder(x.reshape(B * T, K, C)).view(B, T, K, C)
         x = x.transpose(1, 2).reshape(B * K, T, C)  # one sequence of frames per joint
         key_valid = None if mask is None else mask.repeat_interleave(K, dim=0)  # (B * K, T)
         x = self.temporal_encoder(x, key_valid).view(B, K, T, C).transpose(1, 2)

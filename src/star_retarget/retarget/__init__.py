@@ -29,6 +29,7 @@ from .optimize import OptimizeConfig, optimize_rotations
 from .root import ROOT_POLICIES
 from .selection import MotionSelection
 from .star import build_star
+from .stream import Stream
 
 __all__ = [
     "FEET_MODES",
@@ -40,6 +41,7 @@ __all__ = [
     "OptimizeConfig",
     "RetargetMethod",
     "RetargetRequest",
+    "Stream",
     "build_method",
     "build_star",
     "load",

@@ -26,6 +26,9 @@ most of the speed-up: optimize from Copy with the same schedule ends near it; th
 pays at smaller budgets (README). The earlier default, L_con holding the network's output
 (``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
 
+``runtime="onnxruntime"`` (``--runtime onnxruntime``) runs the network through onnxruntime
+on its ONNX graph (``onnx_runtime``) instead of PyTorch, the same Q_B to float32 rounding.
+
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
 """
@@ -33,7 +36,7 @@ with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -50,17 +53,20 @@ from ..io import load_character
 from ..model.pct import encode_vertices
 from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
+from .onnx_runtime import OnnxRetarget
 from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
 from .shape_cache import ShapeCodeCache, file_digest, mesh_digest
 
 __all__ = [
     "DEFAULT_MODEL",
+    "RUNTIMES",
     "STAR_OPTIMIZE_DEFAULTS",
     "StarOptions",
     "build_star",
     "build_star_optimize",
     "default_model",
     "packaged_model",
+    "resolve_model",
 ]
 
 DEFAULT_MODEL = "star_v1.safetensors"
@@ -75,6 +81,7 @@ STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {
     "lp_relative_power": 1.0,
     "lp_reference_cm": 0.1,
 }
+RUNTIMES: tuple[str, ...] = ("torch", "onnxruntime")  # what runs the network (StarOptions)
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
@@ -88,19 +95,40 @@ def default_model() -> Path:
     return packaged_model(DEFAULT_MODEL)
 
 
+def resolve_model(checkpoint: str | os.PathLike | None) -> Path:
+    """The model file that ``checkpoint`` names: a path, a packaged model's name
+    (``star_v1.safetensors``), or None for the packaged default.
+
+    Raises:
+        StarInputError: if there is no such file.
+    """
+    path = Path(checkpoint) if checkpoint is not None else default_model()
+    if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
+        packaged = packaged_model(path.name)
+        path = packaged if packaged.is_file() else path
+    if not path.is_file():
+        what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
+        raise StarInputError(path, f"{what} not found")
+    return path
+
+
 @dataclass(frozen=True)
 class StarOptions:
     """Settings of ``star`` (``--option KEY=VALUE``).
 
     ``target_code`` is for ablations: ``own`` (the target's own shape code), ``zero`` (the
     code of a mesh-less rig), or a character file whose code every target is given instead.
+    ``runtime`` runs the network in ``torch`` (default) or ``onnxruntime``.
     """
 
     window_frames: int = 240  # frames per network pass of a long clip
     overlap_frames: int = 40  # shared by consecutive passes, cross-faded
     target_code: str = "own"
+    runtime: str = "torch"  # or "onnxruntime" (``onnx_runtime``; the ``onnx`` extra)
 
     def __post_init__(self) -> None:
+        if self.runtime not in RUNTIMES:
+            raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {self.runtime!r}")
         if self.window_frames < 3 or not 0 <= self.overlap_frames < self.window_frames // 2:
             raise ValueError("window_frames must be >= 3, overlap_frames in [0, window_frames / 2)")
         if self.target_code not in ("own", "zero") and not Path(self.target_code).is_file():
@@ -112,14 +140,10 @@ class StarOptions:
 class _Network:
     """A loaded model with its per-character shape codes (computed once each)."""
 
-    def __init__(self, checkpoint: str | os.PathLike | None, device: torch.device) -> None:
-        path = Path(checkpoint) if checkpoint is not None else default_model()
-        if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
-            packaged = packaged_model(path.name)
-            path = packaged if packaged.is_file() else path
-        if not path.is_file():
-            what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
-            raise StarInputError(path, f"{what} not found")
+    def __init__(
+        self, checkpoint: str | os.PathLike | None, device: torch.device, runtime: str = "torch"
+    ) -> None:
+        path = resolve_model(checkpoint)
         self.model: LoadedModel = load_model(path, device)
         self.device = device
         self._codes: dict[int, tuple[Character, Tensor]] = {}
@@ -127,6 +151,12 @@ class _Network:
         self._disk = ShapeCodeCache.from_environment()  # None: off (STAR_NO_CACHE)
         # The model file's identity in the cache keys, hashed once per built method.
         self._model_digest = file_digest(path) if self._disk is not None else ""
+        # (q_a, shape_a, shape_b) -> q_b: the network in PyTorch or in onnxruntime.
+        self.infer: Callable[[Tensor, Tensor, Tensor], Tensor] = (
+            OnnxRetarget(self.model.net, self._model_digest)
+            if runtime == "onnxruntime"
+            else self.model.net
+        )
 
     def shape_code(self, character: Character | None) -> Tensor:
         """(D,) frozen shape code of the character (the PCT feature or the build
@@ -178,7 +208,7 @@ class _Network:
         shape_b = self.target_code(request.target_character, options.target_code)[None]
         spans = window_spans(q_a.shape[0], options.window_frames, options.overlap_frames)
         outputs = [
-            self.model.net(q_a[start:stop].to(self.device, torch.float32)[None], shape_a, shape_b)[
+            self.infer(q_a[start:stop].to(self.device, torch.float32)[None], shape_a, shape_b)[
                 0
             ].to(q_a)
             for start, stop in spans
@@ -197,7 +227,7 @@ def build_star(
             bad option.
     """
     settings = config_from_dict(StarOptions, options, "--option")
-    network = _Network(checkpoint, device)
+    network = _Network(checkpoint, device, settings.runtime)
 
     def run(request: RetargetRequest) -> Tensor:
         return network(request, settings)
