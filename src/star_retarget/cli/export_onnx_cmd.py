@@ -41,9 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.verbose:  # the exporter's graph passes log hundreds of INFO lines
+    if not args.verbose:  # hundreds of INFO lines of graph passes, warnings of unused torchvision
         for name in _EXPORTER_LOGGERS:
-            logging.getLogger(name).setLevel(logging.WARNING)
+            logging.getLogger(name).setLevel(logging.ERROR)
     started = time.perf_counter()
     files = export_onnx(args.output, args.checkpoint)
     if not args.quiet:

@@ -21,6 +21,8 @@ export runs: this module imports nothing beyond torch.
 
 from __future__ import annotations
 
+import warnings
+
 import torch
 from torch import Tensor, nn
 
@@ -112,17 +114,22 @@ def _export(
     dynamic: tuple[dict[int, object], ...],
 ) -> bytes:
     """One dynamo export to the bytes of a self-contained ONNX model (weights inside)."""
-    program = torch.onnx.export(
-        module.eval(),
-        example,
-        dynamo=True,
-        opset_version=OPSET,
-        input_names=list(inputs),
-        output_names=list(outputs),
-        dynamic_shapes=dynamic,
-        external_data=False,
-        verbose=False,
-    )
+    with warnings.catch_warnings():
+        # torch 2.13's own deprecation inside the exporter, and a note that two inputs share
+        # the batch axis (they do: shape_a and shape_b have q_a's batch).
+        warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
+        warnings.filterwarnings("ignore", message="# The axis name", category=UserWarning)
+        program = torch.onnx.export(
+            module.eval(),
+            example,
+            dynamo=True,
+            opset_version=OPSET,
+            input_names=list(inputs),
+            output_names=list(outputs),
+            dynamic_shapes=dynamic,
+            external_data=False,
+            verbose=False,
+        )
     return program.model_proto.SerializeToString()
 
 

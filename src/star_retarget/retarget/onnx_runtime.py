@@ -35,6 +35,19 @@ __all__ = ["OnnxRetarget", "onnx_session", "retarget_graph"]
 log = logging.getLogger(__name__)
 
 
+def _onnxruntime() -> Any:
+    """The onnxruntime module.
+
+    Raises:
+        StarDependencyError: if onnxruntime is not installed (the ``onnx`` extra).
+    """
+    try:
+        import onnxruntime
+    except ImportError:
+        raise StarDependencyError("onnxruntime", "onnx") from None
+    return onnxruntime
+
+
 def onnx_session(graph: bytes, threads: int | None = None) -> Any:
     """An onnxruntime CPU session of a serialised ONNX model.
 
@@ -44,10 +57,7 @@ def onnx_session(graph: bytes, threads: int | None = None) -> Any:
     Raises:
         StarDependencyError: if onnxruntime is not installed (the ``onnx`` extra).
     """
-    try:
-        import onnxruntime
-    except ImportError:
-        raise StarDependencyError("onnxruntime", "onnx") from None
+    onnxruntime = _onnxruntime()
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = threads or torch.get_num_threads()
     options.inter_op_num_threads = 1
@@ -105,6 +115,7 @@ class OnnxRetarget:
     """
 
     def __init__(self, net: StarNet, model_digest: str) -> None:
+        _onnxruntime()  # a missing onnxruntime fails before seconds of export
         self._session = onnx_session(retarget_graph(net, model_digest))
 
     def __call__(self, q_a: Tensor, shape_a: Tensor, shape_b: Tensor) -> Tensor:

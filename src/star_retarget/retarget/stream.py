@@ -39,7 +39,9 @@ from .star import _Network  # the star method's model loading and cached shape c
 
 __all__ = ["DEFAULT_LATENCY_FRAMES", "DEFAULT_WINDOW_FRAMES", "Stream"]
 
-DEFAULT_WINDOW_FRAMES = 120  # frames the temporal attention sees per answered frame
+# The offline method's pass (StarOptions.window_frames): a longer window strays further from
+# it, a shorter one sees less of the clip (benchmarks/stream_speed.py).
+DEFAULT_WINDOW_FRAMES = 240
 DEFAULT_LATENCY_FRAMES = 24  # 0.4 s at 60 fps, within the 0.5 s of issue 37
 
 
