@@ -10,10 +10,11 @@ Two graphs, each as the bytes of an ONNX model (the caller writes them atomicall
 Exporter: ``torch.onnx.export(..., dynamo=True)`` (``torch.export`` then onnxscript's
 translation, opset 18), the one that gave parity. Its graphs match PyTorch to float32 rounding
 (``tests/model/test_onnx_export.py``), while the TorchScript exporter's graph of the
-retarget network was off by up to 0.05 on Q_B, and its graph of the PCT by the size of the
-values. Farthest point sampling is a Python loop of 512 (then 256) steps: traced, it unrolls
-into thousands of nodes (the TorchScript export took 83 s and onnxruntime 341 s to load it,
-and a dynamo export of the traced loop had not finished after 14 minutes), so the export passes
+retarget network was off by up to 0.05 on Q_B, and its PCT graph, traced on one character,
+was wrong on a batch of three. Farthest point sampling is a Python loop of 512 (then 256)
+steps: traced, it unrolls into thousands of nodes (on this shared CPU the TorchScript export
+took 83 s and onnxruntime 341 s to load it, and a dynamo export of the traced loop had not
+finished after 14 minutes), so the export passes
 ``farthest_point_sample_loop``, the same steps as a ``torch.while_loop``, which becomes one
 ONNX ``Loop``. The ``onnx`` and ``onnxscript`` packages are imported by torch only when an
 export runs: this module imports nothing beyond torch.
