@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
 from star_retarget.cli import ExitStatus, main
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 
@@ -74,9 +74,9 @@ def test_export_writes_both_graphs_that_match_pytorch(shared_data, tmp_path, cap
     pytest.importorskip("onnxscript")
     from star_retarget.geometry.representation import encode_motion
     from star_retarget.io import load_character, load_motion
+    from star_retarget.model.file import load_model
     from star_retarget.model.pct import shape_points
     from star_retarget.retarget.star import SHAPE_SEED, default_model
-    from star_retarget.train.checkpoint import load_model
 
     out = tmp_path / "onnx"
     assert main(["export-onnx", "-o", str(out)]) == ExitStatus.OK

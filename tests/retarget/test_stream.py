@@ -12,9 +12,9 @@ from star_retarget.io import load_character, load_motion
 from star_retarget.retarget import RetargetRequest, Stream, build_method
 from star_retarget.retarget.api import target_offsets
 
-# The difference to offline stated in docs/onnx.md for the default window and latency, after
-# the window fills (benchmarks/stream_speed.py on 20 clips): limb rotations within
-# MAX_DEG, MEAN_DEG on average.
+# The tolerance docs/onnx.md states for the default window and latency, after the window
+# fills: limb rotations within MAX_DEG of offline, MEAN_DEG on average over a clip
+# (benchmarks/stream_speed.py on 20 clips: max 3.91, mean 0.41).
 MAX_DEG, MEAN_DEG = 5.0, 0.5
 
 

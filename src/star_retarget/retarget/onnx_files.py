@@ -31,9 +31,9 @@ import torch
 from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, LIMB_JOINTS
 from ..errors import StarDependencyError, StarInputError
 from ..io import atomic_write, check_outputs
+from ..model.file import LoadedModel, load_model
 from ..model.onnx_export import OPSET, retarget_onnx, shape_encoder_onnx
 from ..model.pct import NUM_POINTS, PCT_SCALE
-from ..train.checkpoint import LoadedModel, load_model
 from .shape_cache import file_digest
 from .star import SHAPE_SEED, StarOptions, resolve_model
 
