@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
 
 from star_retarget.cli import ExitStatus, main
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 

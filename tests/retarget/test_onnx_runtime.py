@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from star_retarget.data.windows import window_starts
 
 from star_retarget.geometry.representation import encode_motion
+from star_retarget.geometry.windows import window_starts
 from star_retarget.io import load_character, load_motion
 from star_retarget.retarget import RetargetRequest, build_method, retarget, save_result
 from star_retarget.retarget.api import target_offsets

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..retarget import BatchItem
+from ..batch import BatchItem
 
 __all__ = ["print_batch_summary"]
 
