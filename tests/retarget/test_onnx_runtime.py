@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +21,14 @@ WINDOW = 120  # Decision 12's benchmark windows
 
 
 @pytest.fixture(scope="module")
-def methods() -> dict:
-    """The packaged model built once per runtime (one ONNX export, about 10 s)."""
+def methods(tmp_path_factory) -> Iterator[dict]:
+    """The packaged model built once per runtime (one ONNX export, about 10 s). Built before
+    the per-test cache of conftest, so with a cache of its own, not the user's."""
     pytest.importorskip("onnxruntime")
     pytest.importorskip("onnxscript")
-    return {runtime: build_method("star", options={"runtime": runtime}) for runtime in RUNTIMES}
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("STAR_CACHE_DIR", str(tmp_path_factory.mktemp("onnx_cache")))
+        yield {runtime: build_method("star", options={"runtime": runtime}) for runtime in RUNTIMES}
 
 
 def _requests(pair, whole: bool = False) -> list[RetargetRequest]:
