@@ -17,18 +17,12 @@ from pathlib import Path
 
 from ..retarget.onnx_files import export_onnx
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 _EXPORTER_LOGGERS = ("onnx_ir", "onnxscript", "torch.onnx")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "export-onnx",
-        help="write the STaR networks as ONNX files (for game engines and the browser)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-o", "--output", type=Path, required=True, help="the folder to write (made if missing)"
     )
@@ -37,7 +31,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         help="model file to export (default: the model shipped in the package)",
     )
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
