@@ -467,18 +467,22 @@ class StarNet(nn.Module):
         self.shape_encoder.feature_mean.copy_(mean)
         self.shape_encoder.feature_std.copy_(torch.where(std < 1e-6, torch.ones_like(std), std))
 
-    def frame_features(self, q_a: Tensor, f_a: Tensor, f_b: Tensor) -> Tensor:
+    def quat_features(self, q_a: Tensor) -> Tensor:
+        """Each frame's quaternion tokens f^q: (B, T, 22, 4) raw Q_A -> (B, T, 22, hidden)."""
+        B, T, K, _ = q_a.shape
+        x = (q_a - self.quat_mean) / self.quat_std
+        return self.quat_encoder(x.reshape(B * T, K, 4)).view(B, T, K, -1)
+
+    def spatial_features(self, f_q: Tensor, f_a: Tensor, f_b: Tensor) -> Tensor:
         """Each frame's fused joint features, before the temporal encoder (frames independent).
 
         Args:
-            q_a: (B, T, 22, 4) raw source quaternions.
+            f_q: (B, T, 22, hidden_channels) quaternion tokens (``quat_features``).
             f_a, f_b: (B, 22, embed_channels) shape tokens of A and B (``shape_encoder``).
         Returns:
             (B, T, 22, fused_channels) spatial-encoder output.
         """
-        B, T, K, _ = q_a.shape
-        x = (q_a - self.quat_mean) / self.quat_std
-        f_q = self.quat_encoder(x.reshape(B * T, K, 4)).view(B, T, K, -1)
+        B, T, K, _ = f_q.shape
         f_a = f_a[:, None].expand(B, T, K, -1)
         f_b = f_b[:, None].expand(B, T, K, -1)
         x = torch.cat((f_q, f_a, f_b), dim=-1)  # (B, T, K, C)
@@ -511,11 +515,12 @@ class StarNet(nn.Module):
         """
         _check_inputs(q_a, shape_a, shape_b, mask, self.config.shape_feature_dim, shape_index)
         B, T, K, _ = q_a.shape
+        f_q = self.quat_features(q_a)
         # Two calls, as [C]: in training mode BatchNorm sees A's and B's batches separately.
         f_a, f_b = self.shape_encoder(shape_a), self.shape_encoder(shape_b)
         if shape_index is not None:
             f_a, f_b = f_a[shape_index], f_b[shape_index]
-        x = self.frame_features(q_a, f_a, f_b)  # (B, T, K, C)
+        x = self.spatial_features(f_q, f_a, f_b)  # (B, T, K, C)
         C = x.shape[-1]
         x = x.transpose(1, 2).reshape(B * K, T, C)  # one sequence of frames per joint
         key_valid = None if mask is None else mask.repeat_interleave(K, dim=0)  # (B * K, T)

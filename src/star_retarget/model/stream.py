@@ -111,7 +111,8 @@ class SlidingStar:
         frame = q_a.to(self._device, self._dtype)
         slot = self._frames % self.window_frames
         encoder = self.net.temporal_encoder
-        x = self.net.frame_features(frame[None, None], self._f_a, self._f_b)  # (1, 1, K, C)
+        f_q = self.net.quat_features(frame[None, None])
+        x = self.net.spatial_features(f_q, self._f_a, self._f_b)  # (1, 1, K, C)
         tokens = encoder.token(x[0].transpose(0, 1))  # (K, 1, C): one frame of each joint
         self._tokens[slot] = tokens[:, 0]
         self._qkv[..., slot, :] = encoder.layer.attn.project(tokens)[..., 0, :]  # (3, K, H, C/H)

@@ -6,11 +6,12 @@ retarget network runs in onnxruntime; the shape codes are still PyTorch's (compu
 character and cached on disk by the ``star`` method, ``shape_cache``).
 
 Exporting the graph takes seconds (``torch.onnx``), so the graph is kept on disk beside the
-shape codes: ``<cache>/onnx/<key>.onnx``, the key hashing the model file's bytes, the opset
-and the star-retarget and torch versions; the cache folder and ``STAR_NO_CACHE`` are those of
-``shape_cache.cache_folder``. A graph that cannot be read or stored is exported again (the
-cache is a speed-up only). onnxruntime runs on the CPU with torch's thread count, so a batch
-worker on one torch thread also runs one onnxruntime thread.
+shape codes: ``<cache>/onnx/<key>.onnx``. The key hashes the model file's bytes, the source
+files of the network and of its export, the opset and the star-retarget and torch versions.
+The cache folder and ``STAR_NO_CACHE`` are those of ``shape_cache.cache_folder``. A graph
+that cannot be read or stored is exported again (the cache is a speed-up only).
+onnxruntime runs on the CPU with torch's thread count, so a batch worker on one torch thread
+also runs one onnxruntime thread.
 """
 
 from __future__ import annotations
@@ -26,9 +27,11 @@ from torch import Tensor
 
 from ..errors import StarDependencyError, StarInputError
 from ..io import atomic_write
+from ..model import onnx_export
+from ..model import star as star_module
 from ..model.onnx_export import OPSET, RETARGET_INPUTS, retarget_onnx
 from ..model.star import StarNet
-from .shape_cache import cache_folder
+from .shape_cache import cache_folder, file_digest
 
 __all__ = ["OnnxRetarget", "onnx_session", "retarget_graph"]
 
@@ -84,8 +87,11 @@ def retarget_graph(net: StarNet, model_digest: str) -> bytes:
     folder = cache_folder()
     if folder is None or not model_digest:
         return _export(net)
+    # The network's code is part of the graph: its source files are in the key, so that an
+    # edited network (same version number) is exported again.
+    code = "|".join(file_digest(module.__file__) for module in (star_module, onnx_export))
     key = hashlib.blake2b(
-        f"{model_digest}|{OPSET}|{version('star-retarget')}|{torch.__version__}".encode(),
+        f"{model_digest}|{code}|{OPSET}|{version('star-retarget')}|{torch.__version__}".encode(),
         digest_size=32,
     ).hexdigest()
     path = folder.parent / "onnx" / f"{key}.onnx"
