@@ -61,6 +61,7 @@ nav:
   - Batch and Ray: batch.md
   - Render and viewer: render.md
   - Blender add-on: blender.md
+  - ONNX and streaming: onnx.md
   - Robustness: robustness.md
   - Development: development.md
   - Reference:
