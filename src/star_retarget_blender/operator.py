@@ -28,7 +28,7 @@ from .preferences import preferences
 from .scene_read import BoneTree, armature_meshes, export_glb, rest_matrices, sample_world_pose
 from .star_process import METHODS, ROOT_POLICIES, find_star, retarget_command, run_star
 
-__all__ = ["STAR_RETARGET_OT_retarget"]
+__all__ = ["RetargetOptions", "STAR_RETARGET_OT_retarget"]
 
 SOURCE_FILE, TARGET_FILE, RESULT_FILE = "source.bvh", "target.glb", "result.glb"
 
@@ -41,15 +41,10 @@ def _armature(name: str, role: str) -> bpy.types.Object:
     return obj
 
 
-class STAR_RETARGET_OT_retarget(bpy.types.Operator):  # noqa: N801 (Blender's CATEGORY_OT_name)
-    """Retarget the source armature's action onto the target armature with star-retarget"""
+class RetargetOptions:
+    """The settings of a retarget that the operator takes and the panel keeps, by one name
+    each (a mixin: Blender registers a class's annotations and its bases')."""
 
-    bl_idname = "star_retarget.retarget"
-    bl_label = "Retarget"
-    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (a set is what Blender reads)
-
-    source: bpy.props.StringProperty(name="Source", description="the source armature object")
-    target: bpy.props.StringProperty(name="Target", description="the target armature object")
     method: bpy.props.EnumProperty(name="Method", items=METHODS, default="star")
     root: bpy.props.EnumProperty(name="Root motion", items=ROOT_POLICIES, default="legs")
     feet_lock: bpy.props.BoolProperty(
@@ -68,6 +63,17 @@ class STAR_RETARGET_OT_retarget(bpy.types.Operator):  # noqa: N801 (Blender's CA
         ),
         subtype="FILE_PATH",
     )
+
+
+class STAR_RETARGET_OT_retarget(RetargetOptions, bpy.types.Operator):  # noqa: N801 (Blender's CATEGORY_OT_name)
+    """Retarget the source armature's action onto the target armature with star-retarget"""
+
+    bl_idname = "star_retarget.retarget"
+    bl_label = "Retarget"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (a set is what Blender reads)
+
+    source: bpy.props.StringProperty(name="Source", description="the source armature object")
+    target: bpy.props.StringProperty(name="Target", description="the target armature object")
     keep_files: bpy.props.StringProperty(
         name="Keep files in",
         description=(

@@ -2,9 +2,8 @@
 
 import bpy
 
-from .operator import STAR_RETARGET_OT_retarget
+from .operator import RetargetOptions, STAR_RETARGET_OT_retarget
 from .scene_read import armature_meshes
-from .star_process import METHODS, ROOT_POLICIES
 
 __all__ = ["STAR_RETARGET_PT_retarget", "StarRetargetSettings"]
 
@@ -19,7 +18,7 @@ def _is_armature(_settings: bpy.types.PropertyGroup, obj: bpy.types.Object) -> b
     return obj.type == "ARMATURE"
 
 
-class StarRetargetSettings(bpy.types.PropertyGroup):
+class StarRetargetSettings(RetargetOptions, bpy.types.PropertyGroup):
     """The panel's choices, kept with the scene (``scene.star_retarget``)."""
 
     source: bpy.props.PointerProperty(
@@ -27,21 +26,6 @@ class StarRetargetSettings(bpy.types.PropertyGroup):
     )
     target: bpy.props.PointerProperty(
         name="Target", type=bpy.types.Object, poll=_is_armature, description="gets the action"
-    )
-    method: bpy.props.EnumProperty(name="Method", items=METHODS, default="star")
-    root: bpy.props.EnumProperty(name="Root motion", items=ROOT_POLICIES, default="legs")
-    feet_lock: bpy.props.BoolProperty(
-        name="Foot lock", description="plant the feet where the source plants them"
-    )
-    use_frame_range: bpy.props.BoolProperty(
-        name="Frame range", description="only these frames; off: the action's own frame range"
-    )
-    frame_start: bpy.props.IntProperty(name="Start", default=1)
-    frame_end: bpy.props.IntProperty(name="End", default=250)
-    joint_map: bpy.props.StringProperty(
-        name="Joint map",
-        description="a JSON file naming the source rig's joints, for a rig star cannot map",
-        subtype="FILE_PATH",
     )
 
 

@@ -54,12 +54,7 @@ def farthest_point_sample_loop(xyz: Tensor, npoint: int) -> Tensor:
 
     Each step writes the current farthest index into its slot (a ``where`` over the slots,
     since a loop body may not write in place), then updates the distances to the chosen set.
-
-    Args:
-        xyz: (B, N, 3) points.
-        npoint: how many to choose, <= N.
-    Returns:
-        (B, npoint) long indices into N.
+    Same arguments and (B, npoint) result as ``pct.farthest_point_sample``.
     """
     B, N, _ = xyz.shape
     rows = torch.arange(B, device=xyz.device)
