@@ -62,6 +62,7 @@ nav:
   - Batch and Ray: batch.md
   - Render and viewer: render.md
   - Blender add-on: blender.md
+  - ONNX and streaming: onnx.md
   - Robustness: robustness.md
   - Outputs and limits: outputs.md
   - Development: development.md
@@ -75,6 +76,7 @@ nav:
       - star_retarget.losses: reference/losses.md
       - star_retarget.metrics: reference/metrics.md
       - star_retarget.model: reference/model.md
+      - star_retarget.batch: reference/batch.md
   - Results:
       - results/index.md
       - "2026-12-24: star_optimize tuning": results/star-optimize.md
