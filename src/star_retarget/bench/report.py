@@ -8,7 +8,9 @@ character is reported too, pooled the same way, with how many of its windows the
 penetrates more than the first baseline on the same window (``paired``). Beyond the paper:
 MSE_root (the root path alone, GT windows), foot skate and floor float (windows in which the
 source has a contact), floor penetration (every window; its max is the worst frame of all), and
-"with_contacts", every metric pooled over the windows in which the source has a contact.
+"with_contacts", every metric pooled over the windows in which the source has a contact; and
+the self-contacts kept (docs/contacts.md): precision and recall of the (frame, part pair)
+contacts and the mean gap on the missed ones, pooled over events, not averaged over windows.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from ..core import CURVATURE_JOINTS
 from ..io._atomic import atomic_write
+from ..metrics.self_contacts import SelfContactScore
 from .paired import PenComparison, compare_pen
 from .runner import PairResult, WindowResult
 
@@ -65,6 +68,10 @@ class Summary:
             vertex below the floor, and the deepest frame of all, cm.
         floor_float: mean floor float over the windows with a contact, cm.
         contact_windows: windows in which the source has a foot in contact.
+        self_contact_precision, self_contact_recall: kept / target and kept / source
+            (frame, pair) self-contacts, pooled over the windows (None without any).
+        self_contact_gap_cm: mean target gap on the missed source self-contacts, cm.
+        self_contacts: the source's (frame, pair) self-contacts in these windows.
     """
 
     mse: float | None
@@ -83,6 +90,10 @@ class Summary:
     floor_pen_max: float | None = None
     floor_float: float | None = None
     contact_windows: int = 0
+    self_contact_precision: float | None = None
+    self_contact_recall: float | None = None
+    self_contact_gap_cm: float | None = None
+    self_contacts: int = 0
 
 
 def _finite_mean(values: Sequence[float]) -> float | None:
@@ -99,6 +110,9 @@ def _summary(windows: Sequence[WindowResult], pairs: int) -> Summary:
     joints = np.mean([w.curv_joints for w in windows], axis=0) if windows else np.full(22, np.nan)
     pen = _mean([w.pen for w in has_pen])
     feet = [w.feet for w in windows if w.feet is not None]
+    contacts = sum(
+        (w.self_contacts for w in windows if w.self_contacts is not None), SelfContactScore()
+    )
     return Summary(
         mse=_mean([w.mse for w in has_gt]),
         mse_lc=_mean([w.mse_lc for w in has_gt]),
@@ -116,6 +130,10 @@ def _summary(windows: Sequence[WindowResult], pairs: int) -> Summary:
         floor_pen_max=max((f.floor_pen_max_cm for f in feet), default=None),
         floor_float=_finite_mean([f.floor_float_cm for f in feet]),
         contact_windows=sum(1 for f in feet if f.contact_frames > 0),
+        self_contact_precision=contacts.precision,
+        self_contact_recall=contacts.recall,
+        self_contact_gap_cm=contacts.gap_cm,
+        self_contacts=contacts.source,
     )
 
 
@@ -193,7 +211,9 @@ def report_json(results: Sequence[PairResult], method: str, baseline: str | None
     "characters": {target name: character entry}}.
 
     An entry holds MSE, MSE_lc, Pen (percent), Curv and pairs (Table 1), then MSE_root, skate
-    (cm/s), floor_pen, floor_pen_max, floor_float (cm) and contact_windows; "with_contacts"
+    (cm/s), floor_pen, floor_pen_max, floor_float (cm), contact_windows, then
+    self_contact_precision, self_contact_recall, self_contact_gap_cm (cm) and self_contacts
+    (the source's (frame, pair) self-contacts, docs/contacts.md); "with_contacts"
     is the pooled entry over the windows in which the source has a contact. A character entry
     holds Pen, MSE_lc, Curv and windows, pooled like a subset, and windows_above_baseline: of
     the windows where both have Pen, those where ``method``'s Pen is above ``baseline``'s
@@ -213,6 +233,10 @@ def report_json(results: Sequence[PairResult], method: str, baseline: str | None
             "floor_pen_max": summary.floor_pen_max,
             "floor_float": summary.floor_float,
             "contact_windows": summary.contact_windows,
+            "self_contact_precision": summary.self_contact_precision,
+            "self_contact_recall": summary.self_contact_recall,
+            "self_contact_gap_cm": summary.self_contact_gap_cm,
+            "self_contacts": summary.self_contacts,
         }
 
     subsets, average = summarize(results, method)
@@ -248,6 +272,18 @@ def _feet_row(label: str, s: Summary) -> str:
     return (
         f"| {label} | {_fmt(s.mse_root, 4)} | {_fmt(s.skate, 2)} | {_fmt(s.floor_pen, 2)} "
         f"| {_fmt(s.floor_pen_max, 2)} | {_fmt(s.floor_float, 2)} | {s.contact_windows} |"
+    )
+
+
+_CONTACTS_HEADER = (
+    "| | precision | recall | gap on missed cm | source contacts |\n|---|---|---|---|---|"
+)
+
+
+def _contacts_row(label: str, s: Summary) -> str:
+    return (
+        f"| {label} | {_fmt(s.self_contact_precision, 3)} | {_fmt(s.self_contact_recall, 3)} "
+        f"| {_fmt(s.self_contact_gap_cm, 2)} | {s.self_contacts} |"
     )
 
 
@@ -314,6 +350,9 @@ def _markdown(
     lines += ["", "## Root and feet (pooled)", "", _FEET_HEADER]
     for m in methods:
         lines.append(_feet_row(m, summaries[m][1]))
+    lines += ["", "## Self-contacts (pooled over (frame, pair) events)", "", _CONTACTS_HEADER]
+    for m in methods:
+        lines.append(_contacts_row(m, summaries[m][1]))
     lines += ["", "Windows in which the source has a foot contact:", "", header]
     for m in methods:
         lines.append(_row(m, summarize(results, m, with_contacts=True)[1]))
@@ -385,7 +424,9 @@ def write_windows_csv(
 
     Columns: method ("source" for the source row), subset, source_motion, target_character,
     start, mse, mse_lc, mse_sq, pen (fraction), curv (12-joint mean, m/s²), mse_root, skate
-    (cm/s), floor_pen, floor_pen_max, floor_float (cm), contact_frames; empty = none.
+    (cm/s), floor_pen, floor_pen_max, floor_float (cm), contact_frames,
+    self_contact_precision, self_contact_recall, self_contact_gap_cm (cm), self_contacts
+    (the source's (frame, pair) self-contacts in the window); empty = none.
     """
 
     def text(value: float | None) -> str:
@@ -397,6 +438,8 @@ def write_windows_csv(
             ("method", "subset", "source_motion", "target_character", "start")
             + ("mse", "mse_lc", "mse_sq", "pen", "curv", "mse_root")
             + ("skate", "floor_pen", "floor_pen_max", "floor_float", "contact_frames")
+            + ("self_contact_precision", "self_contact_recall", "self_contact_gap_cm")
+            + ("self_contacts",)
         )
         for method in [SOURCE_ROW, *methods]:
             for result in results:
@@ -407,8 +450,13 @@ def write_windows_csv(
                         text(f.skate_cm_s), text(f.floor_pen_cm), text(f.floor_pen_max_cm),
                         text(f.floor_float_cm), str(f.contact_frames),
                     )  # fmt: skip
+                    c = w.self_contacts
+                    contacts = ("",) * 4 if c is None else (
+                        text(c.precision), text(c.recall), text(c.gap_cm), str(c.source),
+                    )  # fmt: skip
                     writer.writerow(
                         (method, result.pair.subset, result.pair.source_motion,
                          result.pair.target_character, w.start, text(w.mse), text(w.mse_lc),
-                         text(w.mse_sq), text(w.pen), text(curv), text(w.mse_root), *feet)
+                         text(w.mse_sq), text(w.pen), text(curv), text(w.mse_root), *feet,
+                         *contacts)
                     )  # fmt: skip

@@ -21,6 +21,9 @@ motion), every 120-frame window is an independent sample:
   (``LOCK_SUFFIX``) is NAME followed by the foot-lock pass in that world; its root move (up or
   down) is added to the world positions of MSE, and its leg rotations go into everything. NAME
   runs once per window for both rows, and the frames the lock leaves alone reuse NAME's Pen.
+- Self-contacts (``data.self_contacts``, docs/contacts.md): the source's from its whole clip on
+  its own mesh (a proxy body fitted to its skeleton when it has none), sliced per window; each
+  row's on the target posed as for Pen, scored against them (``SelfContactScore``).
 
 Speed: each file is read and encoded once per runner (its caches live on the instance);
 vertices are skinned in float32; a frame's penetration is reused when the same target is
@@ -41,8 +44,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ..core import CANONICAL_PARENTS, Character
+from ..core import CANONICAL_PARENTS, Character, Skeleton
 from ..data.scoring import PenetrationScorer
+from ..data.self_contacts import ContactBody, proxy_character
 from ..errors import StarInputError
 from ..geometry import forward_kinematics
 from ..geometry.representation import (
@@ -55,6 +59,7 @@ from ..geometry.representation import (
 from ..geometry.windows import window_starts
 from ..io import load_character, load_motion
 from ..metrics import FootContacts, joint_curvature, mse, mse_sq
+from ..metrics.self_contacts import SelfContactScore, score_self_contacts
 from ..retarget.api import target_offsets
 from ..retarget.feet import FootGeometry, FootReport, foot_report, positions_contacts
 from ..retarget.footlock import foot_lock
@@ -91,6 +96,8 @@ class WindowResult:
         trajectory_cm: (T, 3) local position of ``TRAJECTORY_JOINT``, cm.
         mse_root: MSE of the root joint alone against GT (None without GT).
         feet: the foot metrics against the source's contacts (None for the source row).
+        self_contacts: the self-contacts kept of the source's (None for the source row, or
+            when the runner measures none).
     """
 
     start: int
@@ -103,6 +110,7 @@ class WindowResult:
     trajectory_cm: np.ndarray
     mse_root: float | None = None
     feet: FootReport | None = None
+    self_contacts: SelfContactScore | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,6 +168,7 @@ class Runner:
             "height", the paper's protocol). The GT row's MSE uses it too (the source's global
             motion, as [C] measures every row).
         pen: compute Pen (the slowest metric by far); False leaves it None everywhere.
+        self_contacts: measure the self-contacts kept (``WindowResult.self_contacts``).
     """
 
     def __init__(
@@ -173,11 +182,13 @@ class Runner:
         lbs_skeleton: Literal["motion", "npz"] = "motion",
         root: str = BENCHMARK_ROOT,
         pen: bool = True,
+        self_contacts: bool = True,
     ) -> None:
         if lbs_skeleton not in ("motion", "npz"):
             raise ValueError(f"lbs_skeleton must be 'motion' or 'npz', got {lbs_skeleton!r}")
         self.root = check_root_policy(root)
         self.pen = pen
+        self.self_contacts = self_contacts
         options = options or {}
         built = {
             base: build_method(base, checkpoint, options.get(base))
@@ -195,6 +206,9 @@ class Runner:
         self._targets: dict[Path, PenetrationScorer] = {}
         self._feet_geometry: dict[Path, FootGeometry] = {}
         self._pen: dict[tuple[Path, bytes, bytes], float] = {}  # per frame
+        self._bodies: dict[Path, ContactBody] = {}
+        self._source_contacts: dict[tuple[Path, Path | None], Tensor] = {}  # (T, P) per clip
+        self._contacts: dict[tuple[Path, bytes, bytes], Tensor] = {}  # (P,) per target frame
 
     # -- cached inputs -------------------------------------------------------------------
     def _clip(self, path: Path) -> _Clip:
@@ -237,6 +251,46 @@ class Runner:
         if path not in self._targets:
             self._targets[path] = PenetrationScorer(self._character(path))
         return self._targets[path]
+
+    def _body(self, path: Path) -> ContactBody:
+        if path not in self._bodies:
+            self._bodies[path] = ContactBody(self._character(path))
+        return self._bodies[path]
+
+    def _source_self_contacts(self, pair: Pair, clip: _Clip) -> Tensor:
+        """(T, P) pair distances of the source's whole clip on its mesh, or a proxy's, cm."""
+        key = (pair.source_motion, pair.source_character)
+        if key not in self._source_contacts:
+            tensors = clip.tensors
+            if pair.source_character is None:
+                proxy = proxy_character(Skeleton.canonical(tensors.offsets.numpy()))
+                body, offsets = ContactBody(proxy), torch.tensor(proxy.skeleton.offsets_cm)
+            else:
+                body, offsets = self._body(pair.source_character), tensors.offsets
+            self._source_contacts[key] = body.distances(
+                tensors.rotations, offsets, tensors.height_cm
+            )
+        return self._source_contacts[key]
+
+    def _target_self_contacts(
+        self, target_path: Path, rotations: Tensor, offsets: Tensor
+    ) -> Tensor:
+        """(T, P) pair distances of the target posed as for Pen, computed once per frame."""
+        if self.lbs_skeleton == "npz":
+            offsets = torch.tensor(self._character(target_path).skeleton.offsets_cm)
+        lbs = offsets.detach().to(torch.float64).clone()
+        lbs[0] = 0.0
+        rotations = rotations.to(torch.float64)
+        skeleton_key = _digest(lbs)
+        keys = [(target_path, skeleton_key, _digest(frame)) for frame in rotations]
+        todo = {key: t for t, key in enumerate(keys) if key not in self._contacts}
+        if todo:
+            frames = torch.tensor(list(todo.values()))
+            distances = self._body(target_path).distances(
+                rotations[frames], lbs, float(height_cm(offsets))
+            )
+            self._contacts.update(zip(todo, distances, strict=True))
+        return torch.stack([self._contacts[key] for key in keys])
 
     # -- metrics -------------------------------------------------------------------------
     def _penetration(self, target_path: Path, rotations: Tensor, offsets: Tensor) -> np.ndarray:
@@ -310,6 +364,7 @@ class Runner:
         start: int,
         root_shift: Tensor | None,
         feet: FootReport,
+        source_contacts: tuple[Tensor, float] | None,
     ) -> WindowResult:
         _, local = forward_kinematics(rotations.to(torch.float64), offsets, CANONICAL_PARENTS)
         errors: tuple[float | None, ...] = (None, None, None, None)
@@ -328,6 +383,13 @@ class Runner:
         pen_frames = None
         if self.pen and pair.target_character.stem not in self.exclude_from_pen:
             pen_frames = self._penetration(pair.target_character, rotations, offsets)
+        self_contacts = None
+        if source_contacts is not None:
+            source_cm, source_size = source_contacts
+            target_cm = self._target_self_contacts(pair.target_character, rotations, offsets)
+            self_contacts = score_self_contacts(
+                source_cm, target_cm, source_size, float(height_cm(offsets))
+            )
         return WindowResult(
             start=start,
             mse=errors[0],
@@ -339,6 +401,7 @@ class Runner:
             trajectory_cm=local[:, TRAJECTORY_JOINT].numpy(),
             mse_root=errors[3],
             feet=feet,
+            self_contacts=self_contacts,
         )
 
     def run(self, pair: Pair, starts: Sequence[int] | None = None) -> PairResult:
@@ -404,6 +467,10 @@ class Runner:
             )  # fmt: skip
             stop = start + self.window_frames
             contacts = source.contacts.slice(start, stop)
+            source_contacts = None
+            if self.self_contacts:
+                whole = self._source_self_contacts(pair, source)
+                source_contacts = (whole[start:stop], source.tensors.height_cm)
             displacement = root_displacement(
                 window_a.displacement, self.root, window_a.offsets, offsets
             )
@@ -436,7 +503,7 @@ class Runner:
                     )  # fmt: skip
                 result = self._evaluate(
                     pair, rotations, offsets, displacement, source.fps, window_b, start,
-                    root_shift, feet,
+                    root_shift, feet, source_contacts,
                 )  # fmt: skip
                 method_windows[name].append(result)
         return PairResult(pair, source_windows, method_windows)

@@ -5,7 +5,8 @@ foot lock (--feet), and the result's foot skate and floor penetration against th
 foot contacts (``retarget.feet``). ``--metrics`` adds the
 penetration rate Pen (% of limb vertices inside another body part, lower is better) and the
 curvature Curv (mean acceleration of the 12 limb joints in m/s², lower is smoother) of Copy
-and of the result on the target; they cost a skinning pass per frame, so they are asked for.
+and of the result on the target, and the source's self-contacts they keep (precision, recall,
+mean gap on the missed ones: docs/contacts.md); they cost skinning passes, so they are asked for.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from ..core import Character, Motion
 from ..data.scoring import score_motion
+from ..data.self_contacts import score_motion_self_contacts
 from ..retarget import retarget
 from ..retarget.feet import FootReport, motion_contacts, motion_foot_report
 from ..retarget.root import DEFAULT_ROOT
@@ -67,6 +69,12 @@ class ClipSummary:
     copy_curv: float | None = None
     pen_pct: float | None = None
     curv: float | None = None
+    copy_self_contact_precision: float | None = None
+    copy_self_contact_recall: float | None = None
+    copy_self_contact_gap_cm: float | None = None
+    self_contact_precision: float | None = None
+    self_contact_recall: float | None = None
+    self_contact_gap_cm: float | None = None
 
 
 def summarise(
@@ -80,11 +88,14 @@ def summarise(
     *,
     root: str = DEFAULT_ROOT,
     feet: str | None = None,
+    source: Character | None = None,
 ) -> ClipSummary:
     """The summary of one clip, its feet against ``motion``'s contacts; with ``metrics``,
-    Copy is run too (with the same ``root`` and ``feet``) to compare against."""
+    Copy is run too (with the same ``root`` and ``feet``) to compare against, and both are
+    scored against the self-contacts of ``motion`` on ``source`` (a proxy body if None)."""
     foot = motion_foot_report(result, target, motion_contacts(motion))
     scores = {}
+    contacts: tuple[float | None, ...] = ()
     if metrics:
         copy = (
             result
@@ -92,6 +103,9 @@ def summarise(
             else retarget(motion, None, target, "copy", root=root, feet=feet)
         )
         scores = {"copy": score_motion(copy, target), "result": score_motion(result, target)}
+        for clip in (copy, result):
+            kept = score_motion_self_contacts(motion, clip, target, source)
+            contacts += (kept.precision, kept.recall, kept.gap_cm)
     return ClipSummary(
         motion.name,
         result.num_frames,
@@ -106,8 +120,9 @@ def summarise(
         *(None if math.isnan(x) else x for x in _foot_figures(foot)),
         *(
             (scores["copy"].pen_pct, scores["copy"].curv, scores["result"].pen_pct,
-             scores["result"].curv) if scores else ()
+             scores["result"].curv) if scores else (None,) * 4
         ),
+        *contacts,
     )  # fmt: skip
 
 
@@ -143,4 +158,15 @@ def print_summary(args: argparse.Namespace, summary: ClipSummary) -> None:
             f"; Pen {summary.copy_pen_pct:.2f} % (copy) -> {summary.pen_pct:.2f} %"
             f", Curv {summary.copy_curv:.2f} -> {summary.curv:.2f} m/s² (lower is better)"
         )
+    if summary.self_contact_recall is not None:
+        line += (
+            f"; self-contacts kept {_ratio(summary.copy_self_contact_recall)} (copy) ->"
+            f" {_ratio(summary.self_contact_recall)}, precision"
+            f" {_ratio(summary.copy_self_contact_precision)} ->"
+            f" {_ratio(summary.self_contact_precision)}"
+        )
     print(line + f"; wrote {', '.join(summary.outputs)}")
+
+
+def _ratio(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"

@@ -10,8 +10,9 @@ A folder gets one line per file.
 A missing canonical joint is reported (exit status 0) unless --strict is given; loading the
 file for retargeting fails instead. A file that cannot be read at all is an error (exit 1).
 A format holding both (FBX, glTF) is reported as a character when it has a skinned mesh,
-else as a motion. --contacts adds a motion's foot contacts (retarget.feet): per foot, the
-share of frames in contact, the contacts as [start, stop) frame ranges and, in JSON, one
+else as a motion. --contacts adds a motion's foot contacts (retarget.feet) and its self-contacts
+(data.self_contacts, on a proxy body: docs/contacts.md): per foot or part pair, the
+share of frames in contact, the contacts as [start, stop) frame ranges and, for feet in JSON, one
 label a frame ("1" in contact).
 """
 
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         return _folder(args)
     from .. import rig  # the readers (and torch) load here, not at star inspect --help
     from ..retarget.selection import clip_choice
-    from .inspect_report import contacts_report, inspect_file
+    from .inspect_report import contacts_report, inspect_file, self_contacts_report
 
     report = inspect_file(args.path, args)
     if args.strict and report["missing_canonical"]:
@@ -108,11 +109,12 @@ def run(args: argparse.Namespace) -> int:
     if args.contacts:
         if report["kind"] != "motion":
             raise StarInputError(args.path, "a character file has no foot contacts (--contacts)")
-        report["contacts"] = contacts_report(
-            args.path,
-            clip=clip_choice(args.path, args.clip),
-            joint_map=None if args.joint_map is None else rig.read_name_map(args.joint_map),
-        )
+        chosen = {
+            "clip": clip_choice(args.path, args.clip),
+            "joint_map": None if args.joint_map is None else rig.read_name_map(args.joint_map),
+        }
+        report["contacts"] = contacts_report(args.path, **chosen)
+        report["self_contacts"] = self_contacts_report(args.path, **chosen)
     if args.json:
         print(_strict_json(report, args.path))
         return 0
@@ -159,6 +161,18 @@ def run(args: argparse.Namespace) -> int:
                 f" [start-stop): {ranges}",
             )
         )
+    if "self_contacts" in report:
+        touching = report["self_contacts"]["pairs"]
+        rows.append(
+            (
+                "self contacts",
+                f"{len(touching)} part pairs within"
+                f" {report['self_contacts']['threshold_cm']:.1f} cm on a proxy body",
+            )
+        )
+        for name, pair in touching.items():
+            ranges = ", ".join(f"{a}-{b}" for a, b in pair["segments"])
+            rows.append((name, f"{100 * pair['fraction']:.1f} % of frames [start-stop): {ranges}"))
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
         print(_wrap(label, value, width))

@@ -13,13 +13,15 @@ from typing import Any
 
 from .. import io, rig
 from ..core import CANONICAL_JOINTS, CANONICAL_PARENTS, Motion, Skeleton
+from ..data.self_contacts import motion_self_contacts
 from ..errors import StarInputError
+from ..metrics.self_contacts import CONTACT_FRACTION, CONTACT_PAIRS
 from ..retarget.feet import motion_contacts
 from ..retarget.selection import clip_choice
 from ..rig.rest_pose import canonicalize_motion
 from ..rig.rig_mapping import closest_name_map
 
-__all__ = ["contacts_report", "folder_reports", "inspect_file"]
+__all__ = ["contacts_report", "folder_reports", "inspect_file", "self_contacts_report"]
 
 
 def _bone_sum_height_cm(mapping: rig.RigMapping) -> float | None:
@@ -115,6 +117,30 @@ def contacts_report(
             "labels": "".join("1" if x else "0" for x in labels),
         }
     return report
+
+
+def self_contacts_report(
+    path: Path, *, clip: int | str | None = None, joint_map: rig.NameMap | None = None
+) -> dict[str, Any]:
+    """``star inspect --contacts``'s ``self_contacts`` key: the body measured (a motion file has
+    no mesh: the procedural proxy fitted to its skeleton), ``threshold_cm``, and per part pair
+    in contact at least once (``metrics.CONTACT_PAIRS``) its ``fraction`` and ``segments``.
+
+    Raises:
+        StarInputError: if the file is not a motion on a rig that folds onto the canonical joints.
+    """
+    motion = io.load_motion(path, clip=clip, joint_map=joint_map)
+    threshold_cm = CONTACT_FRACTION * motion.skeleton.height_cm
+    touching = motion_self_contacts(motion) <= threshold_cm  # (T, P)
+    pairs = {}
+    for p, pair in enumerate(CONTACT_PAIRS):
+        labels = [bool(x) for x in touching[:, p]]
+        if any(labels):
+            pairs[pair.name] = {
+                "fraction": sum(labels) / len(labels),
+                "segments": _segments(labels),
+            }
+    return {"body": "proxy", "threshold_cm": threshold_cm, "pairs": pairs}
 
 
 def _motion_part(

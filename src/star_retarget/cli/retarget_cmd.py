@@ -160,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
         args.metrics,
         root=args.root,
         feet=args.feet,
+        source=source,
     )
     print_summary(args, summary)
     return 0
