@@ -58,6 +58,7 @@ nav:
   - The benchmark: benchmark.md
   - Formats and rigs: formats.md
   - Feet and root: feet-and-root.md
+  - Self-contacts: contacts.md
   - Batch and Ray: batch.md
   - Render and viewer: render.md
   - Blender add-on: blender.md
