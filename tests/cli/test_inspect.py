@@ -231,7 +231,14 @@ def test_contacts_of_a_walk(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     path = write_clip(SLIM, tmp_path / "walk.bvh")
     assert main(["inspect", "--json", "--contacts", str(path)]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert set(report) == JSON_KEYS | {"contacts"}
+    assert set(report) == JSON_KEYS | {"contacts", "self_contacts"}
+    own = report["self_contacts"]
+    assert own["body"] == "proxy" and own["threshold_cm"] == pytest.approx(
+        0.02 * report["bone_sum_height_cm"]
+    )
+    assert "left_hand-head" not in own["pairs"]  # a walk and a clap never reach the head
+    for pair in own["pairs"].values():
+        assert 0.0 < pair["fraction"] <= 1.0 and pair["segments"]
     for foot in ("left", "right"):
         contact = report["contacts"][foot]
         labels = contact["labels"]
