@@ -59,6 +59,7 @@ nav:
   - Formats and rigs: formats.md
   - Rigs in other axes: rig-axes.md
   - Feet and root: feet-and-root.md
+  - Self-contacts: contacts.md
   - Batch and Ray: batch.md
   - Render and viewer: render.md
   - Blender add-on: blender.md

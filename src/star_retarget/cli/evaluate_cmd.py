@@ -96,6 +96,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         " after it (a method named NAME+lock is that row alone)",
     )
     parser.add_argument(
+        "--self-contacts",
+        action="store_true",
+        help="also measure the source's self-contacts each row keeps (docs/contacts.md; slow)",
+    )
+    parser.add_argument(
         "--no-pen",
         action="store_true",
         help="skip Pen, the slowest metric (every other number is unchanged)",
@@ -182,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
         lbs_skeleton=args.lbs_skeleton,
         root=args.root,
         pen=not args.no_pen,
+        self_contacts=args.self_contacts,
     )
     started, cpu_started = time.perf_counter(), _cpu_seconds()
     with logging_redirect_tqdm():

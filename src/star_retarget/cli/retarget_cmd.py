@@ -159,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
         args.metrics,
         root=args.root,
         feet=args.feet,
+        source=source,
+        self_contacts=args.self_contacts,
     )
     print_summary(args, summary)
     return 0
