@@ -85,7 +85,7 @@ def _warn_if_bfloat16_is_emulated(config: TrainConfig, device: torch.device) -> 
         return
     if not (torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()):
         log.warning(
-            "matmul=bfloat16 on a CPU without bfloat16 units (AVX512-BF16 or AMX): the "
+            "matmul=bfloat16 on a CPU without bfloat16 matrix units: the "
             "products are emulated, several times slower than float32 here"
         )
 
