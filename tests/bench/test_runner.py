@@ -19,6 +19,10 @@ from star_retarget.metrics import penetration_counts
 
 CLIP = "Injured Walk Left Turn"  # 121 frames on every SAN rig
 FEET_KEYS = {"MSE_root", "skate", "floor_pen", "floor_pen_max", "floor_float", "contact_windows"}
+# Null unless star evaluate --self-contacts (docs/contacts.md).
+SELF_CONTACT_KEYS = {
+    "self_contact_precision", "self_contact_recall", "self_contact_gap_cm", "self_contacts",
+}  # fmt: skip
 
 
 def _pair(data: Path, source_rig: str, source: str, target: str, gt_rig: str | None) -> Pair:
@@ -150,7 +154,10 @@ def test_star_evaluate_writes_the_report(shared_data: Path, tmp_path: Path) -> N
     assert set(report["subsets"]) == {"A", "B"}
     for entry in [*report["subsets"].values(), report["average"], report["with_contacts"]]:
         assert list(entry)[:5] == ["MSE", "MSE_lc", "Pen", "Curv", "pairs"]  # Table 1 first
-        assert set(entry) == {"MSE", "MSE_lc", "Pen", "Curv", "pairs"} | FEET_KEYS
+        assert (
+            set(entry) == {"MSE", "MSE_lc", "Pen", "Curv", "pairs"} | FEET_KEYS | SELF_CONTACT_KEYS
+        )
+        assert entry["self_contact_recall"] is None  # not asked for
     assert report["average"]["skate"] > 0 and report["average"]["contact_windows"] > 0
     assert report["subsets"]["B"]["MSE"] is None and report["subsets"]["B"]["Pen"] is None  # XBot
     assert 0 < report["subsets"]["A"]["Pen"] < 50  # percent
