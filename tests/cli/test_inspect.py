@@ -165,7 +165,7 @@ def test_npz_missing_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
 
 
 def test_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert_one_line_error(tmp_path / "nowhere.bvh", "cannot read file", capsys)
+    assert_one_line_error(tmp_path / "nowhere.bvh", "not found", capsys)
 
 
 def test_unsupported_suffix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

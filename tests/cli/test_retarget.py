@@ -174,7 +174,9 @@ def test_bad_calls(files, tmp_path, capsys, extra, message) -> None:
 def test_bad_outputs(files, tmp_path, capsys) -> None:
     argv = ["retarget", str(files["clip"]), "--target", str(files["stout"])]
     assert main([*argv, "-o", str(tmp_path / "out.fbx")]) == ExitStatus.ERROR
-    assert "unsupported output type; expected one of .bvh, .bvh.gz, .glb" in capsys.readouterr().err
+    assert "unsupported output type; name a file ending in .bvh, .bvh.gz, .glb" in (
+        capsys.readouterr().err
+    )
     argv = ["retarget", str(files["clip"].parent), "--target", str(files["stout"])]
     assert main([*argv, "-o", str(tmp_path / "a"), "-o", str(tmp_path / "b")]) == ExitStatus.ERROR
     assert "exactly one -o OUTDIR" in capsys.readouterr().err

@@ -21,6 +21,7 @@ from enum import IntEnum
 from types import FrameType
 
 from ..errors import StarError
+from .parser import StarParser, unknown_arguments_message
 
 __all__ = ["ExitStatus", "Terminated", "build_parser", "main"]
 
@@ -71,7 +72,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; ``command``'s subparser in full (all of them when None), the others by
     name and help line only."""
-    parser = argparse.ArgumentParser(
+    parser = StarParser(
         prog="star",
         description=__doc__.splitlines()[0],
         epilog="Run 'star COMMAND --help' for a command's options.",
@@ -81,7 +82,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument(
         "--traceback", action="store_true", help="show the Python traceback of an internal error"
     )
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    subparsers = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=StarParser
+    )
     for name, (module, summary) in _COMMANDS.items():
         if command is None or name == command:
             importlib.import_module(f"{__name__}.{module}").register(subparsers)
@@ -98,7 +101,11 @@ def _command(argv: list[str]) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(_command(argv))
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # answered by the command's own parser, which knows its flags
+        command = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        sub = command.choices[args.command]
+        sub.error(unknown_arguments_message(extras, sub))
     level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
     logging.basicConfig(
         level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr

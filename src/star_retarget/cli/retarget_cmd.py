@@ -46,6 +46,7 @@ from ..retarget.footlock import FEET_MODES
 from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
 from .batch_summary import print_batch_summary
 from .clip_summary import add_summary_options, print_summary, summarise
+from .input_roles import check_motion_path, load_role_character
 from .method_options import add_method_options, method_options
 from .motion_options import add_motion_options, load_chosen_motion, motion_selection
 
@@ -138,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
     options = method_options(args)
     if args.motion.is_dir():
         return _run_folder(args, options)
+    check_motion_path(args.motion)
     if len(args.target) != 1:
         raise StarError("several --target need a folder of motions; give one for one file")
     given = [f"--{k}" for k in ("jobs", "address") if getattr(args, k) is not None]
@@ -148,8 +150,8 @@ def run(args: argparse.Namespace) -> int:
         raise StarError("--format is for a folder of motions; name each output file with -o")
     for path in args.output:
         output_format(path)  # a bad suffix fails before any work
-    target = io.load_character(args.target[0])
-    source = None if args.source is None else io.load_character(args.source)
+    target = load_role_character(args.target[0], "--target")
+    source = None if args.source is None else load_role_character(args.source, "--source")
     io.check_outputs(args.output, (args.motion, args.target[0], args.source))  # all, before any
     started = time.perf_counter()
     motion, source_rig_motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
@@ -183,8 +185,8 @@ def _run_folder(args: argparse.Namespace, options: dict[str, object]) -> int:
     _check_folder_options(args)
     if args.jobs is not None and args.jobs < 1:
         raise StarError(f"--jobs must be >= 1, got {args.jobs}")
-    targets = [io.load_character(path) for path in args.target]
-    source = None if args.source is None else io.load_character(args.source)
+    targets = [load_role_character(path, "--target") for path in args.target]
+    source = None if args.source is None else load_role_character(args.source, "--source")
     started = time.perf_counter()
     items = retarget_folder(
         args.motion,

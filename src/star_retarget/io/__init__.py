@@ -146,13 +146,28 @@ def _unsupported(path: Path, tables: dict[str, object]) -> StarInputError:
     return StarInputError(path, f"unsupported file type; expected one of {', '.join(tables)}")
 
 
+def _existing(path: str | os.PathLike) -> Path:
+    """``path`` as a ``Path`` if a file is there: a reader says "not found" before it
+    looks at the type (a misspelt folder is not an "unsupported file type").
+
+    Raises:
+        StarInputError: if nothing, or a folder, is at ``path``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise StarInputError(path, "not found")
+    if path.is_dir():
+        raise StarInputError(path, "is a folder; expected a file")
+    return path
+
+
 def file_kinds(path: str | os.PathLike) -> tuple[Literal["character", "motion"], ...]:
     """The kinds of object this path's suffix can be read as, character first.
 
     Raises:
         StarInputError: for an unsupported suffix.
     """
-    path = Path(path)
+    path = _existing(path)
     kinds: list[Literal["character", "motion"]] = []
     if _suffix(path, _CHARACTER_READERS) is not None:
         kinds.append("character")
@@ -213,7 +228,7 @@ def load_motion(
         StarInputError: if the file is unreadable or malformed, the clip is not in it (a
             BVH file's one clip is 0, or its stem), or (canonical) the rig cannot be mapped.
     """
-    path = Path(path)
+    path = _existing(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
     reader = _MOTION_READERS[suffix]
@@ -237,7 +252,7 @@ def clip_names(path: str | os.PathLike) -> list[str]:
     Raises:
         StarInputError: for an unsupported suffix or an unreadable file.
     """
-    path = Path(path)
+    path = _existing(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
     if suffix not in _CLIP_LISTERS:
@@ -258,7 +273,7 @@ def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Charac
     Raises:
         StarInputError: if the file is unreadable, malformed or lacks a field.
     """
-    path = Path(path)
+    path = _existing(path)
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
     with open_binary(path) as stream:

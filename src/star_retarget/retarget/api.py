@@ -153,7 +153,11 @@ def output_format(path: str | os.PathLike) -> str:
         if name.endswith(f".{fmt}"):
             return fmt
     expected = ", ".join(f".{fmt}" for fmt in OUTPUT_FORMATS)
-    raise StarInputError(path, f"unsupported output type; expected one of {expected}")
+    raise StarInputError(
+        path,
+        f"unsupported output type; name a file ending in {expected}"
+        " (a folder is the output of a folder of motions)",
+    )
 
 
 def save_result(

@@ -66,10 +66,22 @@ def frame_range(text: str, num_frames: int, fps: float) -> tuple[int, int]:
         return default if seconds is None else round(float(seconds) * fps)
 
     start, stop = frame(ends[0], 0), frame(ends[1], num_frames)
+    # The answer is in the unit of the question: seconds if either end was in seconds.
+    in_seconds = any(match.group(2) is not None for match in ends)
     if stop > num_frames:
-        raise StarError(f"--frames {text!r}: the clip has {num_frames} frames (0:{num_frames})")
+        if in_seconds:
+            length_s = (num_frames - 1) / fps  # frame 0 is at t = 0 (Motion.duration_s)
+            raise StarError(
+                f"--frames {text!r}: the clip is {length_s:.2f} s long ({num_frames} frames at"
+                f" {fps:g} fps); give a range within 0s:{length_s:.2f}s"
+            )
+        raise StarError(
+            f"--frames {text!r}: the clip has {num_frames} frames; give a range within"
+            f" 0:{num_frames}"
+        )
     if start >= stop:
-        raise StarError(f"--frames {text!r}: no frames in [{start}, {stop})")
+        where = f"{start / fps:g} s to {stop / fps:g} s" if in_seconds else f"[{start}, {stop})"
+        raise StarError(f"--frames {text!r}: no frames in {where}; the end must follow the start")
     return start, stop
 
 

@@ -1,0 +1,56 @@
+"""Which file goes where on a command line: the motion first, characters after --target and
+--source. A file in the wrong place gets one line that says which goes where.
+
+Checked from the files' suffixes (and, for the formats that hold both, their clips or mesh)
+before any work, so ``star retarget Mousey.npz --target walk.bvh`` answers at once.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import io
+from ..core import Character
+from ..errors import StarInputError
+
+__all__ = ["check_motion_path", "load_role_character", "USAGE_HINT"]
+
+USAGE_HINT = "the motion goes first: star retarget MOTION --target CHARACTER -o OUT"
+
+
+def _characters() -> str:
+    return ", ".join(io.supported_suffixes()["character"])
+
+
+def check_motion_path(path: Path) -> None:
+    """Refuse a motion argument that is no motion file: missing, a character, no clip.
+
+    Raises:
+        StarInputError: naming the file and what to give instead.
+    """
+    kinds = io.file_kinds(path)  # "not found" and an unsupported type come first
+    if "motion" not in kinds:
+        raise StarInputError(path, f"a character file, not a motion; {USAGE_HINT}")
+    if "character" in kinds and not io.clip_names(path):
+        raise StarInputError(path, f"a character with no animation, not a motion; {USAGE_HINT}")
+
+
+def load_role_character(path: Path, flag: str) -> Character:
+    """The character given to ``flag`` (--target, --source), or one line saying it is a motion.
+
+    Raises:
+        StarInputError: for a motion file, a file with no skinned mesh, or a reader's error.
+    """
+    kinds = io.file_kinds(path)
+    if "character" not in kinds:
+        raise StarInputError(
+            path, f"a motion file; {flag} takes a character ({_characters()}), {USAGE_HINT}"
+        )
+    try:
+        return io.load_character(path)
+    except StarInputError as err:
+        if "motion" in kinds and "no skinned mesh" in err.cause:
+            raise StarInputError(
+                path, f"{err.cause}: a motion only; {flag} takes a character, {USAGE_HINT}"
+            ) from err
+        raise
