@@ -21,7 +21,7 @@ __all__ = ["StarParser", "did_you_mean", "unknown_arguments_message"]
 
 
 def did_you_mean(word: str, candidates: Iterable[str]) -> str:
-    """" did you mean 'X'?" for the candidates closest to ``word`` (difflib), or ""."""
+    """The suggestion ' did you mean X?' for the candidates closest to ``word`` (difflib), or ''."""
     close = difflib.get_close_matches(word, list(candidates), n=2, cutoff=0.6)
     if not close:
         return ""
