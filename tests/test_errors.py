@@ -17,3 +17,11 @@ def test_errors_survive_pickling() -> None:
     )
     dependency = pickle.loads(pickle.dumps(StarDependencyError("ufbx", "fbx")))
     assert str(dependency) == str(StarDependencyError("ufbx", "fbx"))
+
+
+def test_a_missing_default_dependency_names_the_package() -> None:
+    # ufbx is in the default install: no extra to name, the install itself is broken.
+    assert str(StarDependencyError("ufbx", None)) == (
+        "this needs the package 'ufbx': pip install 'ufbx'"
+    )
+    assert "star-retarget[render]" in str(StarDependencyError("moderngl", "render"))

@@ -29,13 +29,16 @@ class StarInputError(StarError):
 
 
 class StarDependencyError(StarError):
-    """An optional dependency is missing; the message names the extra to install."""
+    """A dependency is missing; the message names the extra (or the package) to install."""
 
-    def __init__(self, package: str, extra: str) -> None:
+    def __init__(self, package: str, extra: str | None) -> None:
         self.package, self.extra = package, extra
+        if extra is None:  # a dependency of the default install: the install is broken
+            super().__init__(f"this needs the package '{package}': pip install '{package}'")
+            return
         super().__init__(
             f"this needs the optional package '{package}': pip install 'star-retarget[{extra}]'"
         )
 
-    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+    def __reduce__(self) -> tuple[type, tuple[str, str | None]]:
         return type(self), (self.package, self.extra)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+import star_retarget.io as star_io
 from star_retarget.core import Motion
 from star_retarget.errors import StarDependencyError, StarInputError
 from star_retarget.geometry.posing import motion_fk, skin_character
@@ -117,12 +118,24 @@ def test_every_ortiz_clip_equals_its_bvh_twin(shared_data: Path, name: str) -> N
 def test_clip_selection(shared_data: Path) -> None:
     path = shared_data / "fbx" / "x_bot.fbx"
     assert fbx.clip_names(open_binary(path), path) == ["Take 001", "mixamo.com"]
-    pose = fbx.read_motion(open_binary(path), path)  # Mixamo's own take by default
-    assert pose.num_frames == 2 and pose.fps == 30.0  # 0 to 1/30 s
+    pose = fbx.read_motion(open_binary(path), path)  # the longest take by default
+    assert pose.num_frames == 101 and pose.fps == 30.0  # Take 001: 0 to 100/30 s
+    assert fbx.default_clip(open_binary(path), path) == 0
+    mixamo = fbx.read_motion(open_binary(path), path, clip="mixamo.com")
+    assert mixamo.num_frames == 2  # 0 to 1/30 s
     with pytest.raises(StarInputError, match="no animation stack 'Walk'"):
         fbx.read_motion(open_binary(path), path, clip="Walk")
     with pytest.raises(StarInputError, match="index 2 out of range"):
         fbx.read_motion(open_binary(path), path, clip=2)
+
+
+def test_the_default_take_is_the_longest(shared_data: Path) -> None:
+    # x_bot.fbx: "Take 001" (101 frames) over "mixamo.com" (2); samba: the 547-frame dance
+    # over an empty 30-frame "Take 001".
+    assert star_io.default_clip(shared_data / "fbx" / "x_bot.fbx") == "Take 001"
+    samba = shared_data / "fbx" / "samba_dancing.fbx"
+    assert star_io.default_clip(samba) == "mixamo.com"
+    assert star_io.load_motion(samba, canonical=False).num_frames == 547
 
 
 @pytest.mark.parametrize(
@@ -195,7 +208,7 @@ def test_a_forked_process_reads_fbx_after_its_parent_did(shared_data: Path) -> N
     child.join()
 
 
-def test_missing_ufbx_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_missing_ufbx_names_the_package(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "ufbx", None)  # import ufbx now raises ImportError
-    with pytest.raises(StarDependencyError, match=r"star-retarget\[fbx\]"):
+    with pytest.raises(StarDependencyError, match=r"pip install 'ufbx'"):
         fbx.read_character(io.BytesIO(b""), "any.fbx")

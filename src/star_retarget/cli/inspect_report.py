@@ -127,7 +127,12 @@ def _motion_part(
     if raw is None:
         raw = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
     report["clips"] = _clips(path, raw)
-    report.update(clip=raw.name, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
+    chosen = clip_choice(path, args.clip)
+    if chosen is None:
+        chosen = io.default_clip(path)  # FBX: the longest take, not the first
+    elif isinstance(chosen, int):
+        chosen = report["clips"][chosen]["name"]
+    report.update(clip=chosen, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
     if report["mapping_error"] is not None:
         return
     joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)

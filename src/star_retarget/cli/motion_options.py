@@ -22,7 +22,7 @@ def add_motion_options(parser: argparse.ArgumentParser, *, frames: bool = True) 
         "--clip",
         metavar="NAME|INDEX",
         help="which clip of a glTF/FBX file (its name, or its index from 0; see star inspect;"
-        " default: the first, or FBX's 'mixamo.com')",
+        " default: glTF's first, FBX's longest take)",
     )
     if frames:
         parser.add_argument(

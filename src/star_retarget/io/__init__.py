@@ -50,6 +50,7 @@ __all__ = [
     "canonical_mapping",
     "check_outputs",
     "clip_names",
+    "default_clip",
     "file_kind",
     "file_kinds",
     "full_rig_file",
@@ -93,6 +94,8 @@ _CLIP_LISTERS: dict[str, Callable[[BinaryIO, Path], list[str]]] = {
     ".glb": gltf.clip_names,
     ".gltf": gltf.clip_names,
 }
+# The clip read without clip=, where it is not the first (FBX: the longest take).
+_DEFAULT_CLIPS: dict[str, Callable[[BinaryIO, Path], int]] = {".fbx": fbx.default_clip}
 # A writer suffix ending in ".gz" is gzip-compressed around the plain writer's output.
 _MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
 
@@ -218,7 +221,7 @@ def load_motion(
             any humanoid rig, mapped by ``rig_mapping.map_rig``); False: the file's full
             rig, names namespace-stripped.
         clip: for glTF and FBX files, the clip's index or name (``clip_names``); default
-            the file's first (FBX: "mixamo.com" where present).
+            the file's first (FBX: its longest take).
         joint_map: map the rig with this naming convention only (``read_name_map``).
         t_pose: the T-pose that other rigs are aligned onto, e.g. the target character's
             skeleton (``rest_pose.align_to_canonical``).
@@ -259,6 +262,23 @@ def clip_names(path: str | os.PathLike) -> list[str]:
         return [path.name[: -len(suffix)]]
     with open_binary(path) as stream:
         return _CLIP_LISTERS[suffix](stream, path)
+
+
+def default_clip(path: str | os.PathLike) -> str:
+    """The name of the clip ``load_motion`` reads when no clip is given.
+
+    Raises:
+        StarInputError: for an unsupported suffix, an unreadable file or one with no clip.
+    """
+    path = _existing(path)
+    names = clip_names(path)
+    if not names:
+        raise StarInputError(path, "no clip")
+    suffix = _suffix(path, _MOTION_READERS)
+    if suffix not in _DEFAULT_CLIPS:
+        return names[0]
+    with open_binary(path) as stream:
+        return names[_DEFAULT_CLIPS[suffix](stream, path)]
 
 
 def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Character:

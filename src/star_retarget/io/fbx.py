@@ -1,14 +1,14 @@
 """FBX (binary 7.x, Mixamo) skinned characters and animation clips, through ufbx.
 
-ufbx (the optional extra ``fbx``) parses the file, evaluates FBX's transform stack (pre/post
-rotations, pivots, rotation orders) and converts the scene to our axes and unit at load
-(right-handed, Y up, centimetres; Mixamo files already are, ``UnitScaleFactor`` 1 = cm). The
-rig is the tree of skeleton (LimbNode) nodes under its one top bone, parents first. Its bind
-pose comes from the skin clusters (``bind_to_world``, the bone's world transform when the
-mesh was bound), else from the file's bind pose, else, for animation-only files, from the
-nodes' own rest transforms (Mixamo clips store the T-pose there). Rest vertices are the skin
-formula at the bind pose, v = Σ_j w_j bind_to_world_j · geometry_to_bone_j · v_mesh.
-See ``rig`` for the conversion to identity-rest local rotations.
+ufbx (a dependency of the default install) parses the file, evaluates FBX's transform stack
+(pre/post rotations, pivots, rotation orders) and converts the scene to our axes and unit at
+load (right-handed, Y up, centimetres; Mixamo files already are, ``UnitScaleFactor`` 1 =
+cm). The rig is the tree of skeleton (LimbNode) nodes under its one top bone, parents first.
+Its bind pose comes from the skin clusters (``bind_to_world``, the bone's world transform
+when the mesh was bound), else from the file's bind pose, else, for animation-only files,
+from the nodes' own rest transforms (Mixamo clips store the T-pose there). Rest vertices are
+the skin formula at the bind pose, v = Σ_j w_j bind_to_world_j · geometry_to_bone_j ·
+v_mesh. See ``rig`` for the conversion to identity-rest local rotations.
 
 ufbx 0.0.5's Python lists return elements without taking a reference (each ``list[i]``
 steals one from ufbx's wrapper cache, which then crashes the interpreter once the wrapper
@@ -49,7 +49,7 @@ from .rig import (
     trs_matrices,
 )
 
-__all__ = ["read_character", "read_motion", "clip_names"]
+__all__ = ["read_character", "read_motion", "clip_names", "default_clip"]
 
 _CM = 0.01  # our unit in metres, ufbx's target_unit_meters
 
@@ -58,7 +58,7 @@ def _ufbx() -> Any:
     try:
         import ufbx
     except ImportError as err:
-        raise StarDependencyError("ufbx", "fbx") from err
+        raise StarDependencyError("ufbx", None) from err
     return ufbx
 
 
@@ -272,6 +272,23 @@ def _parse_clip_names(data: bytes, source: Path) -> list[str]:
         return [str(stack.name) for stack in _stacks(scene)]
 
 
+def default_clip(stream: BinaryIO, source: str | os.PathLike = "<stream>") -> int:
+    """The index of the take ``read_motion`` reads without ``clip``: the longest one.
+
+    Raises:
+        StarInputError: for an unreadable file or one with no animation stack.
+    """
+    return _isolated(_parse_default_clip, stream.read(), Path(source))
+
+
+def _parse_default_clip(data: bytes, source: Path) -> int:
+    with _Scene(data, source) as scene:
+        stacks = _stacks(scene)
+        if not stacks:
+            raise scene.error("no animation stack")
+        return _default_stack(scene, stacks, float(scene.scene.settings.frames_per_second))
+
+
 def read_motion(
     stream: BinaryIO, source: str | os.PathLike = "<stream>", *, clip: int | str | None = None
 ) -> Motion:
@@ -280,8 +297,8 @@ def read_motion(
     Args:
         stream: the .fbx bytes.
         source: the file's path, for messages.
-        clip: the stack's index or name (see ``clip_names``); None: "mixamo.com" when
-            present (Mixamo's own take), else the first stack.
+        clip: the stack's index or name (see ``clip_names``); None: the longest take
+            (``_default_stack``).
     Returns:
         The clip sampled at the file's frame rate (``FrameRate``/``TimeMode``) on every frame
         from the stack's start to its end, inclusive; local rotations relative to the bind
@@ -298,6 +315,26 @@ def read_motion(
     return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
 
 
+def _frame_span(stack: Any, fps: float) -> tuple[int, int]:
+    """The first and last frame of an animation stack at the file's rate."""
+    return round(stack.time_begin * fps), round(stack.time_end * fps)
+
+
+def _default_stack(scene: _Scene, stacks: list[Any], fps: float) -> int:
+    """The take used without --clip: the longest, then one with animation curves, then the
+    first. Exporters add short or empty takes beside the real one (x_bot.fbx: a 2-frame
+    "mixamo.com" beside the 101-frame "Take 001"; samba_dancing.fbx: an empty 30-frame
+    "Take 001" beside the 547-frame dance)."""
+
+    def key(k: int) -> tuple[int, int, int]:
+        first, last = _frame_span(stacks[k], fps)
+        layers = scene.items(stacks[k].anim.layers)
+        curves = sum(len(layer.anim_values) for layer in layers)
+        return last - first + 1, int(curves > 0), -k
+
+    return max(range(len(stacks)), key=key)
+
+
 def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[Any, ...]:
     """In the child: the rig and the stack's world transforms of every frame, as arrays."""
     with _Scene(data, source) as scene:
@@ -305,11 +342,11 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
         names = [s.name for s in stacks]
         if not stacks:
             raise scene.error("no animation stack")
-        if clip is None:
-            clip = names.index("mixamo.com") if "mixamo.com" in names else 0
-        stack = stacks[clip_index(clip, names, "animation stack", scene.error)]
         fps = float(scene.scene.settings.frames_per_second)
-        first, last = round(stack.time_begin * fps), round(stack.time_end * fps)
+        if clip is None:
+            clip = _default_stack(scene, stacks, fps)
+        stack = stacks[clip_index(clip, names, "animation stack", scene.error)]
+        first, last = _frame_span(stack, fps)
         rig = _Rig(scene)
         anim = stack.anim
         nodes = [scene.nodes[n] for n in rig.nodes]
@@ -391,7 +428,7 @@ def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) 
     if kind == "input":
         raise StarInputError(source, value)
     if kind == "dependency":
-        raise StarDependencyError("ufbx", "fbx")
+        raise StarDependencyError("ufbx", None)
     if kind == "internal":
         raise RuntimeError(f"FBX reader failed in its child process:\n{value}")
     return value
