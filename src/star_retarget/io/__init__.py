@@ -112,6 +112,15 @@ def _write_onto_glb_file(
     gltf_full_rig.write_onto_glb(target, motion, stream)
 
 
+def _write_fbx_look(
+    look: fbx.FbxLook, motion: Motion, character: Character | None, stream: BinaryIO
+) -> None:
+    gltf_write.write(
+        look.character, motion, stream, materials=look.materials,
+        face_materials=look.face_materials,
+    )  # fmt: skip
+
+
 # Every output a retargeted clip can be saved as (``save``): a motion writer writes the
 # skeleton and motion, the GLB writer the character's skinned mesh animated by the motion.
 _RESULT_WRITERS: dict[str, ResultWriter] = {
@@ -328,10 +337,10 @@ def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None
 
 
 def full_rig_file(character: Character | None) -> str | None:
-    """The GLB file onto whose own full rig ``save`` writes a canonical clip of
+    """The GLB or FBX file onto whose own full rig ``save`` writes a canonical clip of
     ``character`` (the file it was read from), or None (written on its canonical skeleton)."""
     rig_file = "" if character is None else character.metadata.get("file", "")
-    return rig_file if rig_file.lower().endswith(".glb") else None
+    return rig_file if rig_file.lower().endswith((".glb", ".fbx")) else None
 
 
 def save(
@@ -347,11 +356,12 @@ def save(
     mesh animated by the motion. The one writer path of the project: the CLI, the API, the
     renderer and the viewer all save through it.
 
-    A canonical motion of a character read from a GLB file (``character.metadata["file"]``,
-    set by ``load_character``) is written onto that file's own full rig
-    (``canonical.from_canonical``): every joint in the BVH, and as the GLB the file itself,
+    A canonical motion of a character read from a GLB or FBX file (``character.metadata
+    ["file"]``, set by ``load_character``) is written onto that file's own full rig
+    (``canonical.from_canonical``): every joint in the BVH; as the GLB, the GLB file itself,
     materials, textures and node names kept, with this clip as its one animation
-    (``gltf_full_rig``). The rig's other joints stay at rest, or take the local rotations of
+    (``gltf_full_rig``), or the FBX file's full rig, meshes and materials (``fbx.read_look``).
+    The rig's other joints stay at rest, or take the local rotations of
     the joints of the same names in ``source_rig_motion`` (e.g. a Mixamo source's fingers).
 
     Args:
@@ -401,7 +411,15 @@ def _result_writer(
         raise StarInputError(path, "a GLB output needs the character the motion animates")
     writer = _RESULT_WRITERS[suffix]
     rig_file = full_rig_file(character)
-    if rig_file is not None and motion.skeleton.is_canonical:
+    if rig_file is not None and motion.skeleton.is_canonical and rig_file.lower().endswith(".fbx"):
+        # An FBX target's GLB is written from its full rig, mesh and materials (read again:
+        # the canonical character folded the rig's other joints away).
+        with open_binary(rig_file) as stream:
+            look = fbx.read_look(stream, Path(rig_file), canonical=False)
+        motion = from_canonical(motion, look.character.skeleton, rig_file, others=source_rig_motion)
+        if suffix == ".glb":
+            writer = functools.partial(_write_fbx_look, look)
+    elif rig_file is not None and motion.skeleton.is_canonical:
         rig = gltf_full_rig.glb_rig(rig_file)
         motion = from_canonical(motion, rig, rig_file, others=source_rig_motion)
         if suffix == ".glb":

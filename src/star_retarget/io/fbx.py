@@ -16,22 +16,16 @@ is freed), so every element is fetched through ``_Scene.items`` exactly once, an
 references are dropped only after the scene is freed. That is not enough: an element still
 referenced elsewhere when the scene is freed (by a traceback's frames after an error, for
 example) crashes the process later (seen: ``star inspect`` on an animation-only FBX, exit
-139). So every ufbx call runs in a short-lived child process (``_isolated``) that sends back
-plain arrays and leaves with ``os._exit``, skipping the destructors; nothing of ufbx ever
-reaches the caller's process. The children are forked from multiprocessing's fork server, a
-fresh single-threaded interpreter started once per process with this module imported, so a
-call costs a fork (about 15 ms), not an interpreter start and the package's imports (seconds);
-a child does no torch work: the rig conversion (``rig``) runs in the caller.
+139). So every ufbx call runs in a short-lived child process (``_fbx_child``) that sends back
+plain arrays; nothing of ufbx ever reaches the caller's process. A child does no torch
+work: the rig conversion (``rig``) runs in the caller.
 """
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing
-import multiprocessing.forkserver
 import os
-import traceback
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -39,6 +33,7 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
+from ._fbx_child import isolated
 from ._limits import MAX_ABS_CM, check_finite_cm
 from .rig import (
     bind_skeleton,
@@ -49,7 +44,7 @@ from .rig import (
     trs_matrices,
 )
 
-__all__ = ["read_character", "read_motion", "clip_names", "default_clip"]
+__all__ = ["FbxLook", "read_character", "read_look", "read_motion", "clip_names", "default_clip"]
 
 _CM = 0.01  # our unit in metres, ufbx's target_unit_meters
 
@@ -165,9 +160,37 @@ def read_character(
         StarInputError: for an unreadable file, no skinned mesh, or (canonical) a missing
             canonical joint.
     """
+    return read_look(stream, source, canonical=canonical).character
+
+
+@dataclass(frozen=True, eq=False)
+class FbxLook:
+    """A skinned FBX character with its materials (what a GLB written from it keeps).
+
+    Attributes:
+        character: as ``read_character``.
+        materials: per material of the scene, in scene order: ``name``, ``base_color``
+            (RGBA, the FBX diffuse colour), ``metallic`` and ``roughness`` (ufbx's PBR view).
+        face_materials: (F,) int64 index into ``materials`` of each face, -1 for none.
+    """
+
+    character: Character
+    materials: tuple[dict[str, Any], ...]
+    face_materials: np.ndarray
+
+
+def read_look(
+    stream: BinaryIO, source: str | os.PathLike = "<stream>", *, canonical: bool = True
+) -> FbxLook:
+    """``read_character``'s character with the materials of its faces (one parse).
+
+    Raises:
+        StarDependencyError: if ufbx is not installed.
+        StarInputError: as ``read_character``.
+    """
     source = Path(source)
-    names, parents, bind_world, vertices, faces, weights, unit_m = _isolated(
-        _parse_character, stream.read(), source
+    names, parents, bind_world, vertices, faces, weights, unit_m, materials, face_materials = (
+        _isolated(_parse_character, stream.read(), source)
     )
     check_finite_cm(source, "bind pose", bind_world)
     skeleton, _ = bind_skeleton(names, parents, bind_world, 1.0)
@@ -179,7 +202,20 @@ def read_character(
         weights,
         {"source_unit": f"{unit_m:g} m"},
     )
-    return fold_character(character, source) if canonical else character
+    if canonical:
+        character = fold_character(character, source)
+    return FbxLook(character, tuple(materials), face_materials)
+
+
+def _material(material: Any) -> dict[str, Any]:
+    """A ufbx material as plain values (colours in [0, 1])."""
+    pbr = material.pbr
+    return {
+        "name": str(material.name),
+        "base_color": [float(x) for x in material.fbx.diffuse_color.value_vec4],
+        "metallic": float(pbr.metalness.value_vec4[0]),
+        "roughness": float(pbr.roughness.value_vec4[0]),
+    }
 
 
 def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
@@ -188,7 +224,9 @@ def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
         rig = _Rig(scene)
         ids = {n.element_id: i for i, n in enumerate(scene.nodes)}
         rig_index = {n: j for j, n in enumerate(rig.nodes)}
-        vertices, faces, weights = [], [], []
+        vertices, faces, weights, face_materials = [], [], [], []
+        materials = scene.items(scene.scene.materials)
+        material_index = {m.element_id: k for k, m in enumerate(materials)}
         count = 0
         for mesh in scene.items(scene.scene.meshes):
             skins = scene.items(mesh.skin_deformers)
@@ -232,7 +270,16 @@ def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
                 )
             vertices.append(bound)
             weights.append(w_full / sums)
-            faces.append(_triangles(scene, mesh) + count)
+            triangles, polygon = _triangles(scene, mesh)
+            faces.append(triangles + count)
+            own = [material_index[m.element_id] for m in scene.items(mesh.materials)]
+            polygon_material = np.array(mesh.face_material, dtype=np.int64).reshape(-1)
+            if own and len(polygon_material) == len(mesh.faces):
+                face_materials.append(
+                    np.array(own)[polygon_material[polygon].clip(0, len(own) - 1)]
+                )
+            else:
+                face_materials.append(np.full(len(triangles), -1, dtype=np.int64))
             count += len(v)
         if not vertices:
             raise scene.error("no skinned mesh")
@@ -240,22 +287,26 @@ def _parse_character(data: bytes, source: Path) -> tuple[Any, ...]:
         return (
             rig.names, rig.parents, rig.bind_world, np.concatenate(vertices),
             np.concatenate(faces), np.concatenate(weights), unit_m,
+            [_material(m) for m in materials], np.concatenate(face_materials),
         )  # fmt: skip
 
 
-def _triangles(scene: _Scene, mesh: Any) -> np.ndarray:
-    """(F, 3) triangles over the mesh's vertices: polygons fanned from their first corner."""
+def _triangles(scene: _Scene, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 3) triangles over the mesh's vertices, polygons fanned from their first corner,
+    and (F,) the polygon each triangle comes from."""
     corners = np.array(mesh.vertex_indices, dtype=np.int64)
     polygons = np.array([(f.index_begin, f.num_indices) for f in mesh.faces], dtype=np.int64)
     polygons = polygons.reshape(-1, 2)
-    out = []
+    out, source = [], []
     for k in range(3, int(polygons[:, 1].max(initial=3)) + 1):
-        begin = polygons[polygons[:, 1] == k, 0]
+        which = np.flatnonzero(polygons[:, 1] == k)
+        begin = polygons[which, 0]
         for i in range(1, k - 1):  # fan (0, i, i + 1): exact for the convex quads Mixamo writes
             out.append(corners[np.stack((begin, begin + i, begin + i + 1), axis=1)])
+            source.append(which)
     if not out:
         raise scene.error(f"mesh {mesh.name!r} has no polygons")
-    return np.concatenate(out)
+    return np.concatenate(out), np.concatenate(source)
 
 
 def _stacks(scene: _Scene) -> list[Any]:
@@ -366,69 +417,7 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
         return list(rig.names), list(rig.parents), rig.bind_world, world, fps
 
 
-def _child(
-    conn: Any, parse: Callable[..., Any], data: bytes, source: Path, args: tuple[Any, ...]
-) -> None:
-    """The child's whole life: parse, send the result or the error, exit without cleanup."""
-    try:
-        conn.send(("ok", parse(data, source, *args)))
-    except StarInputError as err:
-        conn.send(("input", err.cause))
-    except StarDependencyError as err:
-        conn.send(("dependency", str(err)))
-    except BaseException:  # sent to the caller, which raises it there with the child's trace
-        conn.send(("internal", traceback.format_exc()))
-    finally:
-        conn.close()
-        os._exit(0)  # no destructors: ufbx's wrappers would crash the child on the way out
-
-
-def _own_fork_server_after_fork() -> None:
-    """In a forked child (a batch worker), forget the parent's fork server.
-
-    It is the parent's child, not this process's: multiprocessing would ``waitpid`` it and
-    fail (ChildProcessError) at the child's first FBX read. The child's copy of the server's
-    keep-alive pipe is closed so the server still ends with the parent; the child starts its
-    own server when it first needs one.
-    """
-    server = multiprocessing.forkserver._forkserver
-    if getattr(server, "_forkserver_pid", None) is None:
-        return
-    with contextlib.suppress(OSError, TypeError):
-        os.close(server._forkserver_alive_fd)
-    server._forkserver_alive_fd = server._forkserver_address = server._forkserver_pid = None
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_own_fork_server_after_fork)
-
-
 def _isolated(parse: Callable[..., Any], data: bytes, source: Path, *args: Any) -> Any:
-    """``parse(data, source, *args)`` in a child process; its result, or its error raised here."""
-    _ufbx()  # a missing extra is reported here, before any process starts
-    # Never a plain fork: a child forked from a process with running threads (torch, the k-d
-    # tree pool) can inherit a held lock and hang forever (seen in the test suite). The fork
-    # server forks from a process that has only imported this module.
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([__name__])  # takes effect when the server starts
-    receive, send = context.Pipe(duplex=False)
-    process = context.Process(target=_child, args=(send, parse, data, source, args), daemon=True)
-    process.start()
-    send.close()
-    try:
-        kind, value = receive.recv()
-    except EOFError:
-        process.join()
-        raise StarInputError(
-            source, f"the FBX reader crashed (exit code {process.exitcode}) on this file"
-        ) from None
-    finally:
-        receive.close()
-    process.join()
-    if kind == "input":
-        raise StarInputError(source, value)
-    if kind == "dependency":
-        raise StarDependencyError("ufbx", None)
-    if kind == "internal":
-        raise RuntimeError(f"FBX reader failed in its child process:\n{value}")
-    return value
+    """``_fbx_child.isolated``, once ufbx is known to be installed (said before any fork)."""
+    _ufbx()
+    return isolated(parse, data, source, *args)

@@ -1,7 +1,8 @@
-"""Writing a canonical character and its motion as a skinned, animated GLB (glTF 2.0).
+"""Writing a character and its motion as a skinned, animated GLB (glTF 2.0).
 
-The file is in metres (cm / 100), Y up, facing +Z, as glTF requires. Joints are 22 nodes
-with identity rest rotations (our convention, spec §0.1), so each inverse bind matrix is a
+The file is in metres (cm / 100), Y up, facing +Z, as glTF requires. Joints are the
+character's (the canonical 22, or a full rig read from FBX) as nodes with identity rest
+rotations (our convention, spec §0.1), so each inverse bind matrix is a
 pure translation by minus the joint's rest position. Every vertex keeps its four largest
 weights (JOINTS_0 unsigned short, WEIGHTS_0 float, renormalised to sum to 1): three.js and
 most engines read four influences only. The clip is one LINEAR animation: translation of the
@@ -11,8 +12,9 @@ root, rotation (x, y, z, w) of every joint, key times in seconds (frame t at t /
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 import pygltflib
@@ -69,20 +71,39 @@ def _top_weights(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return joints, top / top.sum(axis=1, keepdims=True)
 
 
-def write(character: Character, motion: Motion, stream: BinaryIO) -> None:
+def write(
+    character: Character,
+    motion: Motion,
+    stream: BinaryIO,
+    *,
+    materials: Sequence[dict[str, Any]] = (),
+    face_materials: np.ndarray | None = None,
+) -> None:
     """Write a GLB of ``character`` carrying ``motion`` to a binary stream.
 
     Args:
-        character: a canonical character (22 joints), bind pose in cm.
-        motion: a canonical motion, normally on ``character.skeleton`` (a retargeted
-            clip). Its offsets become the joint nodes' translations while the inverse bind
-            matrices come from the character, so other offsets stretch the mesh's bones.
+        character: a character on the canonical 22 joints or on a full rig (identity rest
+            rotations, our convention), bind pose in cm.
+        motion: a motion on a skeleton with the character's joints (names and parents),
+            normally ``character.skeleton`` itself (a retargeted clip). Its offsets become the
+            joint nodes' translations while the inverse bind matrices come from the
+            character, so other offsets stretch the mesh's bones.
         stream: where the GLB bytes go.
+        materials: glTF materials, each with ``name``, ``base_color`` (RGBA in [0, 1]),
+            ``metallic`` and ``roughness`` (``fbx.FbxLook.materials``); with them the mesh
+            gets smooth vertex normals too.
+        face_materials: (F,) int64 material of each face (-1: none): one primitive per
+            material. Needs ``materials``.
     Raises:
-        ValueError: if either is not canonical.
+        ValueError: if the two skeletons' joints differ, or face_materials does not fit.
     """
-    if not (character.skeleton.is_canonical and motion.skeleton.is_canonical):
-        raise ValueError("write needs a canonical character and a canonical motion")
+    rig = (character.skeleton.joint_names, character.skeleton.parents)
+    if rig != (motion.skeleton.joint_names, motion.skeleton.parents):
+        raise ValueError("write needs a motion on the character's own joints")
+    if face_materials is not None and (
+        face_materials.shape != (len(character.faces),) or face_materials.max() >= len(materials)
+    ):
+        raise ValueError("face_materials needs one index into materials per face")
     skeleton = motion.skeleton
     num_joints = skeleton.num_joints
     rest = character.skeleton.rest_positions_cm / CM_PER_METRE  # (J, 3) m, world
@@ -99,20 +120,29 @@ def write(character: Character, motion: Motion, stream: BinaryIO) -> None:
     joints, weights = _top_weights(character.skinning_weights)
     ibm = np.broadcast_to(np.eye(4), (num_joints, 4, 4)).copy()
     ibm[:, :3, 3] = -rest
-    attributes = pygltflib.Attributes(
-        POSITION=blob.add(
-            character.rest_vertices_cm / CM_PER_METRE, "VEC3", _FLOAT, _ARRAY_BUFFER, True
-        ),
-        JOINTS_0=blob.add(joints, "VEC4", _USHORT, _ARRAY_BUFFER),
-        WEIGHTS_0=blob.add(weights, "VEC4", _FLOAT, _ARRAY_BUFFER),
-    )
-    indices = blob.add(character.faces.reshape(-1, 1), "SCALAR", _UINT, _ELEMENT_ARRAY_BUFFER)
-    gltf.meshes = [
-        pygltflib.Mesh(
-            name=character.name,
-            primitives=[pygltflib.Primitive(attributes=attributes, indices=indices, mode=4)],
+    normals = _unit_normals(character) if materials else None
+    primitives = []
+    for material, vertex_idx, faces in _face_groups(
+        character.faces, face_materials, character.num_vertices
+    ):
+        # Each primitive has its own vertices (a material's faces use their own in FBX
+        # meshes), so a reader that merges primitives does not count a vertex twice.
+        attributes = pygltflib.Attributes(
+            POSITION=blob.add(
+                character.rest_vertices_cm[vertex_idx] / CM_PER_METRE,
+                "VEC3", _FLOAT, _ARRAY_BUFFER, True,
+            ),
+            NORMAL=None if normals is None
+            else blob.add(normals[vertex_idx], "VEC3", _FLOAT, _ARRAY_BUFFER),
+            JOINTS_0=blob.add(joints[vertex_idx], "VEC4", _USHORT, _ARRAY_BUFFER),
+            WEIGHTS_0=blob.add(weights[vertex_idx], "VEC4", _FLOAT, _ARRAY_BUFFER),
+        )  # fmt: skip
+        indices = blob.add(faces.reshape(-1, 1), "SCALAR", _UINT, _ELEMENT_ARRAY_BUFFER)
+        primitives.append(
+            pygltflib.Primitive(attributes=attributes, indices=indices, material=material, mode=4)
         )
-    ]
+    gltf.materials = [_material(m) for m in materials]
+    gltf.meshes = [pygltflib.Mesh(name=character.name, primitives=primitives)]
     gltf.skins = [
         pygltflib.Skin(
             name=character.name,
@@ -159,6 +189,39 @@ def write(character: Character, motion: Motion, stream: BinaryIO) -> None:
     gltf.set_binary_blob(bytes(blob.data))
     for chunk in gltf.save_to_bytes():
         stream.write(chunk)
+
+
+def _unit_normals(character: Character) -> np.ndarray:
+    """(V, 3) unit vertex normals; +Y where a vertex has none (glTF wants unit length)."""
+    normals = character.rest_vertex_normals.copy()
+    normals[np.linalg.norm(normals, axis=1) == 0] = (0.0, 1.0, 0.0)
+    return normals
+
+
+def _material(material: dict[str, Any]) -> pygltflib.Material:
+    return pygltflib.Material(
+        name=material["name"],
+        pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+            baseColorFactor=[float(np.clip(x, 0.0, 1.0)) for x in material["base_color"]],
+            metallicFactor=float(np.clip(material["metallic"], 0.0, 1.0)),
+            roughnessFactor=float(np.clip(material["roughness"], 0.0, 1.0)),
+        ),
+    )
+
+
+def _face_groups(
+    faces: np.ndarray, face_materials: np.ndarray | None, num_vertices: int
+) -> list[tuple[int | None, np.ndarray, np.ndarray]]:
+    """Per primitive: its material (or None), (n,) the vertices it uses, its (f, 3) faces
+    over them; without materials, one primitive of every vertex and face."""
+    if face_materials is None:
+        return [(None, np.arange(num_vertices), faces)]
+    groups = []
+    for k in np.unique(face_materials):
+        own = faces[face_materials == k]
+        vertex_idx, local = np.unique(own, return_inverse=True)
+        groups.append((None if k < 0 else int(k), vertex_idx, local.reshape(own.shape)))
+    return groups
 
 
 def write_glb(character: Character, motion: Motion, path: str | os.PathLike) -> None:
