@@ -9,9 +9,16 @@ import torch
 from star_retarget.core import Motion
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk
-from star_retarget.io import gltf, load_motion, to_canonical
+from star_retarget.io import gltf, load_character, load_motion, to_canonical
 from star_retarget.io._stream import open_binary
-from star_retarget.retarget.demo import run_demo, score_motion
+from star_retarget.retarget.clip_scores import score_motion
+from star_retarget.retarget.demo import (
+    DEMO_METHODS,
+    demo_stages,
+    run_demo,
+    sample_path,
+    write_sample_characters,
+)
 from star_retarget.retarget.humanoid import STOUT, make_humanoid
 
 
@@ -27,6 +34,9 @@ def demo(tmp_path_factory):
 def test_writes_bvh_and_glb_of_source_and_result(demo) -> None:
     names = [p.name for p in demo.files]
     assert names == [
+        "Slim.glb",
+        "Stout.glb",
+        "cmu_02_01_walk.bvh.gz",
         "Slim_walk_and_clap.bvh",
         "Slim_walk_and_clap.glb",
         "Stout_walk_and_clap_copy.bvh",
@@ -37,7 +47,7 @@ def test_writes_bvh_and_glb_of_source_and_result(demo) -> None:
 
 
 def test_glb_and_bvh_agree(demo) -> None:
-    bvh_path, glb_path = demo.files[2], demo.files[3]
+    bvh_path, glb_path = demo.files[5], demo.files[6]
     from_bvh = load_motion(bvh_path)
     from_glb = to_canonical(gltf.read_motion(open_binary(glb_path), glb_path), glb_path)
     assert from_glb.num_frames == from_bvh.num_frames
@@ -55,12 +65,12 @@ def test_copy_penetrates_where_the_source_does_not(demo) -> None:
 
 @pytest.mark.slow
 def test_optimize_penetrates_less_than_copy(tmp_path) -> None:
-    result = run_demo(tmp_path, fps=15.0)
+    result = run_demo(tmp_path, methods=("copy", "optimize"), fps=15.0)
     assert list(result.scores) == ["source", "copy", "optimize"]
     copy, optimized = result.scores["copy"], result.scores["optimize"]
     assert optimized.pen_pct < copy.pen_pct
     assert 0 < optimized.mse_lc < 0.05  # a residual on top of copy, not another motion
-    assert len(result.files) == 6
+    assert len(result.files) == 9
 
 
 def test_mse_lc_of_a_clip_against_itself_is_zero() -> None:
@@ -75,3 +85,32 @@ def test_unknown_method_fails_before_writing(tmp_path) -> None:
     with pytest.raises(StarError, match="unknown method"):
         run_demo(tmp_path / "out", methods=("magic",))
     assert not (tmp_path / "out").exists()
+
+
+def test_the_default_demo_is_copy_against_the_network() -> None:
+    assert DEMO_METHODS == ("copy", "star")
+
+
+def test_the_stages_are_reported_in_order(tmp_path) -> None:
+    seen: list[str] = []
+    run_demo(tmp_path, methods=("copy",), fps=10.0, on_stage=seen.append)
+    assert seen == demo_stages(("copy",))
+    assert seen[2] == "retargeting by copy"
+
+
+def test_the_packaged_characters_are_what_the_generator_makes(tmp_path) -> None:
+    # src/star_retarget/samples/{Slim,Stout}.glb must not drift from retarget.humanoid.
+    for made in write_sample_characters(tmp_path):
+        packaged = sample_path(made.name)
+        ours = load_character(made)
+        theirs = load_character(packaged)
+        np.testing.assert_array_equal(ours.faces, theirs.faces)
+        np.testing.assert_allclose(ours.rest_vertices_cm, theirs.rest_vertices_cm, atol=1e-4)
+        np.testing.assert_allclose(ours.skinning_weights, theirs.skinning_weights, atol=1e-6)
+
+
+def test_the_sample_walk_is_cmu_02_01_and_reads() -> None:
+    walk = load_motion(sample_path("cmu_02_01_walk.bvh.gz"))
+    assert walk.num_frames == 343 and walk.fps == pytest.approx(120.0, rel=1e-4)
+    with pytest.raises(ValueError, match=r"no sample file 'x\.bvh'"):
+        sample_path("x.bvh")

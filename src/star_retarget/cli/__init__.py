@@ -60,7 +60,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 _COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("inspect_cmd", "describe a motion or character file (or each file of a folder)"),
     "retarget": ("retarget_cmd", "retarget a motion file or a folder of them onto a character"),
-    "demo": ("demo_cmd", "retarget a generated clip between two generated characters"),
+    "demo": ("demo_cmd", "Copy against the STaR network on packaged characters, no data needed"),
     "evaluate": ("evaluate_cmd", "benchmark a retargeting method (Pen, Curv, MSE per subset)"),
     "train": ("train_cmd", "train the STaR network"),
     "pretrain-shape": ("pretrain_cmd", "pretrain the PCT shape encoder (Decision 9)"),

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ..core import Character, Motion
 from ..retarget import retarget
-from ..retarget.demo import score_motion
+from ..retarget.clip_scores import score_motions
 from ..retarget.feet import FootReport, motion_contacts, motion_foot_report
 from ..retarget.root import DEFAULT_ROOT
 
@@ -91,7 +91,8 @@ def summarise(
             if method == "copy"
             else retarget(motion, None, target, "copy", root=root, feet=feet)
         )
-        scores = {"copy": score_motion(copy, target), "result": score_motion(result, target)}
+        # Scored together: a pose the result shares with Copy is searched once.
+        scores = score_motions(target, {"copy": copy, "result": result})
     return ClipSummary(
         motion.name,
         result.num_frames,

@@ -1,10 +1,13 @@
-"""star demo: the whole job on generated characters and motion, no files needed.
+"""star demo: Copy against the STaR network on the packaged sample characters, no data needed.
 
 A tall slim humanoid walks, turns and claps; the clip is retargeted onto a short, round
-humanoid with long arms, by copy and by the penetration-aware test-time optimisation. Both
-characters and the motion are made by our own code. Writes BVH and GLB files of the source
-and of each result to OUTDIR (default ./star-demo) and prints the metrics with what they
-mean. Every method runs before any file is written.
+humanoid with long arms by copy and by star, the paper's network (the model shipped in the
+package); --method star_optimize adds the network refined against penetration. Writes to
+OUTDIR (default ./star-demo): the inputs (Slim.glb, Stout.glb and a CMU walk, to try your
+own commands on), BVH and GLB files of the source and of each result, and compare.png, a
+still of the results at the frame where copy penetrates most. Prints the metrics with what
+they mean, and the progress as it goes (a bar on a terminal, a line per stage otherwise).
+Every method runs before any file is written.
 """
 
 from __future__ import annotations
@@ -13,7 +16,9 @@ import argparse
 from pathlib import Path
 
 from ..retarget import METHODS
-from ..retarget.demo import DEMO_METHODS, run_demo
+from ..retarget.demo import DEMO_METHODS, demo_stages, run_demo
+from .method_guide import METHOD_GUIDE
+from .stages import StageProgress
 
 __all__ = ["register", "run"]
 
@@ -21,8 +26,10 @@ __all__ = ["register", "run"]
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "demo",
-        help="retarget a generated clip between two generated characters",
+        help="Copy against the STaR network on packaged characters, no data needed",
         description=__doc__,
+        epilog=METHOD_GUIDE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
         "-o",
@@ -42,7 +49,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--fps", type=float, default=60.0, help="frame rate of the clip (default 60)"
     )
     parser.add_argument(
-        "--checkpoint", type=Path, help="trained model, for --method star (default: none)"
+        "--checkpoint",
+        type=Path,
+        help="model file for star / star_optimize (default: the model shipped in the"
+        " package, star_v1.safetensors)",
     )
     parser.set_defaults(run=run)
 
@@ -58,9 +68,28 @@ _LEGEND = (
 )
 
 
+def _still(result, path: Path) -> Path:
+    """compare.png: every method's result at the frame where copy penetrates most."""
+    from ..render.scene import pose_panel  # matplotlib and the renderer load here
+    from ..render.still import draw_still
+
+    frame = int(result.scores["copy"].pen_per_frame.argmax())
+    panels = [
+        pose_panel(name, result.target, motion, frames=[frame])
+        for name, motion in result.results.items()
+    ]
+    return draw_still(panels, path)
+
+
 def run(args: argparse.Namespace) -> int:
     methods = tuple(args.methods or DEMO_METHODS)
-    result = run_demo(args.output, methods, fps=args.fps, checkpoint=args.checkpoint)
+    progress = StageProgress("star demo", len(demo_stages(methods)) + 1, enabled=not args.quiet)
+    result = run_demo(
+        args.output, methods, fps=args.fps, checkpoint=args.checkpoint, on_stage=progress
+    )
+    progress("drawing compare.png")
+    still = _still(result, args.output / "compare.png")
+    progress.close()
     if args.quiet:
         return 0
     source, target = result.source, result.target
@@ -75,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:8} {scores.pen_pct:7.2f} {scores.curv:7.2f} {mse_lc:>8}")
     for line in _LEGEND:
         print(line)
-    for path in result.files:
+    for path in (*result.files, still):
         print(f"wrote {path}")
+    folder = args.output
+    print(f"try: star retarget {folder / 'cmu_02_01_walk.bvh.gz'} --target"
+          f" {folder / 'Stout.glb'} -o walk.glb --method star --metrics")  # fmt: skip
     return 0

@@ -28,7 +28,7 @@ from .. import io
 from ..core import Character, Motion
 from ..errors import StarInputError
 from .api import retarget
-from .demo import score_motion
+from .clip_scores import score_motion
 from .methods import build_method
 from .root import DEFAULT_ROOT
 from .selection import MotionSelection, load_selected_motion

@@ -1,0 +1,144 @@
+"""Decision 5's metrics of whole clips on a character: what ``--metrics``, ``--pen`` and
+``star demo`` print.
+
+Pen is the benchmark's own scorer (``data.PenetrationScorer``: the mesh skinned in float32
+about the root at the origin, every limb vertex tested against its exact nearest reference),
+so a clip's Pen here is the Pen ``star evaluate`` gives its frames. Its cost is the k-d tree
+search of every frame, so:
+
+- a pose is scored once: frames repeated within a clip or between the clips scored together
+  (Copy and a result that keeps Copy's pose, as the optimisation's guard does on a window)
+  share one evaluation;
+- frames go in chunks of ``CHUNK_FRAMES`` (memory stays bounded on a long clip);
+- torch runs on one thread meanwhile: the search is pykdtree's, on its own OpenMP threads,
+  and torch's workers spinning between the small ops of the skinning took the cores from
+  them (``render.scene`` measured the same on the Pen marking).
+
+Curv is the mean acceleration of the 12 limb joints' local trajectories (m/s²), MSE_lc the
+local MSE against a reference clip on the same character (L2 / h).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..core import Character, Motion
+from ..data import PenetrationScorer
+from ..geometry.representation import encode_motion
+from ..metrics import curvature, mse
+from .threads import one_torch_thread
+
+__all__ = ["CHUNK_FRAMES", "MotionScores", "clip_pen", "score_motion", "score_motions"]
+
+# Distinct poses skinned and searched at once: 256 frames of Ortiz (24,798 vertices) are
+# 150 MB of float32 vertices and normals.
+CHUNK_FRAMES = 256
+
+
+@dataclass(frozen=True)
+class MotionScores:
+    """Decision 5 metrics of one clip on one character.
+
+    Attributes:
+        pen_pct: share of limb vertices inside another body part, mean over frames, %.
+        curv: mean acceleration of the 12 limb joints' local trajectories, m/s².
+        mse_lc: local MSE (L2 / h) against a reference clip, or None without one.
+        pen_per_frame: (T,) float64 the share of each frame (a fraction, not percent).
+    """
+
+    pen_pct: float
+    curv: float
+    mse_lc: float | None = None
+    pen_per_frame: np.ndarray | None = None
+
+
+def clip_pen(character: Character, motions: Mapping[str, Motion]) -> dict[str, np.ndarray]:
+    """(T,) float64 per-frame Pen of each clip on ``character``, each distinct pose once.
+
+    Args:
+        character: a canonical character.
+        motions: name -> a canonical clip; each is skinned on its own skeleton's offsets
+            (the LBS skeleton of Decision 5; a retargeted clip's is the target's).
+    Returns:
+        name -> the share of limb vertices inside another part in each frame.
+    """
+    scorer = PenetrationScorer(character)
+    names = list(motions)
+    # A pose is its local rotations and its skeleton's offsets (the root's row is ignored).
+    rows = np.concatenate([
+        np.concatenate((m.rotations.reshape(m.num_frames, -1),
+                        np.broadcast_to(m.skeleton.offsets_cm[1:].reshape(1, -1),
+                                        (m.num_frames, 3 * (m.skeleton.num_joints - 1)))), axis=1)
+        for m in motions.values()
+    ])  # fmt: skip
+    poses, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    sizes = [m.num_frames for m in motions.values()]
+    owner = np.repeat(np.arange(len(names)), sizes)  # the clip of each row
+    pen = np.empty(len(poses))
+    num_joints = character.skeleton.num_joints
+    with one_torch_thread():
+        # Chunks of poses that share a skeleton (in practice one or two per call).
+        for clip in np.unique(owner[first]):
+            idx = np.flatnonzero(owner[first] == clip)
+            offsets = torch.tensor(motions[names[clip]].skeleton.offsets_cm)
+            for start in range(0, len(idx), CHUNK_FRAMES):
+                chunk = idx[start : start + CHUNK_FRAMES]
+                rotations = torch.tensor(poses[chunk, : num_joints * 4].reshape(-1, num_joints, 4))
+                pen[chunk] = scorer(rotations, offsets).numpy()
+    frame_pen = pen[inverse.reshape(-1)]
+    bounds = np.cumsum([0, *sizes])
+    return {name: frame_pen[bounds[k] : bounds[k + 1]] for k, name in enumerate(names)}
+
+
+def _local_positions(motion: Motion) -> torch.Tensor:
+    """(T, 22, 3) local joint positions X of Decision 2 (facing +Z, no global motion), cm."""
+    return encode_motion(motion).local_positions
+
+
+def _scores(
+    character: Character, motion: Motion, pen: np.ndarray, reference: torch.Tensor | None
+) -> MotionScores:
+    local = _local_positions(motion)
+    mse_lc = None if reference is None else float(mse(local, reference, character.height_cm))
+    return MotionScores(float(pen.mean()) * 100.0, float(curvature(local, motion.fps)), mse_lc,
+                        pen)  # fmt: skip
+
+
+def score_motions(
+    character: Character, motions: Mapping[str, Motion], reference: str | None = None
+) -> dict[str, MotionScores]:
+    """Pen, Curv and MSE_lc against the clip named ``reference`` of each clip on ``character``.
+
+    Args:
+        character: the canonical skinned character the clips animate.
+        motions: name -> a canonical clip on the character's skeleton.
+        reference: the name of the clip that MSE_lc is measured against (its own is None).
+    Returns:
+        name -> its ``MotionScores``.
+    """
+    pens = clip_pen(character, motions)
+    local_reference = None if reference is None else _local_positions(motions[reference])
+    return {
+        name: _scores(character, motion, pens[name], None if name == reference else local_reference)
+        for name, motion in motions.items()
+    }
+
+
+def score_motion(
+    motion: Motion, character: Character, reference: Motion | None = None
+) -> MotionScores:
+    """Pen, Curv and (given a reference clip) MSE_lc of one clip on its character.
+
+    Args:
+        motion: a canonical clip on ``character.skeleton``.
+        character: its canonical skinned character.
+        reference: optional clip on the same character to compare local positions with.
+    Returns:
+        the clip's ``MotionScores``.
+    """
+    local_reference = None if reference is None else _local_positions(reference)
+    return _scores(character, motion, clip_pen(character, {"": motion})[""], local_reference)
