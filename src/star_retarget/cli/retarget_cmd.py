@@ -47,6 +47,7 @@ from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
 from .batch_summary import print_batch_summary
 from .clip_summary import add_summary_options, print_summary, summarise
 from .input_roles import check_motion_path, load_role_character
+from .method_guide import METHOD_GUIDE
 from .method_options import add_method_options, method_options
 from .motion_options import add_motion_options, load_chosen_motion, motion_selection
 
@@ -58,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "retarget",
         help="retarget a motion file or a folder of them onto a character",
         description=__doc__,
+        epilog=METHOD_GUIDE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("motion", type=Path, help="a motion file, or a folder of them")
@@ -85,7 +87,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--method",
         choices=sorted(METHODS),
         default="copy",
-        help="retargeting method (default copy: the source's joint rotations as they are)",
+        help="retargeting method (default copy: the source's joint rotations as they are;"
+        " the table below says when to use which)",
     )
     add_method_options(
         parser, "a method setting, e.g. --option lambda_lp=30 for optimize (repeatable)"
