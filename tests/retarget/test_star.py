@@ -94,3 +94,16 @@ def test_a_packaged_model_loads_by_its_name(tmp_path: Path, monkeypatch) -> None
     monkeypatch.chdir(tmp_path)  # no file of that name here
     network = star_method._Network("star_v1.safetensors", torch.device("cpu"))
     assert network.model.pct is not None  # v1 carries its PCT
+
+
+def test_star_optimize_runs_with_shape_codes_computed_fresh(model_file, slim, stout) -> None:
+    # Issue 34: with no code in the disk cache (a fresh install), the codes came out of PCT
+    # carrying its graph, and star_optimize's second step backpropagated into the network
+    # ("Trying to backward through the graph a second time").
+    from star_retarget.retarget.procedural import walk_and_clap
+
+    motion = walk_and_clap(slim.skeleton, 10.0, walk_s=0.6, clap_s=0.2)
+    run = build_method("star_optimize", model_file, {"steps": "3", "min_steps": "3"})
+    for source in (slim, None):
+        result = retarget(motion, source, stout, run)
+        assert result.num_frames == motion.num_frames

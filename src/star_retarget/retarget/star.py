@@ -128,6 +128,7 @@ class _Network:
         # The model file's identity in the cache keys, hashed once per built method.
         self._model_digest = file_digest(path) if self._disk is not None else ""
 
+    @torch.no_grad()  # a code computed here (not read from the disk cache) carries no graph
     def shape_code(self, character: Character | None) -> Tensor:
         """(D,) frozen shape code of the character (the PCT feature or the build
         descriptor, as the model was trained), zero for a mesh-less rig."""
@@ -172,6 +173,7 @@ class _Network:
             self._stand_ins[choice] = load_character(choice)
         return self.shape_code(self._stand_ins[choice])
 
+    @torch.no_grad()  # inference: star_optimize's start is a constant, never differentiated
     def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
         q_a = request.source.rotations
         shape_a = self.shape_code(request.source_character)[None]
