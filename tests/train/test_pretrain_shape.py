@@ -60,3 +60,43 @@ def test_batchnorm_recalibration_gives_the_data_statistics() -> None:
     batch_means = torch.stack([flat[i : i + 32].mean(0) for i in (0, 32, 64)])
     torch.testing.assert_close(net[1].running_mean, batch_means.mean(0))
     assert not net.training  # the mode is restored
+
+
+@pytest.mark.slow
+def test_ctrl_c_writes_a_state_that_resumes_the_same_run(tmp_path, monkeypatch) -> None:
+    # Issue 34: Ctrl-C (and SIGTERM) write a resumable state first; --resume continues the
+    # very same run: the same weights bit for bit as a run never stopped.
+    import signal
+
+    from safetensors.torch import load_file
+
+    import star_retarget.train.pretrain_shape as pretrain
+    from star_retarget.train.pretrain_state import resume_path
+
+    config = PretrainConfig(epochs=2, batch_size=8, train_per_class=1, val_per_class=1)
+    pretrain.pretrain_shape(config, tmp_path / "whole.safetensors")  # 5 steps per epoch
+    real_loss, calls = pretrain.smoothed_cross_entropy, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 7:  # inside step 7 of 10: epoch 1, batch 1
+            signal.raise_signal(signal.SIGINT)
+        return real_loss(*args, **kwargs)
+
+    monkeypatch.setattr(pretrain, "smoothed_cross_entropy", interrupted)
+    out = tmp_path / "cut.safetensors"
+    with pytest.raises(KeyboardInterrupt):
+        pretrain.pretrain_shape(config, out)
+    assert resume_path(out).is_file() and not out.exists()
+    monkeypatch.setattr(pretrain, "smoothed_cross_entropy", real_loss)
+    pretrain.pretrain_shape(config, out, resume=True)
+    assert not resume_path(out).exists()  # done: nothing left to resume
+    whole, resumed = load_file(tmp_path / "whole.safetensors"), load_file(out)
+    assert whole.keys() == resumed.keys()
+    assert all(torch.equal(whole[k], resumed[k]) for k in whole)
+
+
+def test_resume_without_a_state_is_one_line(tmp_path, capsys) -> None:
+    assert main(["pretrain-shape", "--out", str(tmp_path / "p.safetensors"), "--resume"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "p.resume.safetensors: no resume state" in err

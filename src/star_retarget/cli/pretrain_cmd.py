@@ -2,8 +2,11 @@
 
 Decision 9: PCT is self-pretrained as a 40-class classifier on a procedural shape set, then
 frozen; the packaged ``model/weights/pct_shape_v1.safetensors`` was made by this command.
-``--recalibrate PCT_FILE`` only recomputes an existing encoder's BatchNorm statistics on the
-shape set (weights untouched) and writes it to ``--out``.
+Progress is a bar on a terminal, else a line at most every 30 s (loss, steps/s, ETA). Ctrl-C
+or SIGTERM stops after the step, writing OUT's resume state first (pct.resume.safetensors
+beside pct.safetensors); ``--resume`` continues it. ``--recalibrate PCT_FILE`` only
+recomputes an existing encoder's BatchNorm statistics on the shape set (weights untouched)
+and writes it to ``--out``.
 """
 
 from __future__ import annotations
@@ -38,6 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, help="shape generator and torch seed")
     parser.add_argument("--epochs", type=_positive, help="passes over the training shapes")
     parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run that Ctrl-C or SIGTERM stopped (same --out and settings)",
+    )
+    parser.add_argument(
         "--recalibrate",
         type=Path,
         metavar="PCT_FILE",
@@ -56,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
             raise StarInputError(args.recalibrate, str(err)) from err
         print(f"{args.out}: {metadata['batchnorm']}, weights of {args.recalibrate}")
         return 0
-    result = pretrain_shape(config, args.out, args.float32_out)
+    result = pretrain_shape(config, args.out, args.float32_out, resume=args.resume)
     print(
         f"{args.out}: train acc {result['train_acc']:.3f}, val acc {result['val_acc']:.3f}, "
         f"{result['wall_s']:.0f} s"

@@ -24,7 +24,6 @@ from pathlib import Path
 
 import torch
 from torch import Tensor
-from tqdm.auto import tqdm
 
 from ..core import Character
 from ..data.batch import MotionBatch
@@ -35,6 +34,7 @@ from ..geometry.representation import MotionTensors, encode_motion
 from ..io import load_character, load_motion
 from ..losses import LimbSamples, LossConfig, PenetrationGroup, sample_limb_vertices
 from ..model.pct import PCT, encode_vertices
+from .progress import track
 
 __all__ = ["TrainBatch", "TrainingData", "quaternion_statistics"]
 
@@ -123,7 +123,7 @@ class TrainingData:
         self.validation_clips = list(training.validation[: max_clips and max(1, max_clips // 8)])
         sources = self.train_clips + self.validation_clips
         self.clips: dict[Path, MotionTensors] = {}
-        for clip in tqdm(sources, desc="encode clips", unit="clip", disable=None):
+        for clip in track(sources, "encode clips", "clip"):
             self.clips[clip.path] = encode_motion(load_motion(clip.path))
         self.stats = quaternion_statistics([self.clips[c.path] for c in self.train_clips])
         paths = list(training.targets) + sorted(
@@ -161,8 +161,7 @@ class TrainingData:
         self.shapes = torch.stack([
             self._shape_code(pct, m, draws if i < len(originals) else 1, draw_generator)
             .expand(draws, -1)
-            for i, m in enumerate(tqdm(self.meshes, desc="shape codes", unit="body",
-                                       disable=None))
+            for i, m in enumerate(track(self.meshes, "shape codes", "body"))
         ])  # (M, draws, D)  # fmt: skip
         self.mesh_offsets = [torch.tensor(originals[o].skeleton.offsets_cm, dtype=torch.float32)
                              for o in self.origin]  # fmt: skip

@@ -35,7 +35,6 @@ from typing import Any
 import torch
 import torch.distributed as dist
 from torch import Tensor
-from tqdm.auto import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..config import config_from_dict
@@ -55,6 +54,8 @@ from .checkpoint import load_training_state, save_model, save_training_state
 from .config import TrainConfig
 from .curves import plot_curves
 from .data import TrainBatch, TrainingData
+from .progress import StepProgress
+from .stop import StopRequest
 
 __all__ = ["lr_at", "train"]
 
@@ -242,6 +243,8 @@ def train(
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)  # the global batches: every rank
 
+    if rank == 0:  # the first line: reading and encoding the data takes minutes
+        log.info("train: reading the training set from %s", config.data)
     benchmark = load_benchmark(config.benchmark or DEFAULT_BENCHMARK)
     if not Path(config.data).is_dir():
         raise StarInputError(config.data, "data folder not found (set data: in the config)")
@@ -316,9 +319,8 @@ def train(
             )  # fmt: skip
 
     net.train()
-    bar = tqdm(total=total_steps, initial=state["step"], desc="train", unit="step",
-               disable=None if rank == 0 else True)  # fmt: skip
-    with logging_redirect_tqdm():
+    bar = StepProgress(total_steps, state["step"], enabled=rank == 0)
+    with logging_redirect_tqdm(), StopRequest() as stop:
         for step, batch in batches():
             started = time.perf_counter()
             if rank:
@@ -346,6 +348,8 @@ def train(
             scheduler.step()
             state["step"] = step + 1
             if rank != 0:
+                if stop.requested(world):  # every rank asks, after the same step
+                    stop.stop()
                 continue
             row = {"step": step, "epoch": step // steps_per_epoch, "lr": scheduler.get_last_lr()[0],
                    "loss": loss.item(), **{k: v.item() for k, v in terms.items()},
@@ -354,8 +358,7 @@ def train(
             if board is not None:
                 for key in ("loss", *terms):
                     board.add_scalar(f"loss/{key}", row[key], step)
-            bar.update()
-            bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", *terms)})
+            bar.update({k: row[k] for k in ("loss", *terms)})
             if state["step"] % config.val_every == 0 or state["step"] == total_steps:
                 scores = validate(net, data, config)
                 _log_rows(out / "val.csv", ("step", "pen_pct", "curv_gap", "score"),
@@ -379,6 +382,13 @@ def train(
             ):
                 save_training_state(out / "last.safetensors", net, optimizer, scheduler, state,
                                     config, generator)  # fmt: skip
+            if stop.requested(world):  # Ctrl-C or SIGTERM: the resume state first
+                save_training_state(out / "last.safetensors", net, optimizer, scheduler, state,
+                                    config, generator)  # fmt: skip
+                log.info("stopped after step %d; --resume continues from %s", state["step"],
+                         out / "last.safetensors")  # fmt: skip
+                bar.close()
+                stop.stop()
     bar.close()
     if rank == 0:
         save_model(out / "model.safetensors", net, pct, pct_metadata, card())

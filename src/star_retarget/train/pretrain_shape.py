@@ -22,12 +22,20 @@ import numpy as np
 import torch
 from torch import Tensor
 from torch.nn import functional
-from tqdm.auto import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..data.shapes import CLASS_NAMES, augment, make_shape_set
 from ..io._atomic import atomic_write
 from ..model.pct import PCT, freeze, load_pct, pct_to_bytes
+from .pretrain_state import (
+    PretrainState,
+    check_resume_state,
+    load_pretrain_state,
+    resume_path,
+    save_pretrain_state,
+)
+from .progress import StepProgress
+from .stop import StopRequest
 
 __all__ = [
     "PretrainConfig",
@@ -118,21 +126,37 @@ def write_weights(
 
 
 def pretrain_shape(
-    config: PretrainConfig, out: str | Path, float32_out: str | Path | None = None
+    config: PretrainConfig,
+    out: str | Path,
+    float32_out: str | Path | None = None,
+    resume: bool = False,
 ) -> dict[str, float]:
     """Pretrain PCT on the shape set and write the frozen float16 encoder to ``out``.
+
+    Ctrl-C or SIGTERM stops after the current step and first writes the resume state
+    (``pretrain_state.resume_path(out)``), which ``resume`` continues exactly.
 
     Args:
         config: the run's settings.
         out: the safetensors file to write (atomically), float16.
         float32_out: where to write the same weights in float32 as well, or None.
+        resume: continue the run that was stopped with these settings and this ``out``.
     Returns:
         The final train accuracy (running, on augmented batches), validation accuracy,
         and wall seconds.
+    Raises:
+        StarInputError: with ``resume``, for a missing state or one of other settings.
     """
+    state_file = resume_path(out)
+    if resume:
+        check_resume_state(state_file)  # before the minutes of making the shape set
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     started = time.perf_counter()
+    log.info(
+        "pretrain-shape: making the shape set (%d classes, %d + %d shapes each)",
+        len(CLASS_NAMES), config.train_per_class, config.val_per_class,
+    )  # fmt: skip
     train_points, train_labels = make_shape_set(config.seed, 0, config.train_per_class)
     val_points, val_labels = make_shape_set(config.seed, 1, config.val_per_class)
     log.info(
@@ -150,15 +174,22 @@ def pretrain_shape(
     steps_per_epoch = len(train_points) // config.batch_size  # PCT drops the last batch
     total_steps = config.epochs * steps_per_epoch
     step, train_acc = 0, 0.0
-    with (
-        logging_redirect_tqdm(),
-        tqdm(total=total_steps, desc="pretrain-shape", unit="step", disable=None) as bar,
-    ):
-        for epoch in range(config.epochs):
+    first_epoch, first_batch, correct, seen, order = 0, 0, 0, 0, None
+    if resume:
+        saved = load_pretrain_state(state_file, pct, optimizer, config)
+        rng.bit_generator.state = saved.rng
+        step, first_epoch, first_batch = saved.step, saved.epoch, saved.batch
+        correct, seen, order = saved.correct, saved.seen, saved.order
+        log.info("resumed at step %d of %d (%s)", step, total_steps, state_file)
+    progress = StepProgress(total_steps, step, desc="pretrain-shape")
+    with logging_redirect_tqdm(), StopRequest() as stop:
+        for epoch in range(first_epoch, config.epochs):
             pct.train()
-            order = rng.permutation(len(train_points))
-            correct = seen = 0
-            for b in range(steps_per_epoch):
+            resumed_here = epoch == first_epoch and order is not None  # mid-epoch, its order
+            start = first_batch if resumed_here else 0
+            if not resumed_here:
+                order, correct, seen = rng.permutation(len(train_points)), 0, 0
+            for b in range(start, steps_per_epoch):
                 batch = order[b * config.batch_size : (b + 1) * config.batch_size]
                 points = torch.from_numpy(augment(train_points[batch], rng))
                 labels = torch.from_numpy(train_labels[batch])
@@ -172,12 +203,18 @@ def pretrain_shape(
                 step += 1
                 correct += int((logits.argmax(1) == labels).sum())
                 seen += len(batch)
-                bar.update()
-                bar.set_postfix(epoch=epoch, loss=f"{loss.item():.3f}", acc=f"{correct / seen:.3f}")
-                if bar.disable and step % 5 == 0:  # no bar off a terminal: a line now and then
-                    log.info("step %d/%d: loss %.3f", step, total_steps, loss.item())
-            train_acc = correct / seen
+                progress.update({"epoch": epoch, "loss": loss.item(), "acc": correct / seen})
+                if stop.requested():  # Ctrl-C or SIGTERM: the resume state first
+                    position = PretrainState(step, epoch, b + 1, correct, seen, order,
+                                             rng.bit_generator.state)  # fmt: skip
+                    save_pretrain_state(state_file, pct, optimizer, position, config)
+                    log.info("stopped after step %d; --resume continues from %s", step,
+                             state_file)  # fmt: skip
+                    progress.close()
+                    stop.stop()
+            train_acc = correct / max(seen, 1)
             log.info("epoch %d: train acc %.3f (running, augmented)", epoch, train_acc)
+    progress.close()
     recalibrate_batchnorm(pct, train_points, config.batch_size)
     val_acc = _accuracy(pct, val_points, val_labels, config.batch_size)
     log.info("BatchNorm statistics recomputed; val acc %.3f", val_acc)
@@ -198,6 +235,7 @@ def pretrain_shape(
         "star_version": version("star-retarget"),
     }
     write_weights(pct, metadata, out, float32_out)
+    state_file.unlink(missing_ok=True)  # the run is done: nothing left to resume
     return {"train_acc": train_acc, "val_acc": val_acc, "wall_s": wall_s}
 
 
