@@ -68,7 +68,7 @@ class StopRequest:
     def requested(self, world: int = 1) -> bool:
         """Whether any process was asked to stop (a collective call when ``world`` > 1)."""
         asked = self.signum is not None
-        if world == 1:
+        if world == 1 or not dist.is_initialized():  # one process (or a test's stand-in)
             return asked
         flag = torch.tensor([int(asked)])
         dist.all_reduce(flag, op=dist.ReduceOp.MAX)
