@@ -40,3 +40,19 @@ def test_real_seams_are_the_only_coincident_vertices(shared_data: Path) -> None:
         queries, references = granny.limb_vertex_idx[limb.name]
         assert len(np.unique(granny.rest_vertices_cm[references], axis=0)) == len(references)
         assert len(queries) == len(granny.part_vertex_idx(limb.query_parts))
+
+
+def test_reprs_are_short() -> None:
+    # Issue 34: repr(Character) printed thousands of characters of arrays.
+    from star_retarget.retarget.humanoid import SLIM, make_humanoid
+    from star_retarget.retarget.procedural import walk_and_clap
+
+    character = make_humanoid(SLIM)
+    motion = walk_and_clap(character.skeleton, 10.0, walk_s=0.3, clap_s=0.1)
+    assert repr(character) == "Character('Slim', 2778 vertices, 5516 faces, 22 joints, h 158.5 cm)"
+    assert repr(character.skeleton) == "Skeleton(22 joints: Hips, Spine, Spine1, ...)"
+    assert repr(motion) == (
+        f"Motion('walk_and_clap', {motion.num_frames} frames at 10 fps"
+        f" ({motion.duration_s:.2f} s), 22 joints)"
+    )
+    assert "1 frame at" in repr(motion.slice(0, 1))

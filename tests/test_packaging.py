@@ -15,3 +15,8 @@ def test_fbx_is_read_in_the_default_install() -> None:
     # The field's users have FBX: ufbx is a dependency, not an extra.
     assert any(d.startswith("ufbx") for d in _project()["dependencies"])
     assert not any(d.startswith("ufbx") for d in _project()["optional-dependencies"]["fbx"])
+
+
+def test_build_outputs_are_ignored_by_git() -> None:
+    ignored = (PROJECT_ROOT / ".gitignore").read_text(encoding="utf-8").splitlines()
+    assert "/build/" in ignored and "/dist/" in ignored  # pip install . / python -m build

@@ -178,6 +178,11 @@ class Skeleton:
         """The 22-joint canonical skeleton (Decision 1) with the given (22, 3) offsets."""
         return cls(CANONICAL_JOINTS, CANONICAL_PARENTS, offsets_cm)
 
+    def __repr__(self) -> str:
+        # Short: the default repr prints every offset (issue 34).
+        names = ", ".join(self.joint_names[:3]) + (", ..." if self.num_joints > 3 else "")
+        return f"Skeleton({self.num_joints} joints: {names})"
+
     @property
     def num_joints(self) -> int:
         return len(self.joint_names)
@@ -254,6 +259,12 @@ class Motion:
         object.__setattr__(self, "rotations", _readonly(rotations))
         object.__setattr__(self, "root_positions_cm", _readonly(roots))
         object.__setattr__(self, "fps", float(self.fps))
+
+    def __repr__(self) -> str:
+        return (
+            f"Motion({self.name!r}, {self.num_frames} frame{'s' if self.num_frames != 1 else ''}"
+            f" at {self.fps:g} fps ({self.duration_s:.2f} s), {self.skeleton.num_joints} joints)"
+        )
 
     @property
     def num_frames(self) -> int:
@@ -332,6 +343,13 @@ class Character:
         object.__setattr__(self, "rest_vertices_cm", _readonly(vertices))
         object.__setattr__(self, "faces", _readonly(faces))
         object.__setattr__(self, "skinning_weights", _readonly(weights))
+
+    def __repr__(self) -> str:
+        height = f", h {self.height_cm:.1f} cm" if self.skeleton.is_canonical else ""
+        return (
+            f"Character({self.name!r}, {self.num_vertices} vertices, {len(self.faces)} faces,"
+            f" {self.skeleton.num_joints} joints{height})"
+        )
 
     @property
     def num_vertices(self) -> int:

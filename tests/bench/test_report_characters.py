@@ -145,3 +145,10 @@ def test_pen_vs_build_is_written_with_a_baseline_only(tmp_path: Path) -> None:
     written = write_plots(results, ["copy", "gt"], tmp_path, baseline="gt")
     assert tmp_path / "pen_vs_build.png" in written
     assert (tmp_path / "pen_vs_build.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_one_pair_is_one_pair(tmp_path: Path) -> None:
+    # Issue 34: "(1 pairs)".
+    results = [_result("A", tmp_path / "Tall.npz", [_window(0, 0.10, 0.01)])]
+    write_report(results, ["copy"], tmp_path, "a title")
+    assert "## A (1 pair)" in (tmp_path / "report.md").read_text(encoding="utf-8")

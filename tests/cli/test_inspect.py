@@ -294,3 +294,30 @@ def test_folder_json_is_strict(
     files = json.loads(capsys.readouterr().out, parse_constant=_no_constant)["files"]
     assert "error" not in files[0]
     assert files[1]["file"].endswith("b.bvh") and "JSON" in files[1]["error"]
+
+
+def test_the_two_heights_say_why_they_differ(tmp_path: Path, capsys) -> None:
+    # Issue 34: "mesh height 133.5 cm" beside "h 76.80 cm" with no word on why.
+    from star_retarget.retarget.humanoid import STOUT, make_humanoid
+
+    from ..retarget._files import write_npz
+
+    path = write_npz(make_humanoid(STOUT), tmp_path / "stout.npz")
+    assert main(["inspect", str(path)]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "cm: the standing height, floor to the top of the bind-pose mesh" in text
+    assert "cm: Decision 2's bone-length sum" in text and "not a standing height" in text
+    assert main(["inspect", str(tmp_path)]) == 0  # a folder's line names h's kind too
+    line = capsys.readouterr().out
+    assert "cm tall, h " in line and " cm (bone-length sum)" in line
+
+
+def test_an_inserted_joint_is_listed_as_added(shared_data: Path, capsys) -> None:
+    # Issue 34: Bandai's Spine=(inserted) beside "added joints -".
+    path = shared_data / "mocap" / "bandai" / "dataset-1_walk_normal_001.bvh"
+    assert main(["inspect", "--json", str(path)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["mapping"]["Spine"] == "(inserted)"
+    assert report["added"] == {
+        "Spine": "inserted at 0.5 of the bone from Hips, by the bandai convention"
+    }

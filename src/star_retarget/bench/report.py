@@ -322,7 +322,7 @@ def _markdown(
         lines.append(f"| {m} | {_fmt(a, 4)} | {_fmt(b, 4)} | {_fmt(c, 2)} | {_fmt(d, 2)} | |")
     for subset in summaries[SOURCE_ROW][0]:
         pairs = summaries[SOURCE_ROW][0][subset].pairs
-        lines += ["", f"## {subset} ({pairs} pairs)", "", header]
+        lines += ["", f"## {subset} ({pairs} pair{'' if pairs == 1 else 's'})", "", header]
         for m in rows:
             if subset in summaries[m][0]:
                 lines.append(_row(m, summaries[m][0][subset], curv_only=m == SOURCE_ROW))

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..retarget import BatchItem
+from .text import count
 
 __all__ = ["print_batch_summary"]
 
@@ -42,10 +43,11 @@ def print_batch_summary(
     skipped = len(items) - len(done) - len(failed)
     frames = sum(item.frames for item in done)
     rate = len(done) / wall_s if wall_s > 0 else 0.0
-    print(f"retargeted {len(items) - len(failed)} of {len(items)} clips onto"
+    print(f"retargeted {len(items) - len(failed)} of {count(len(items), 'clip')} onto"
           f" {', '.join(targets)} into {out_dir}")  # fmt: skip
     print(f"  {len(done)} done, {skipped} skipped (done before), {len(failed)} failed;"
-          f" {frames} frames in {wall_s:.1f} s ({rate:.2f} clips/s, {workers})")  # fmt: skip
+          f" {count(frames, 'frame')} in {wall_s:.1f} s ({rate:.2f} clips/s,"
+          f" {workers})")  # fmt: skip
     scored = [item for item in items if item.pen_after_pct is not None]
     if scored:
         print(f"  worst Pen after retargeting (of {len(scored)}):")

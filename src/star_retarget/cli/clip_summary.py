@@ -21,6 +21,7 @@ from ..retarget import retarget
 from ..retarget.clip_scores import score_motions
 from ..retarget.feet import FootReport, motion_contacts, motion_foot_report
 from ..retarget.root import DEFAULT_ROOT
+from .text import count
 
 __all__ = ["ClipSummary", "add_summary_options", "print_summary", "summarise"]
 
@@ -134,7 +135,7 @@ def print_summary(args: argparse.Namespace, summary: ClipSummary) -> None:
         print(json.dumps(asdict(summary)))
         return
     line = (
-        f"{summary.clip}: {summary.frames} frames at {summary.fps:g} fps"
+        f"{summary.clip}: {count(summary.frames, 'frame')} at {summary.fps:g} fps"
         f" ({summary.duration_s:.2f} s) -> {summary.target} by {summary.method}"
         f" in {summary.seconds:.1f} s, root {summary.root}"
         f"{', feet locked' if summary.feet == 'lock' else ''}; {_foot_text(summary)}"

@@ -25,6 +25,7 @@ from typing import Any
 
 from ..errors import StarInputError
 from .motion_options import add_motion_options
+from .text import count
 
 __all__ = ["register", "run"]
 
@@ -78,7 +79,9 @@ def _folder(args: argparse.Namespace) -> int:
         if "error" in r:
             print(f"{Path(r['file']).name}: error: {r['error']}")
             continue
-        frames = "" if r["frames"] is None else f", {r['frames']} frames at {r['fps']:g} fps"
+        frames = (
+            "" if r["frames"] is None else f", {count(r['frames'], 'frame')} at {r['fps']:g} fps"
+        )
         clips = f", {len(r['clips'])} clips" if len(r["clips"]) > 1 else ""
         mapped = r["joint_map"] or f"missing {', '.join(r['missing_canonical'])}"
         print(f"{Path(r['file']).name}: {r['kind']}, {r['source_joints']} joints ({mapped})"
@@ -86,12 +89,20 @@ def _folder(args: argparse.Namespace) -> int:
     return 0
 
 
+# Why h is not the mesh height beside it (core.HEIGHT_JOINTS: Decision 2).
+H_MEANING = (
+    "Decision 2's bone-length sum (hips up the spine to the Head joint, then thigh, shin and"
+    " foot), by which root motion is scaled; not a standing height: it leaves out the head"
+    " above its joint and the hips' drop to the thighs, and counts the foot's length"
+)
+
+
 def _heights(report: dict[str, Any]) -> str:
     parts = []
     if report["mesh_height_cm"] is not None:
         parts.append(f"mesh {report['mesh_height_cm']:.1f} cm tall")
     if report["bone_sum_height_cm"] is not None:
-        parts.append(f"h {report['bone_sum_height_cm']:.2f} cm")
+        parts.append(f"h {report['bone_sum_height_cm']:.2f} cm (bone-length sum)")
     return ", ".join(parts) or "no height"
 
 
@@ -127,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     clips = "; ".join(
         f"{c['index']} {c['name']!r}: " + (
             f"error {c['error']}" if "error" in c
-            else f"{c['frames']} frames at {c['fps']:g} fps ({c['duration_s']:.2f} s)"
+            else f"{count(c['frames'], 'frame')} at {c['fps']:g} fps ({c['duration_s']:.2f} s)"
         )
         for c in report["clips"]
     )  # fmt: skip
@@ -152,9 +163,11 @@ def run(args: argparse.Namespace) -> int:
         ("fps", "-" if report["fps"] is None else f"{report['fps']:.4f}"),
         (
             "mesh height",
-            "-" if mesh is None else f"{mesh:.1f} cm (floor to top of the bind-pose mesh)",
+            "-"
+            if mesh is None
+            else f"{mesh:.1f} cm: the standing height, floor to the top of the bind-pose mesh",
         ),
-        ("h", "-" if h is None else f"{h:.2f} cm (Decision 2 bone-length sum, scales root motion)"),
+        ("h", "-" if h is None else f"{h:.2f} cm: {H_MEANING}"),
         ("vertices", "-" if report["vertices"] is None else str(report["vertices"])),
     ]
     for name, foot in report.get("contacts", {}).items():

@@ -34,6 +34,18 @@ def _bone_sum_height_cm(mapping: io.RigMapping) -> float | None:
     return Skeleton.canonical(offsets).height_cm
 
 
+def _added_joints(mapping: io.RigMapping) -> dict[str, str]:
+    """Every canonical joint the rig lacks and the mapping adds, and how: the mapper's own
+    (``RigMapping.added``) and those its naming convention inserts (Bandai's Spine)."""
+    added = dict(mapping.added)
+    for name, fraction in mapping.joint_map.inserted.items():
+        parent = CANONICAL_JOINTS[CANONICAL_PARENTS[CANONICAL_JOINTS.index(name)]]
+        added[name] = (
+            f"inserted at {fraction:g} of the bone from {parent}, by the {mapping.how} convention"
+        )
+    return added
+
+
 def _rig_report(skeleton: Skeleton, path: Path, joint_map: io.NameMap | None) -> dict[str, Any]:
     report: dict[str, Any] = {
         "source_joints": skeleton.num_joints,
@@ -55,7 +67,7 @@ def _rig_report(skeleton: Skeleton, path: Path, joint_map: io.NameMap | None) ->
         report.update(
             joint_map=mapping.how,
             mapping=mapping.source_joints,
-            added=mapping.added,
+            added=_added_joints(mapping),
             unmapped=list(mapping.unmapped),
             missing_canonical=[],
             mapping_error=None,

@@ -32,6 +32,7 @@ from ..render.video import (
 )
 from ..retarget import METHODS
 from .method_options import add_method_options, method_options
+from .text import count
 
 __all__ = ["register", "run"]
 
@@ -160,5 +161,5 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if not args.quiet:
         pens = ", ".join(f"{p.label} {100 * p.pen.mean():.1f} %" for p in panels)
-        print(f"wrote {output} ({len(frames)} frames; mean Pen: {pens})")
+        print(f"wrote {output} ({count(len(frames), 'frame')}; mean Pen: {pens})")
     return 0

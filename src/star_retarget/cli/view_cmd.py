@@ -21,6 +21,7 @@ from ..render.scene import glb_panel, retarget_panels
 from ..render.viewer import serve, write_viewer
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
+from .text import count
 
 __all__ = ["register", "run"]
 
@@ -61,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
             )  # fmt: skip
         index = write_viewer(panels, args.output)
         if not args.quiet:
-            print(f"wrote {index} ({len(panels)} panels, {panels[0].num_frames} frames)")
+            frames = count(panels[0].num_frames, "frame")
+            print(f"wrote {index} ({count(len(panels), 'panel')}, {frames})")
         if server is None:
             return 0
         host, port = server.server_address[:2]
