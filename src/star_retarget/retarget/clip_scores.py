@@ -10,9 +10,11 @@ search of every frame, so:
   (Copy and a result that keeps Copy's pose, as the optimisation's guard does on a window)
   share one evaluation;
 - frames go in chunks of ``CHUNK_FRAMES`` (memory stays bounded on a long clip);
-- torch runs on one thread meanwhile: the search is pykdtree's, on its own OpenMP threads,
-  and torch's workers spinning between the small ops of the skinning took the cores from
-  them (``render.scene`` measured the same on the Pen marking).
+- torch runs on one thread meanwhile, and the chunks are scored by one Python thread per
+  core, each with one OpenMP thread: a chunk's time is its k-d trees' builds (serial) and
+  searches (pykdtree, which releases the GIL), and torch's workers spinning between the
+  small ops of the skinning took the cores from pykdtree's threads (``render.scene``
+  measured the same on the Pen marking).
 
 Curv is the mean acceleration of the 12 limb joints' local trajectories (m/s²), MSE_lc the
 local MSE against a reference clip on the same character (L2 / h).
@@ -20,11 +22,14 @@ local MSE against a reference clip on the same character (L2 / h).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from ..core import Character, Motion
 from ..data import PenetrationScorer
@@ -56,16 +61,23 @@ class MotionScores:
     pen_per_frame: np.ndarray | None = None
 
 
-def clip_pen(character: Character, motions: Mapping[str, Motion]) -> dict[str, np.ndarray]:
+def clip_pen(
+    character: Character, motions: Mapping[str, Motion], workers: int | None = None
+) -> dict[str, np.ndarray]:
     """(T,) float64 per-frame Pen of each clip on ``character``, each distinct pose once.
 
     Args:
         character: a canonical character.
         motions: name -> a canonical clip; each is skinned on its own skeleton's offsets
             (the LBS skeleton of Decision 5; a retargeted clip's is the target's).
+        workers: threads that score chunks of frames at once, each with one OpenMP thread
+            (the k-d tree builds are serial, so one thread per core keeps every core busy);
+            default torch's thread count (the cores). One: pykdtree's own threads only.
+            Frames are independent: the result is the same for any number.
     Returns:
         name -> the share of limb vertices inside another part in each frame.
     """
+    workers = max(1, workers or torch.get_num_threads())
     scorer = PenetrationScorer(character)
     names = list(motions)
     # A pose is its local rotations and its skeleton's offsets (the root's row is ignored).
@@ -77,18 +89,34 @@ def clip_pen(character: Character, motions: Mapping[str, Motion]) -> dict[str, n
     ])  # fmt: skip
     poses, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
     sizes = [m.num_frames for m in motions.values()]
-    owner = np.repeat(np.arange(len(names)), sizes)  # the clip of each row
-    pen = np.empty(len(poses))
+    owner = np.repeat(np.arange(len(names)), sizes)[first]  # a clip each distinct pose is of
     num_joints = character.skeleton.num_joints
+    # Chunks of poses that share a skeleton (in practice one or two per call), small enough
+    # that every worker gets a few.
+    jobs = []
+    for clip in np.unique(owner):
+        idx = np.flatnonzero(owner == clip)
+        size = max(16, min(CHUNK_FRAMES, math.ceil(len(idx) / (2 * workers))))
+        offsets = torch.tensor(motions[names[clip]].skeleton.offsets_cm)
+        jobs += [(idx[k : k + size], offsets) for k in range(0, len(idx), size)]
+
+    def score(job: tuple[np.ndarray, torch.Tensor]) -> np.ndarray:
+        chunk, offsets = job
+        rotations = torch.tensor(poses[chunk, : num_joints * 4].reshape(-1, num_joints, 4))
+        if workers == 1:
+            return scorer(rotations, offsets).numpy()
+        with threadpool_limits(1, user_api="openmp"):  # this thread's OpenMP regions only
+            return scorer(rotations, offsets).numpy()
+
+    pen = np.empty(len(poses))
     with one_torch_thread():
-        # Chunks of poses that share a skeleton (in practice one or two per call).
-        for clip in np.unique(owner[first]):
-            idx = np.flatnonzero(owner[first] == clip)
-            offsets = torch.tensor(motions[names[clip]].skeleton.offsets_cm)
-            for start in range(0, len(idx), CHUNK_FRAMES):
-                chunk = idx[start : start + CHUNK_FRAMES]
-                rotations = torch.tensor(poses[chunk, : num_joints * 4].reshape(-1, num_joints, 4))
-                pen[chunk] = scorer(rotations, offsets).numpy()
+        if workers == 1:
+            rates = [score(job) for job in jobs]
+        else:
+            with ThreadPoolExecutor(workers) as pool:  # the searches release the GIL
+                rates = list(pool.map(score, jobs))
+    for (chunk, _), rate in zip(jobs, rates, strict=True):
+        pen[chunk] = rate
     frame_pen = pen[inverse.reshape(-1)]
     bounds = np.cumsum([0, *sizes])
     return {name: frame_pen[bounds[k] : bounds[k + 1]] for k, name in enumerate(names)}
