@@ -63,9 +63,9 @@ def main() -> None:
                 without = run(method, False, Path(folder), env)
                 with_metrics = run(method, True, Path(folder), env)
                 pairs.append((without["wall_s"], with_metrics["wall_s"]))
+                own = f"retarget {without['retarget_s']:.1f} s, {without['frames']} frames"
                 print(f"{method:<14} {k:>3} {pairs[-1][0]:>10.1f} {pairs[-1][1]:>8.1f}"
-                      f" {pairs[-1][1] / pairs[-1][0]:>6.2f}"
-                      f"  (retarget {without['retarget_s']:.1f} s, {without['frames']} frames)")  # fmt: skip
+                      f" {pairs[-1][1] / pairs[-1][0]:>6.2f}  ({own})")  # fmt: skip
             medians = [statistics.median(p[i] for p in pairs) for i in (0, 1)]
             rows.append((method, *medians, medians[1] / medians[0]))
         print(f"\n{'method':<14} {'median without s':>16} {'median with s':>14} {'ratio':>6}"
