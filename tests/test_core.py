@@ -44,8 +44,8 @@ def test_real_seams_are_the_only_coincident_vertices(shared_data: Path) -> None:
 
 def test_reprs_are_short() -> None:
     # Issue 34: repr(Character) printed thousands of characters of arrays.
-    from star_retarget.retarget.humanoid import SLIM, make_humanoid
-    from star_retarget.retarget.procedural import walk_and_clap
+    from star_retarget.data.humanoid import SLIM, make_humanoid
+    from star_retarget.data.procedural import walk_and_clap
 
     character = make_humanoid(SLIM)
     motion = walk_and_clap(character.skeleton, 10.0, walk_s=0.3, clap_s=0.1)

@@ -12,8 +12,8 @@ import pytest
 
 from star_retarget import io
 from star_retarget.cli import main
+from star_retarget.data.humanoid import SLIM, make_humanoid
 from star_retarget.errors import StarInputError
-from star_retarget.retarget.humanoid import SLIM, make_humanoid
 
 from ..io._bvh_samples import (
     MIXAMO_LIKE_RIG,
@@ -298,7 +298,7 @@ def test_folder_json_is_strict(
 
 def test_the_two_heights_say_why_they_differ(tmp_path: Path, capsys) -> None:
     # Issue 34: "mesh height 133.5 cm" beside "h 76.80 cm" with no word on why.
-    from star_retarget.retarget.humanoid import STOUT, make_humanoid
+    from star_retarget.data.humanoid import STOUT, make_humanoid
 
     from ..retarget._files import write_npz
 

@@ -6,7 +6,7 @@ import pytest
 
 from star_retarget.cli import ExitStatus, build_parser, main
 from star_retarget.cli.parser import did_you_mean
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from star_retarget.cli import main
 from star_retarget.cli.text import count
-from star_retarget.retarget.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 
 from ..retarget._files import write_clip, write_npz
 

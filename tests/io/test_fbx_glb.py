@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from star_retarget import io
+from star_retarget import io, rig
 from star_retarget.cli import main
 from star_retarget.geometry import quat_angle
 from star_retarget.geometry.posing import motion_fk
@@ -49,12 +49,12 @@ def fbx_outputs(shared_data: Path, tmp_path_factory: pytest.TempPathFactory):
 
 def test_the_glb_has_the_fbx_rig_meshes_and_materials(fbx_outputs) -> None:
     _, look, outputs = fbx_outputs
-    rig = look.character.skeleton
-    assert rig.num_joints == 65  # every bone of x_bot.fbx, not the canonical 22
+    full_rig = look.character.skeleton
+    assert full_rig.num_joints == 65  # every bone of x_bot.fbx, not the canonical 22
     assert [m["name"] for m in look.materials] == ["Beta_HighLimbsGeoSG3", "Beta_Joints_MAT1"]
     for glb, bvh in outputs.values():
         doc = _document(glb)
-        assert len(doc["skins"][0]["joints"]) == rig.num_joints
+        assert len(doc["skins"][0]["joints"]) == full_rig.num_joints
         assert [m["name"] for m in doc["materials"]] == [m["name"] for m in look.materials]
         for written, wanted in zip(doc["materials"], look.materials, strict=True):
             color = written["pbrMetallicRoughness"]["baseColorFactor"]
@@ -66,11 +66,11 @@ def test_the_glb_has_the_fbx_rig_meshes_and_materials(fbx_outputs) -> None:
         assert sorted(counts) == sorted(np.bincount(look.face_materials).tolist())
         assert all("NORMAL" in p["attributes"] for p in primitives)
         written = gltf.read_motion(open_binary(glb), glb)
-        assert written.skeleton.joint_names == rig.joint_names and written.num_frames == 40
+        assert written.skeleton.joint_names == full_rig.joint_names and written.num_frames == 40
         from_bvh = io.load_motion(bvh, canonical=False)
-        assert from_bvh.skeleton.joint_names == rig.joint_names  # the BVH has every joint
-        a = motion_fk(io.to_canonical(written))[1]
-        b = motion_fk(io.to_canonical(from_bvh))[1]
+        assert from_bvh.skeleton.joint_names == full_rig.joint_names  # the BVH has every joint
+        a = motion_fk(rig.to_canonical(written))[1]
+        b = motion_fk(rig.to_canonical(from_bvh))[1]
         torch.testing.assert_close(a, b, atol=2e-3, rtol=0)  # float32 m against 6 decimals
 
 

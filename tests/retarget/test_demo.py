@@ -7,11 +7,12 @@ import pytest
 import torch
 
 from star_retarget.core import Motion
+from star_retarget.data.humanoid import STOUT, make_humanoid
+from star_retarget.data.scoring import score_motion
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk
-from star_retarget.io import gltf, load_character, load_motion, to_canonical
+from star_retarget.io import gltf, load_character, load_motion
 from star_retarget.io._stream import open_binary
-from star_retarget.retarget.clip_scores import score_motion
 from star_retarget.retarget.demo import (
     DEMO_METHODS,
     demo_stages,
@@ -19,7 +20,7 @@ from star_retarget.retarget.demo import (
     sample_path,
     write_sample_characters,
 )
-from star_retarget.retarget.humanoid import STOUT, make_humanoid
+from star_retarget.rig import to_canonical
 
 
 def _positions(motion: Motion) -> torch.Tensor:
@@ -99,7 +100,7 @@ def test_the_stages_are_reported_in_order(tmp_path) -> None:
 
 
 def test_the_packaged_characters_are_what_the_generator_makes(tmp_path) -> None:
-    # src/star_retarget/samples/{Slim,Stout}.glb must not drift from retarget.humanoid.
+    # src/star_retarget/samples/{Slim,Stout}.glb must not drift from data.humanoid.
     for made in write_sample_characters(tmp_path):
         packaged = sample_path(made.name)
         ours = load_character(made)

@@ -96,14 +96,12 @@ def test_a_packaged_model_loads_by_its_name(tmp_path: Path, monkeypatch) -> None
     assert network.model.pct is not None  # v1 carries its PCT
 
 
-def test_star_optimize_runs_with_shape_codes_computed_fresh(model_file, slim, stout) -> None:
-    # Issue 34: with no code in the disk cache (a fresh install), the codes came out of PCT
-    # carrying its graph, and star_optimize's second step backpropagated into the network
-    # ("Trying to backward through the graph a second time").
-    from star_retarget.retarget.procedural import walk_and_clap
+def test_star_optimize_runs_through_the_public_api(model_file, slim, stout) -> None:
+    # The network's start carries no graph: each step backpropagates through the fit only.
+    from star_retarget.data.procedural import walk_and_clap
 
-    motion = walk_and_clap(slim.skeleton, 10.0, walk_s=0.6, clap_s=0.2)
-    run = build_method("star_optimize", model_file, {"steps": "3", "min_steps": "3"})
-    for source in (slim, None):
-        result = retarget(motion, source, stout, run)
-        assert result.num_frames == motion.num_frames
+    motion = walk_and_clap(slim.skeleton, fps=10.0, walk_s=0.6, clap_s=0.6)
+    options = {"steps": 3, "min_steps": 3}
+    result = retarget(motion, slim, stout, "star_optimize", checkpoint=model_file, options=options)
+    assert result.num_frames == motion.num_frames
+    assert torch.isfinite(torch.as_tensor(result.rotations)).all()

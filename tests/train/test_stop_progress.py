@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from star_retarget.data.progress import StepProgress, track
 from star_retarget.model.config import ModelConfig
 from star_retarget.train import loop, train
-from star_retarget.train.progress import StepProgress, track
 from star_retarget.train.stop import StopRequest
 
 from .test_train import _config, _log
@@ -46,7 +46,7 @@ def test_sigterm_reaches_the_previous_handler_and_a_second_signal_stops_at_once(
 
 
 def test_off_a_terminal_progress_is_lines_with_loss_rate_and_eta(caplog) -> None:
-    caplog.set_level(logging.INFO, "star_retarget.train.progress")
+    caplog.set_level(logging.INFO, "star_retarget.data.progress")
     progress = StepProgress(4, initial=1, every_s=0.0)  # pytest's stderr is not a terminal
     for loss in (3.0, 2.0, 1.0):
         progress.update({"loss": loss})
@@ -60,7 +60,7 @@ def test_off_a_terminal_progress_is_lines_with_loss_rate_and_eta(caplog) -> None
 
 
 def test_track_yields_every_item_and_says_how_many(caplog) -> None:
-    caplog.set_level(logging.INFO, "star_retarget.train.progress")
+    caplog.set_level(logging.INFO, "star_retarget.data.progress")
     assert list(track([1, 2, 3], "encode clips", "clip")) == [1, 2, 3]
     lines = [r.getMessage() for r in caplog.records]
     assert lines[0] == "encode clips: 3 clips"

@@ -1,6 +1,7 @@
 """star: retarget character animation between skinned characters of different builds.
 
-Each subcommand is a module with ``register(subparsers)`` that sets ``run`` on its parser.
+Each subcommand is a module with ``add_arguments(parser)`` and ``run(args)``; its parser's
+description is the module's docstring, its epilog the module's ``EPILOG`` if it has one.
 Only the module of the command given is imported (torch loads in a second or more), so
 ``star --help`` and a usage error answer at once; errors are one line, exit codes below.
 SIGTERM is handled like Ctrl-C (``Terminated`` is a ``KeyboardInterrupt``, so every cleanup
@@ -66,6 +67,8 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "pretrain-shape": ("pretrain_cmd", "pretrain the PCT shape encoder (Decision 9)"),
     "render": ("render_cmd", "render the source and methods side by side to MP4, GIF or PNG"),
     "view": ("view_cmd", "write and serve a browser viewer of the source and methods"),
+    "blender-addon": ("blender_addon_cmd", "write the Blender add-on as a zip (Blender 4.2+)"),
+    "export-onnx": ("export_onnx_cmd", "write the STaR networks as ONNX files"),
 }
 
 
@@ -87,7 +90,16 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     for name, (module, summary) in _COMMANDS.items():
         if command is None or name == command:
-            importlib.import_module(f"{__name__}.{module}").register(subparsers)
+            commands = importlib.import_module(f"{__name__}.{module}")
+            sub = subparsers.add_parser(
+                name,
+                help=summary,
+                description=commands.__doc__,
+                epilog=getattr(commands, "EPILOG", None),  # e.g. the method table
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+            )
+            commands.add_arguments(sub)
+            sub.set_defaults(run=commands.run)
         else:
             subparsers.add_parser(name, help=summary)
     return parser
@@ -122,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("star: interrupted", file=sys.stderr)
         return ExitStatus.INTERRUPTED
-    except Exception as err:  # the only broad catch in the code base
+    except Exception as err:  # the boundary: any other error is a bug, said in one line
         if args.traceback:
             raise
         print(

@@ -20,17 +20,12 @@ from ..retarget.demo import DEMO_METHODS, demo_stages, run_demo
 from .method_guide import METHOD_GUIDE
 from .stages import StageProgress
 
-__all__ = ["register", "run"]
+__all__ = ["EPILOG", "add_arguments", "run"]
+
+EPILOG = METHOD_GUIDE
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "demo",
-        help="Copy against the STaR network on packaged characters, no data needed",
-        description=__doc__,
-        epilog=METHOD_GUIDE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-o",
         "--output",
@@ -54,7 +49,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="model file for star / star_optimize (default: the model shipped in the"
         " package, star_v1.safetensors)",
     )
-    parser.set_defaults(run=run)
 
 
 # What the printed numbers are, and which way is better.

@@ -27,16 +27,10 @@ from ..errors import StarInputError
 from .motion_options import add_motion_options
 from .text import count
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "inspect",
-        help="describe a motion or character file (or each file of a folder)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "path", type=Path, help="a file (.bvh, .bvh.gz, .npz, .glb, .fbx) or folder"
     )
@@ -48,7 +42,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--contacts", action="store_true", help="a motion's foot contacts, frame by frame"
     )
     add_motion_options(parser, frames=False)
-    parser.set_defaults(run=run)
 
 
 def _strict_json(report: dict[str, Any], path: Path) -> str:
@@ -114,7 +107,7 @@ def _wrap(label: str, text: str, width: int) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.path.is_dir():
         return _folder(args)
-    from .. import io  # the readers (and torch) load here, not at star inspect --help
+    from .. import rig  # the readers (and torch) load here, not at star inspect --help
     from ..retarget.selection import clip_choice
     from .inspect_report import contacts_report, inspect_file
 
@@ -129,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         report["contacts"] = contacts_report(
             args.path,
             clip=clip_choice(args.path, args.clip),
-            joint_map=None if args.joint_map is None else io.read_name_map(args.joint_map),
+            joint_map=None if args.joint_map is None else rig.read_name_map(args.joint_map),
         )
     if args.json:
         print(_strict_json(report, args.path))

@@ -15,10 +15,9 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ..errors import StarInputError
 from ..train.pretrain_shape import PretrainConfig, pretrain_shape, recalibrate_file
 
-__all__ = ["register", "run"]
+__all__ = ["add_arguments", "run"]
 
 
 def _positive(text: str) -> int:
@@ -28,10 +27,7 @@ def _positive(text: str) -> int:
     return value
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "pretrain-shape", help="pretrain the PCT shape encoder (Decision 9)", description=__doc__
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, required=True, help="the .safetensors file to write (float16)"
     )
@@ -51,17 +47,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="PCT_FILE",
         help="recompute this encoder's BatchNorm statistics only (no training)",
     )
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     given = {k: v for k, v in (("seed", args.seed), ("epochs", args.epochs)) if v is not None}
     config = dataclasses.replace(PretrainConfig(), **given)
     if args.recalibrate is not None:
-        try:
-            metadata = recalibrate_file(args.recalibrate, config, args.out)
-        except ValueError as err:
-            raise StarInputError(args.recalibrate, str(err)) from err
+        metadata = recalibrate_file(args.recalibrate, config, args.out)
         print(f"{args.out}: {metadata['batchnorm']}, weights of {args.recalibrate}")
         return 0
     result = pretrain_shape(config, args.out, args.float32_out, resume=args.resume)

@@ -38,10 +38,11 @@ import time
 from pathlib import Path
 
 from .. import io
+from ..batch import retarget_folder
+from ..batch.executors import EXECUTORS, core_count
 from ..errors import StarError
-from ..retarget import METHODS, retarget, retarget_folder, save_result
+from ..retarget import METHODS, retarget, save_result
 from ..retarget.api import OUTPUT_FORMATS, output_format
-from ..retarget.batch_executors import EXECUTORS, core_count
 from ..retarget.footlock import FEET_MODES
 from ..retarget.root import DEFAULT_ROOT, ROOT_POLICIES
 from .batch_summary import print_batch_summary
@@ -51,17 +52,12 @@ from .method_guide import METHOD_GUIDE
 from .method_options import add_method_options, method_options
 from .motion_options import add_motion_options, load_chosen_motion, motion_selection
 
-__all__ = ["register", "run"]
+__all__ = ["EPILOG", "add_arguments", "run"]
+
+EPILOG = METHOD_GUIDE
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "retarget",
-        help="retarget a motion file or a folder of them onto a character",
-        description=__doc__,
-        epilog=METHOD_GUIDE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("motion", type=Path, help="a motion file, or a folder of them")
     parser.add_argument(
         "--target",
@@ -130,12 +126,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDR",
         help="the Ray cluster (auto, ray://HEAD:10001; default: a local Ray for this batch)",
     )
-    parser.set_defaults(run=run)
-
-
-def _say(args: argparse.Namespace, line: str) -> None:
-    if not args.quiet:
-        print(line)
 
 
 def run(args: argparse.Namespace) -> int:

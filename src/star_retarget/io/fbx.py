@@ -33,16 +33,9 @@ import numpy as np
 
 from ..core import Character, Motion
 from ..errors import StarDependencyError, StarInputError
+from ..rig import bind
 from ._fbx_child import isolated
 from ._limits import MAX_ABS_CM, check_finite_cm
-from .rig import (
-    bind_skeleton,
-    clip_index,
-    depth_first_order,
-    fold_character,
-    rig_motion,
-    trs_matrices,
-)
 
 __all__ = ["FbxLook", "read_character", "read_look", "read_motion", "clip_names", "default_clip"]
 
@@ -118,7 +111,7 @@ class _Rig:
         for c, p in sorted(parent.items()):
             if is_bone[c]:
                 children.setdefault(p, []).append(c)
-        self.nodes = depth_first_order(tops, children)
+        self.nodes = bind.depth_first_order(tops, children)
         index = {n: j for j, n in enumerate(self.nodes)}
         self.parents = [-1] + [index[parent[n]] for n in self.nodes[1:]]
         self.names = [scene.nodes[n].name for n in self.nodes]
@@ -193,7 +186,7 @@ def read_look(
         _isolated(_parse_character, stream.read(), source)
     )
     check_finite_cm(source, "bind pose", bind_world)
-    skeleton, _ = bind_skeleton(names, parents, bind_world, 1.0)
+    skeleton, _ = bind.bind_skeleton(names, parents, bind_world, 1.0)
     character = Character(
         source.name.split(".")[0],
         skeleton,
@@ -203,7 +196,7 @@ def read_look(
         {"source_unit": f"{unit_m:g} m"},
     )
     if canonical:
-        character = fold_character(character, source)
+        character = bind.fold_character(character, source)
     return FbxLook(character, tuple(materials), face_materials)
 
 
@@ -343,7 +336,7 @@ def _parse_default_clip(data: bytes, source: Path) -> int:
 def read_motion(
     stream: BinaryIO, source: str | os.PathLike = "<stream>", *, clip: int | str | None = None
 ) -> Motion:
-    """One animation stack on the file's full rig (fold it with ``canonical.to_canonical``).
+    """One animation stack on the file's full rig (fold it with ``rig.to_canonical``).
 
     Args:
         stream: the .fbx bytes.
@@ -362,8 +355,8 @@ def read_motion(
     names, parents, bind_world, world, fps = _isolated(_parse_motion, stream.read(), source, clip)
     check_finite_cm(source, "bind pose", bind_world)
     check_finite_cm(source, "animation", world)
-    skeleton, bind_rotations = bind_skeleton(names, parents, bind_world, 1.0)
-    return rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
+    skeleton, bind_rotations = bind.bind_skeleton(names, parents, bind_world, 1.0)
+    return bind.rig_motion(skeleton, bind_rotations, world, 1.0, fps, source.name.split(".")[0])
 
 
 def _frame_span(stack: Any, fps: float) -> tuple[int, int]:
@@ -396,7 +389,7 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
         fps = float(scene.scene.settings.frames_per_second)
         if clip is None:
             clip = _default_stack(scene, stacks, fps)
-        stack = stacks[clip_index(clip, names, "animation stack", scene.error)]
+        stack = stacks[bind.clip_index(clip, names, "animation stack", scene.error)]
         first, last = _frame_span(stack, fps)
         rig = _Rig(scene)
         anim = stack.anim
@@ -409,7 +402,7 @@ def _parse_motion(data: bytes, source: Path, clip: int | str | None) -> tuple[An
                 local = evaluate(anim, node, (first + t) / fps)  # FBX's node_to_parent
                 trs[t, j] = (*local.translation, *local.rotation, *local.scale)
         # ufbx.transform_to_matrix crashes in 0.0.5; the same T · R · S product, batched.
-        local = trs_matrices(trs[..., :3], trs[..., 3:7], trs[..., 7:])  # (T, J, 4, 4)
+        local = bind.trs_matrices(trs[..., :3], trs[..., 3:7], trs[..., 7:])  # (T, J, 4, 4)
         world = np.empty_like(local)
         world[:, 0] = rig.above_root @ local[:, 0]
         for j in range(1, len(nodes)):

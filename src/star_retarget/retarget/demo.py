@@ -1,10 +1,10 @@
 """``star demo``: Copy against the STaR network on the packaged sample characters.
 
-A tall slim humanoid (``Slim.glb``, ``humanoid.SLIM``) walks, turns and claps
-(``procedural.walk_and_clap``, solved so that its own hands just touch); the clip is
-retargeted onto a short, round humanoid with long arms (``Stout.glb``, ``humanoid.STOUT``) by
+A tall slim humanoid (``Slim.glb``, ``data.humanoid.SLIM``) walks, turns and claps
+(``data.procedural.walk_and_clap``, solved so that its own hands just touch); the clip is
+retargeted onto a short, round humanoid with long arms (``Stout.glb``, ``data.humanoid.STOUT``) by
 each requested method (default copy and star). Every result is written as BVH and GLB, the
-source too, and scored with the metrics of Decision 5 (``clip_scores``): Pen (% of limb
+source too, and scored with the metrics of Decision 5 (``data.scoring``): Pen (% of limb
 vertices inside another part), Curv (12 limb joints, m/s²) and, for each method other than
 copy, MSE_lc against the copy result (generated characters have no ground truth).
 
@@ -26,12 +26,12 @@ import numpy as np
 
 from .. import io
 from ..core import Character, Motion
+from ..data.humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
+from ..data.procedural import walk_and_clap
+from ..data.scoring import MotionScores, score_motion, score_motions
 from ..io import gltf_write
 from .api import retarget, save_result
-from .clip_scores import MotionScores, score_motion, score_motions
-from .humanoid import SLIM, STOUT, hand_contact_cm, make_humanoid
 from .methods import build_method
-from .procedural import walk_and_clap
 
 __all__ = [
     "DEMO_METHODS",
@@ -80,7 +80,7 @@ def sample_path(name: str) -> Path:
 
 
 def write_sample_characters(folder: str | os.PathLike) -> list[Path]:
-    """Write ``Slim.glb`` and ``Stout.glb``, the sample characters, made by ``humanoid``.
+    """Write ``Slim.glb`` and ``Stout.glb``, the sample characters, made by ``data.humanoid``.
 
     Each is the skinned mesh in its bind T-pose with a one-frame clip of that pose (a GLB
     character needs no clip, but a file with one opens in every viewer posed).

@@ -1,6 +1,6 @@
 """The STaR network as retargeting methods: ``star`` and ``star_optimize`` (Decisions 3, 9).
 
-``star`` loads a model file once (``train.checkpoint``: weights, quaternion statistics and
+``star`` loads a model file once (``model.load_model``: weights, quaternion statistics and
 the frozen PCT shape encoder), encodes each character's shape once per built method (1024
 points drawn with a fixed seed, Decision 5; a mesh-less source has a zero code, Decision 6),
 keeping the codes on disk for later processes (``shape_cache``, keyed by mesh and model file),
@@ -12,19 +12,18 @@ attention is quadratic in the window). Global motion is not learned (Decision 12
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
 instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
 near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and keeps most of
-its penetration fixes. From that start 50 Adam steps of 0.05 per window (optimize: up to 100 of
-0.01), each measuring L_lp on 40 of the window's frames drawn anew (an unbiased estimate at
-about a third of its cost), with the exact nearest references searched every 17 steps
-(optimize: 10), end near optimize's trade-off in 0.40-0.42 x its time per clip. λ_lp is
-relative (``lp_relative_power`` 1): each window weighs L_lp / L0, the share of its start's
-penetration left, at λ_lp 15 · 0.1 cm (optimize: one λ_lp of 10 for every window), so deeply
-penetrating windows spend less MSE_lc and ordinary ones remove more. On the 10 clips of
-``benchmarks/optimize_clips.py``: Pen 0.45 x Copy, MSE_lc 1.051 x (optimize: 0.56 x / 1.055 x);
-the seeded slice of every subset: Pen 0.44 x Copy (optimize 0.50 x). On the full benchmark it
-is a little behind one λ_lp for every window on both figures (README). The step size does
-most of the speed-up: optimize from Copy with the same schedule ends near it; the warm start
-pays at smaller budgets (README). The earlier default, L_con holding the network's output
-(``anchor="start"``, 25 steps of 0.01, λ_lp 10), ended at 0.25 x / 1.28 x.
+its penetration fixes. From that start it takes fewer, larger and cheaper steps: 50 Adam steps
+of 0.05 per window (optimize: up to 100 of 0.01), each measuring L_lp on 40 of the window's
+frames drawn anew (an unbiased estimate at about a third of its cost), with the exact nearest
+references searched every 17 steps (optimize: 10). λ_lp is relative (``lp_relative_power`` 1):
+each window weighs L_lp / L0, the share of its start's penetration left, at λ_lp 15 · 0.1 cm
+(optimize: one λ_lp of 10 for every window), so that deeply penetrating windows spend less
+MSE_lc and ordinary ones remove more. The larger steps, not the warm start, make most of the
+speed; the warm start pays at small budgets. docs/methods.md gives its figures against
+optimize and Copy.
+
+``runtime="onnxruntime"`` (``--runtime onnxruntime``) runs the network through onnxruntime
+on its ONNX graph (``onnx_runtime``) instead of PyTorch, the same Q_B to float32 rounding.
 
 The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
 with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
@@ -33,7 +32,7 @@ with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -46,35 +45,29 @@ from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..errors import StarInputError
+from ..geometry.windows import join_windows, window_spans
 from ..io import load_character
+from ..model.file import LoadedModel, load_model
 from ..model.pct import encode_vertices
-from ..train.checkpoint import LoadedModel, load_model
 from .methods import RetargetMethod, RetargetRequest, register_method
-from .optimize import OptimizeConfig, join_windows, optimize_rotations, window_spans
+from .onnx_runtime import OnnxRetarget
+from .optimize import OptimizeConfig, optimize_rotations
 from .shape_cache import ShapeCodeCache, file_digest, mesh_digest
 
 __all__ = [
     "DEFAULT_MODEL",
-    "STAR_OPTIMIZE_DEFAULTS",
+    "RUNTIMES",
+    "StarOptimizeConfig",
     "StarOptions",
     "build_star",
     "build_star_optimize",
     "default_model",
     "packaged_model",
+    "resolve_model",
 ]
 
 DEFAULT_MODEL = "star_v1.safetensors"
-# star_optimize's own defaults, under any ``--option`` (module docstring).
-STAR_OPTIMIZE_DEFAULTS: dict[str, object] = {
-    "steps": 50,
-    "min_steps": 50,
-    "lr": 0.05,
-    "lambda_lp": 15.0,
-    "lp_frames": 40,
-    "refresh_every": 17,
-    "lp_relative_power": 1.0,
-    "lp_reference_cm": 0.1,
-}
+RUNTIMES: tuple[str, ...] = ("torch", "onnxruntime")  # what runs the network (StarOptions)
 SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
@@ -88,19 +81,55 @@ def default_model() -> Path:
     return packaged_model(DEFAULT_MODEL)
 
 
+def resolve_model(checkpoint: str | os.PathLike | None) -> Path:
+    """The model file that ``checkpoint`` names: a path, a packaged model's name
+    (``star_v1.safetensors``), or None for the packaged default.
+
+    Raises:
+        StarInputError: if there is no such file.
+    """
+    path = Path(checkpoint) if checkpoint is not None else default_model()
+    if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
+        packaged = packaged_model(path.name)
+        path = packaged if packaged.is_file() else path
+    if not path.is_file():
+        what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
+        raise StarInputError(path, f"{what} not found")
+    return path
+
+
+@dataclass(frozen=True)
+class StarOptimizeConfig(OptimizeConfig):
+    """Settings of ``star_optimize`` (``--option KEY=VALUE``): optimize's, with its own
+    defaults for a start that is already near the answer (module docstring)."""
+
+    steps: int = 50
+    min_steps: int = 50
+    lr: float = 0.05
+    lambda_lp: float = 15.0
+    lp_frames: int | None = 40
+    refresh_every: int = 17
+    lp_relative_power: float = 1.0
+    lp_reference_cm: float = 0.1
+
+
 @dataclass(frozen=True)
 class StarOptions:
     """Settings of ``star`` (``--option KEY=VALUE``).
 
     ``target_code`` is for ablations: ``own`` (the target's own shape code), ``zero`` (the
     code of a mesh-less rig), or a character file whose code every target is given instead.
+    ``runtime`` runs the network in ``torch`` (default) or ``onnxruntime``.
     """
 
     window_frames: int = 240  # frames per network pass of a long clip
     overlap_frames: int = 40  # shared by consecutive passes, cross-faded
     target_code: str = "own"
+    runtime: str = "torch"  # or "onnxruntime" (``onnx_runtime``; the ``onnx`` extra)
 
     def __post_init__(self) -> None:
+        if self.runtime not in RUNTIMES:
+            raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {self.runtime!r}")
         if self.window_frames < 3 or not 0 <= self.overlap_frames < self.window_frames // 2:
             raise ValueError("window_frames must be >= 3, overlap_frames in [0, window_frames / 2)")
         if self.target_code not in ("own", "zero") and not Path(self.target_code).is_file():
@@ -112,14 +141,10 @@ class StarOptions:
 class _Network:
     """A loaded model with its per-character shape codes (computed once each)."""
 
-    def __init__(self, checkpoint: str | os.PathLike | None, device: torch.device) -> None:
-        path = Path(checkpoint) if checkpoint is not None else default_model()
-        if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
-            packaged = packaged_model(path.name)
-            path = packaged if packaged.is_file() else path
-        if not path.is_file():
-            what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
-            raise StarInputError(path, f"{what} not found")
+    def __init__(
+        self, checkpoint: str | os.PathLike | None, device: torch.device, runtime: str = "torch"
+    ) -> None:
+        path = resolve_model(checkpoint)
         self.model: LoadedModel = load_model(path, device)
         self.device = device
         self._codes: dict[int, tuple[Character, Tensor]] = {}
@@ -127,8 +152,13 @@ class _Network:
         self._disk = ShapeCodeCache.from_environment()  # None: off (STAR_NO_CACHE)
         # The model file's identity in the cache keys, hashed once per built method.
         self._model_digest = file_digest(path) if self._disk is not None else ""
+        # (q_a, shape_a, shape_b) -> q_b: the network in PyTorch or in onnxruntime.
+        self.infer: Callable[[Tensor, Tensor, Tensor], Tensor] = (
+            OnnxRetarget(self.model.net, self._model_digest)
+            if runtime == "onnxruntime"
+            else self.model.net
+        )
 
-    @torch.no_grad()  # a code computed here (not read from the disk cache) carries no graph
     def shape_code(self, character: Character | None) -> Tensor:
         """(D,) frozen shape code of the character (the PCT feature or the build
         descriptor, as the model was trained), zero for a mesh-less rig."""
@@ -173,14 +203,15 @@ class _Network:
             self._stand_ins[choice] = load_character(choice)
         return self.shape_code(self._stand_ins[choice])
 
-    @torch.no_grad()  # inference: star_optimize's start is a constant, never differentiated
+    # No graph: star_optimize's steps backpropagate from this start, not through the network.
+    @torch.no_grad()
     def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
         q_a = request.source.rotations
         shape_a = self.shape_code(request.source_character)[None]
         shape_b = self.target_code(request.target_character, options.target_code)[None]
         spans = window_spans(q_a.shape[0], options.window_frames, options.overlap_frames)
         outputs = [
-            self.model.net(q_a[start:stop].to(self.device, torch.float32)[None], shape_a, shape_b)[
+            self.infer(q_a[start:stop].to(self.device, torch.float32)[None], shape_a, shape_b)[
                 0
             ].to(q_a)
             for start, stop in spans
@@ -188,7 +219,7 @@ class _Network:
         return join_windows(q_a, spans, outputs)
 
 
-@register_method("star")
+@register_method("star", default_model=default_model, devices=("cpu", "cuda"))
 def build_star(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
@@ -199,7 +230,7 @@ def build_star(
             bad option.
     """
     settings = config_from_dict(StarOptions, options, "--option")
-    network = _Network(checkpoint, device)
+    network = _Network(checkpoint, device, settings.runtime)
 
     def run(request: RetargetRequest) -> Tensor:
         return network(request, settings)
@@ -207,13 +238,13 @@ def build_star(
     return run
 
 
-@register_method("star_optimize")
+@register_method("star_optimize", default_model=default_model)
 def build_star_optimize(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
     """Test-time optimisation warm-started at the network's output; ``options`` are
-    ``OptimizeConfig`` fields over ``STAR_OPTIMIZE_DEFAULTS``."""
-    config = OptimizeConfig.from_options({**STAR_OPTIMIZE_DEFAULTS, **options})
+    ``StarOptimizeConfig`` fields."""
+    config = StarOptimizeConfig.from_options(options)
     network = _Network(checkpoint, device)
     scorers = PenetrationScorers()
 

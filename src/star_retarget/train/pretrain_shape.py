@@ -24,9 +24,9 @@ from torch import Tensor
 from torch.nn import functional
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from ..data.shapes import CLASS_NAMES, augment, make_shape_set
-from ..io._atomic import atomic_write
-from ..model.pct import PCT, freeze, load_pct, pct_to_bytes
+from ..data.progress import StepProgress
+from ..model.file import load_pct, save_pct
+from ..model.pct import PCT, freeze
 from .pretrain_state import (
     PretrainState,
     check_resume_state,
@@ -34,7 +34,7 @@ from .pretrain_state import (
     resume_path,
     save_pretrain_state,
 )
-from .progress import StepProgress
+from .shape_set import CLASS_NAMES, augment, make_shape_set
 from .stop import StopRequest
 
 __all__ = [
@@ -121,8 +121,7 @@ def write_weights(
     freeze(pct)
     for path, dtype in ((out, torch.float16), (float32_out, torch.float32)):
         if path is not None:
-            with atomic_write(path) as stream:
-                stream.write(pct_to_bytes(pct, {**metadata, "dtype": str(dtype)}, dtype))
+            save_pct(path, pct, metadata, dtype)
 
 
 def pretrain_shape(
