@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from star_retarget.cli import ExitStatus, build_parser, main
+from star_retarget.cli import _COMMANDS, ExitStatus, build_parser, main
 from star_retarget.cli.parser import did_you_mean
 from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 
@@ -113,10 +113,7 @@ def test_did_you_mean_is_empty_without_a_close_word() -> None:
     )
 
 
-@pytest.mark.parametrize(
-    "command",
-    ["inspect", "retarget", "demo", "evaluate", "train", "pretrain-shape", "render", "view"],
-)
+@pytest.mark.parametrize("command", sorted(_COMMANDS))
 def test_every_help_text_is_plain_text(command) -> None:
     parser = build_parser(command)
     subparsers = next(a for a in parser._actions if a.dest == "command")

@@ -1,13 +1,12 @@
 """When to use which method: the table of ``star retarget --help`` and ``star demo --help``.
 
-Every figure is a measurement written down elsewhere, never made up here (docs/methods.md
-has the table with its sources): the quality figures are the full benchmark's pooled rows
-(``star evaluate``, bench/mixamo_v1.yaml, 400 pairs, 1,319 windows), star's from the
-packaged model card (``model/weights/star_v1.md``), copy's, optimize's and star_optimize's
-from the README's benchmark, test-time optimisation and foot-lock sections; the times per
-120-frame clip on the project's 2-core CPU from its inference-speed and optimisation
-sections (``benchmarks/infer_speed.py``, ``benchmarks/optimize_clips.py``; AVX2 AMD EPYC
-unless said).
+Every figure is a measurement written down elsewhere, never made up here: the full
+benchmark's pooled rows (``star evaluate``, bench/mixamo_v1.yaml, 400 pairs, 1,319 windows),
+star's from the packaged model card (``model/weights/star_v1.md``), copy's and
+star_optimize's from docs/benchmark.md and docs/methods.md, optimize's from
+docs/feet-and-root.md (its per-subset run); the times per 120-frame clip from
+docs/results/speed.md (``benchmarks/infer_speed.py``, ``benchmarks/optimize_clips.py``).
+docs/methods.md has the same table with its sources and says why copy is the default.
 """
 
 from __future__ import annotations
