@@ -120,3 +120,10 @@ def test_every_help_text_is_plain_text(command) -> None:
     text = subparsers.choices[command].format_help()
     assert "``" not in text
     assert command in text  # the help is there at all
+
+
+def test_render_says_which_goes_where_too(files, tmp_path, capsys) -> None:
+    argv = ["render", str(tmp_path / "o.png"), "--motion", str(files["stout"])]
+    assert main([*argv, "--source", str(files["stout"]), "--target", str(files["stout"])]) == 1
+    line = _one_error_line(capsys)
+    assert "a character file, not a motion; the motion goes after --motion" in line

@@ -139,7 +139,7 @@ def test_default_output_is_beside_the_glb(gl, files, tmp_path) -> None:
         ),
         (
             ["OUT.png", "--motion", "{clip}", "--source", "{clip}", "--target", "{stout}"],
-            "walk.bvh: unsupported file type",
+            "walk.bvh: a motion file; --source takes a character",
         ),
         (
             ["OUT.png", "--motion", "{clip}", "--target", "{stout}"],

@@ -13,30 +13,34 @@ from .. import io
 from ..core import Character
 from ..errors import StarInputError
 
-__all__ = ["check_motion_path", "load_role_character", "USAGE_HINT"]
+__all__ = ["SCENE_HINT", "USAGE_HINT", "check_motion_path", "load_role_character"]
 
 USAGE_HINT = "the motion goes first: star retarget MOTION --target CHARACTER -o OUT"
+SCENE_HINT = "the motion goes after --motion, the characters after --source and --target"
 
 
 def _characters() -> str:
     return ", ".join(io.supported_suffixes()["character"])
 
 
-def check_motion_path(path: Path) -> None:
+def check_motion_path(path: Path, usage: str = USAGE_HINT) -> None:
     """Refuse a motion argument that is no motion file: missing, a character, no clip.
+
+    ``usage`` says where the motion goes on this command line.
 
     Raises:
         StarInputError: naming the file and what to give instead.
     """
     kinds = io.file_kinds(path)  # "not found" and an unsupported type come first
     if "motion" not in kinds:
-        raise StarInputError(path, f"a character file, not a motion; {USAGE_HINT}")
+        raise StarInputError(path, f"a character file, not a motion; {usage}")
     if "character" in kinds and not io.clip_names(path):
-        raise StarInputError(path, f"a character with no animation, not a motion; {USAGE_HINT}")
+        raise StarInputError(path, f"a character with no animation, not a motion; {usage}")
 
 
-def load_role_character(path: Path, flag: str) -> Character:
-    """The character given to ``flag`` (--target, --source), or one line saying it is a motion.
+def load_role_character(path: Path, flag: str, usage: str = USAGE_HINT) -> Character:
+    """The character given to ``flag`` (--target, --source), or one line saying it is a motion
+    (``usage``: where the motion goes on this command line).
 
     Raises:
         StarInputError: for a motion file, a file with no skinned mesh, or a reader's error.
@@ -44,13 +48,13 @@ def load_role_character(path: Path, flag: str) -> Character:
     kinds = io.file_kinds(path)
     if "character" not in kinds:
         raise StarInputError(
-            path, f"a motion file; {flag} takes a character ({_characters()}), {USAGE_HINT}"
+            path, f"a motion file; {flag} takes a character ({_characters()}), {usage}"
         )
     try:
         return io.load_character(path)
     except StarInputError as err:
         if "motion" in kinds and "no skinned mesh" in err.cause:
             raise StarInputError(
-                path, f"{err.cause}: a motion only; {flag} takes a character, {USAGE_HINT}"
+                path, f"{err.cause}: a motion only; {flag} takes a character, {usage}"
             ) from err
         raise

@@ -19,6 +19,7 @@ from .. import io
 from ..errors import StarError
 from ..render.scene import glb_panel, retarget_panels
 from ..render.viewer import serve, write_viewer
+from .input_roles import SCENE_HINT, check_motion_path, load_role_character
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
 from .text import count
@@ -48,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
             panels = [glb_panel(path, progress=not args.quiet) for path in glbs]
         else:
             options = method_options(args)
-            source, target = io.load_character(args.source), io.load_character(args.target)
+            check_motion_path(args.motion, SCENE_HINT)
+            source = load_role_character(args.source, "--source", SCENE_HINT)
+            target = load_role_character(args.target, "--target", SCENE_HINT)
             panels = retarget_panels(
                 io.load_motion(args.motion), source, target, scene_methods(args),
                 args.checkpoint, options, progress=not args.quiet,
