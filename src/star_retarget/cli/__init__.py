@@ -1,7 +1,7 @@
 """star: retarget character animation between skinned characters of different builds.
 
 Each subcommand is a module with ``add_arguments(parser)`` and ``run(args)``; its parser's
-description is the module's docstring.
+description is the module's docstring, its epilog the module's ``EPILOG`` if it has one.
 Only the module of the command given is imported (torch loads in a second or more), so
 ``star --help`` and a usage error answer at once; errors are one line, exit codes below.
 SIGTERM is handled like Ctrl-C (``Terminated`` is a ``KeyboardInterrupt``, so every cleanup
@@ -22,6 +22,7 @@ from enum import IntEnum
 from types import FrameType
 
 from ..errors import StarError
+from .parser import StarParser, unknown_arguments_message
 
 __all__ = ["ExitStatus", "Terminated", "build_parser", "main"]
 
@@ -60,7 +61,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 _COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("inspect_cmd", "describe a motion or character file (or each file of a folder)"),
     "retarget": ("retarget_cmd", "retarget a motion file or a folder of them onto a character"),
-    "demo": ("demo_cmd", "retarget a generated clip between two generated characters"),
+    "demo": ("demo_cmd", "Copy against the STaR network on packaged characters, no data needed"),
     "evaluate": ("evaluate_cmd", "benchmark a retargeting method (Pen, Curv, MSE per subset)"),
     "train": ("train_cmd", "train the STaR network"),
     "pretrain-shape": ("pretrain_cmd", "pretrain the PCT shape encoder (Decision 9)"),
@@ -74,7 +75,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; ``command``'s subparser in full (all of them when None), the others by
     name and help line only."""
-    parser = argparse.ArgumentParser(
+    parser = StarParser(
         prog="star",
         description=__doc__.splitlines()[0],
         epilog="Run 'star COMMAND --help' for a command's options.",
@@ -84,7 +85,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument(
         "--traceback", action="store_true", help="show the Python traceback of an internal error"
     )
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    subparsers = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=StarParser
+    )
     for name, (module, summary) in _COMMANDS.items():
         if command is None or name == command:
             commands = importlib.import_module(f"{__name__}.{module}")
@@ -92,6 +95,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                 name,
                 help=summary,
                 description=commands.__doc__,
+                epilog=getattr(commands, "EPILOG", None),  # e.g. the method table
                 formatter_class=argparse.RawDescriptionHelpFormatter,
             )
             commands.add_arguments(sub)
@@ -133,7 +137,11 @@ def _attach_dash_values(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     argv = _attach_dash_values(sys.argv[1:] if argv is None else argv)
     parser = build_parser(_command(argv))
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # answered by the command's own parser, which knows its flags
+        command = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        sub = command.choices[args.command]
+        sub.error(unknown_arguments_message(extras, sub))
     level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
     logging.basicConfig(
         level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr

@@ -19,11 +19,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..core import Character, Motion
-from ..data.scoring import score_motion
+from ..data.scoring import score_motions
 from ..data.self_contacts import score_motion_self_contacts
 from ..retarget import retarget
 from ..retarget.feet import FootReport, motion_contacts, motion_foot_report
 from ..retarget.root import DEFAULT_ROOT
+from .text import count
 
 __all__ = ["ClipSummary", "add_summary_options", "print_summary", "summarise"]
 
@@ -99,8 +100,9 @@ def summarise(
     self_contacts: bool = False,
 ) -> ClipSummary:
     """The summary of one clip, its feet against ``motion``'s contacts; with ``metrics``,
-    Copy is run too (with the same ``root`` and ``feet``) to compare against, and both are
-    scored against the self-contacts of ``motion`` on ``source`` (a proxy body if None)."""
+    Copy is run too (with the same ``root`` and ``feet``) to compare against; with
+    ``self_contacts`` too, both are scored against the self-contacts of ``motion`` on
+    ``source`` (a proxy body if None)."""
     foot = motion_foot_report(result, target, motion_contacts(motion))
     scores = {}
     contacts: tuple[float | None, ...] = ()
@@ -110,7 +112,8 @@ def summarise(
             if method == "copy"
             else retarget(motion, None, target, "copy", root=root, feet=feet)
         )
-        scores = {"copy": score_motion(copy, target), "result": score_motion(result, target)}
+        # Scored together: a pose the result shares with Copy is searched once.
+        scores = score_motions(target, {"copy": copy, "result": result})
         for clip in (copy, result) if self_contacts else ():
             kept = score_motion_self_contacts(motion, clip, target, source)
             contacts += (kept.precision, kept.recall, kept.gap_cm)
@@ -161,7 +164,7 @@ def print_summary(args: argparse.Namespace, summary: ClipSummary) -> None:
         print(json.dumps(asdict(summary)))
         return
     line = (
-        f"{summary.clip}: {summary.frames} frames at {summary.fps:g} fps"
+        f"{summary.clip}: {count(summary.frames, 'frame')} at {summary.fps:g} fps"
         f" ({summary.duration_s:.2f} s) -> {summary.target} by {summary.method}"
         f" in {summary.seconds:.1f} s, root {summary.root}"
         f"{', feet locked' if summary.feet == 'lock' else ''}; {_foot_text(summary)}"

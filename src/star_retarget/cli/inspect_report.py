@@ -36,6 +36,18 @@ def _bone_sum_height_cm(mapping: rig.RigMapping) -> float | None:
     return Skeleton.canonical(offsets).height_cm
 
 
+def _added_joints(mapping: rig.RigMapping) -> dict[str, str]:
+    """Every canonical joint the rig lacks and the mapping adds, and how: the mapper's own
+    (``RigMapping.added``) and those its naming convention inserts (Bandai's Spine)."""
+    added = dict(mapping.added)
+    for name, fraction in mapping.joint_map.inserted.items():
+        parent = CANONICAL_JOINTS[CANONICAL_PARENTS[CANONICAL_JOINTS.index(name)]]
+        added[name] = (
+            f"inserted at {fraction:g} of the bone from {parent}, by the {mapping.how} convention"
+        )
+    return added
+
+
 def _rig_report(skeleton: Skeleton, path: Path, joint_map: rig.NameMap | None) -> dict[str, Any]:
     report: dict[str, Any] = {
         "source_joints": skeleton.num_joints,
@@ -57,7 +69,7 @@ def _rig_report(skeleton: Skeleton, path: Path, joint_map: rig.NameMap | None) -
         report.update(
             joint_map=mapping.how,
             mapping=mapping.source_joints,
-            added=mapping.added,
+            added=_added_joints(mapping),
             unmapped=list(mapping.unmapped),
             missing_canonical=[],
             mapping_error=None,
@@ -153,7 +165,12 @@ def _motion_part(
     if raw is None:
         raw = io.load_motion(path, canonical=False, clip=clip_choice(path, args.clip))
     report["clips"] = _clips(path, raw)
-    report.update(clip=raw.name, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
+    chosen = clip_choice(path, args.clip)
+    if chosen is None:
+        chosen = io.default_clip(path)  # FBX: the longest take, not the first
+    elif isinstance(chosen, int):
+        chosen = report["clips"][chosen]["name"]
+    report.update(clip=chosen, frames=raw.num_frames, fps=raw.fps, dropped_frames=[])
     if report["mapping_error"] is not None:
         return
     joint_map = None if args.joint_map is None else io.read_name_map(args.joint_map)

@@ -22,8 +22,10 @@ from ..errors import StarError
 from ..render.scene import glb_panel, retarget_panels
 from ..render.viewer import serve, viewer_folder, write_viewer
 from ..retarget.selection import frame_range
+from .input_roles import SCENE_HINT, check_motion_path, load_role_character
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
+from .text import count
 
 __all__ = ["add_arguments", "run"]
 
@@ -63,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
             panels = [glb_panel(path, progress=not args.quiet, span=span) for path in glbs]
         else:
             options = method_options(args)
-            source, target = io.load_character(args.source), io.load_character(args.target)
+            check_motion_path(args.motion, SCENE_HINT)
+            source = load_role_character(args.source, "--source", SCENE_HINT)
+            target = load_role_character(args.target, "--target", SCENE_HINT)
             motion = io.load_motion(args.motion)
             if args.frames is not None:
                 motion = motion.slice(*_span(args.frames, motion))
@@ -73,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
             )  # fmt: skip
         index = write_viewer(panels, args.output, inputs)
         if not args.quiet:
-            print(f"wrote {index} ({len(panels)} panels, {panels[0].num_frames} frames)")
+            frames = count(panels[0].num_frames, "frame")
+            print(f"wrote {index} ({count(len(panels), 'panel')}, {frames})")
         if server is None:
             return 0
         host, port = server.server_address[:2]

@@ -1,5 +1,5 @@
-"""The metrics on a character: per-frame Pen of a pose exactly as the benchmark, and a clip's
-Pen, Curv and MSE_lc (``score_motion``: the demo, ``--metrics`` and a batch's ``--pen``).
+"""The metrics on a character: per-frame Pen of a pose exactly as the benchmark, and clips'
+Pen, Curv and MSE_lc (``score_motions``: the demo, ``--metrics`` and a batch's ``--pen``).
 
 One implementation for everything that measures Pen on a ``Character``: the benchmark runner
 (``bench.runner``), the guard of the test-time optimisation (``retarget.optimize``), which
@@ -11,22 +11,29 @@ reference, phi > 0).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 from torch import Tensor
 
 from ..core import CANONICAL_PARENTS, Character, Motion, Skeleton
 from ..geometry import forward_kinematics, skin
-from ..geometry.posing import motion_fk, skin_character
 from ..geometry.representation import encode_motion
 from ..metrics import curvature, mse, penetration_rate
 
-__all__ = ["MotionScores", "PenetrationScorer", "PenetrationScorers", "score_motion"]
-
-# Frames skinned at once for Pen: 64 frames of Ortiz (24,798 vertices), vertices and normals
-# in float64, are 76 MB, where a 100k-frame clip skinned whole needed 39 GB (issue 35).
-_FRAMES_PER_CHUNK = 64
+__all__ = [
+    "CHUNK_FRAMES",
+    "MotionScores",
+    "PenetrationScorer",
+    "PenetrationScorers",
+    "clip_pen",
+    "score_motion",
+    "score_motions",
+]
 
 
 class PenetrationScorer:
@@ -100,6 +107,22 @@ class PenetrationScorers:
         return self._scorers[id(character)]
 
 
+# Clips: Pen of every frame (each distinct pose once, chunked, one thread per core), Curv and
+# MSE_lc. Pen is the benchmark's own scorer above, so a clip's Pen here is the Pen
+# ``star evaluate`` gives its frames; its cost is the k-d tree search of every frame:
+# a pose repeated within a clip or between the clips scored together (Copy and a result that
+# keeps Copy's pose, as the optimisation's guard does on a window) is searched once; frames
+# go in chunks (memory stays bounded on a long clip); the chunks are scored by one Python
+# thread per core, each with one OpenMP thread, since a chunk's time is its k-d trees' builds
+# (serial) and searches (pykdtree releases the GIL), and torch's workers spinning between the
+# small ops of the skinning took the cores from pykdtree's threads (measured on the Pen
+# marking of ``render.scene``).
+
+# Distinct poses skinned and searched at once: 256 frames of Ortiz (24,798 vertices) are
+# 150 MB of float32 vertices and normals.
+CHUNK_FRAMES = 256
+
+
 @dataclass(frozen=True)
 class MotionScores:
     """Decision 5 metrics of one clip on one character.
@@ -108,12 +131,73 @@ class MotionScores:
         pen_pct: share of limb vertices inside another body part, mean over frames, %.
         curv: mean acceleration of the 12 limb joints' local trajectories, m/s²; NaN for
             a clip under 3 frames, which has no acceleration.
-        mse_lc: local MSE (L2 / h) against the copy result, or None (copy and source rows).
+        mse_lc: local MSE (L2 / h) against a reference clip, or None without one.
+        pen_per_frame: (T,) float64 the share of each frame (a fraction, not percent).
     """
 
     pen_pct: float
     curv: float
     mse_lc: float | None = None
+    pen_per_frame: np.ndarray | None = None
+
+
+def clip_pen(
+    character: Character, motions: Mapping[str, Motion], workers: int | None = None
+) -> dict[str, np.ndarray]:
+    """(T,) float64 per-frame Pen of each clip on ``character``, each distinct pose once.
+
+    Args:
+        character: a canonical character.
+        motions: name -> a canonical clip; each is skinned on its own skeleton's offsets
+            (the LBS skeleton of Decision 5; a retargeted clip's is the target's).
+        workers: threads that score chunks of frames at once, each with one OpenMP thread
+            (the k-d tree builds are serial, so one thread per core keeps every core busy);
+            default torch's thread count (the cores). Frames are independent: the result is
+            the same for any number.
+    Returns:
+        name -> the share of limb vertices inside another part in each frame.
+    """
+    workers = max(1, workers or torch.get_num_threads())
+    scorer = PenetrationScorer(character)
+    names = list(motions)
+    # A pose is its local rotations and its skeleton's offsets (the root's row is ignored).
+    rows = np.concatenate([
+        np.concatenate((m.rotations.reshape(m.num_frames, -1),
+                        np.broadcast_to(m.skeleton.offsets_cm[1:].reshape(1, -1),
+                                        (m.num_frames, 3 * (m.skeleton.num_joints - 1)))), axis=1)
+        for m in motions.values()
+    ])  # fmt: skip
+    poses, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    sizes = [m.num_frames for m in motions.values()]
+    owner = np.repeat(np.arange(len(names)), sizes)[first]  # a clip each distinct pose is of
+    num_joints = character.skeleton.num_joints
+    # Chunks of poses that share a skeleton (in practice one or two per call), small enough
+    # that every worker gets a few.
+    jobs = []
+    for clip in np.unique(owner):
+        idx = np.flatnonzero(owner == clip)
+        size = max(16, min(CHUNK_FRAMES, math.ceil(len(idx) / (2 * workers))))
+        offsets = torch.tensor(motions[names[clip]].skeleton.offsets_cm)
+        jobs += [(idx[k : k + size], offsets) for k in range(0, len(idx), size)]
+
+    def score(job: tuple[np.ndarray, torch.Tensor]) -> np.ndarray:
+        chunk, offsets = job
+        rotations = torch.tensor(poses[chunk, : num_joints * 4].reshape(-1, num_joints, 4))
+        # One OpenMP thread in this thread's parallel regions, torch's and pykdtree's alike.
+        with threadpool_limits(1, user_api="openmp"):
+            return scorer(rotations, offsets).numpy()
+
+    pen = np.empty(len(poses))
+    if workers == 1:
+        rates = [score(job) for job in jobs]
+    else:
+        with ThreadPoolExecutor(workers) as pool:  # the searches release the GIL
+            rates = list(pool.map(score, jobs))
+    for (chunk, _), rate in zip(jobs, rates, strict=True):
+        pen[chunk] = rate
+    frame_pen = pen[inverse.reshape(-1)]
+    bounds = np.cumsum([0, *sizes])
+    return {name: frame_pen[bounds[k] : bounds[k + 1]] for k, name in enumerate(names)}
 
 
 def _local_positions(motion: Motion) -> torch.Tensor:
@@ -121,10 +205,40 @@ def _local_positions(motion: Motion) -> torch.Tensor:
     return encode_motion(motion).local_positions
 
 
+def _scores(
+    character: Character, motion: Motion, pen: np.ndarray, reference: torch.Tensor | None
+) -> MotionScores:
+    local = _local_positions(motion)
+    mse_lc = None if reference is None else float(mse(local, reference, character.height_cm))
+    # A second difference needs 3 frames; a shorter clip has Pen but no Curv.
+    curv = float(curvature(local, motion.fps)) if motion.num_frames >= 3 else math.nan
+    return MotionScores(float(pen.mean()) * 100.0, curv, mse_lc, pen)
+
+
+def score_motions(
+    character: Character, motions: Mapping[str, Motion], reference: str | None = None
+) -> dict[str, MotionScores]:
+    """Pen, Curv and MSE_lc against the clip named ``reference`` of each clip on ``character``.
+
+    Args:
+        character: the canonical skinned character the clips animate.
+        motions: name -> a canonical clip on the character's skeleton.
+        reference: the name of the clip that MSE_lc is measured against (its own is None).
+    Returns:
+        name -> its ``MotionScores``.
+    """
+    pens = clip_pen(character, motions)
+    local_reference = None if reference is None else _local_positions(motions[reference])
+    return {
+        name: _scores(character, motion, pens[name], None if name == reference else local_reference)
+        for name, motion in motions.items()
+    }
+
+
 def score_motion(
     motion: Motion, character: Character, reference: Motion | None = None
 ) -> MotionScores:
-    """Pen, Curv and (given a reference clip) MSE_lc of a clip on its character.
+    """Pen, Curv and (given a reference clip) MSE_lc of one clip on its character.
 
     Args:
         motion: a canonical clip on ``character.skeleton``.
@@ -133,20 +247,5 @@ def score_motion(
     Returns:
         the clip's ``MotionScores``.
     """
-    global_rotations, positions = motion_fk(motion)
-    groups = [(torch.tensor(q), torch.tensor(r)) for q, r in character.limb_vertex_idx.values()]
-    rates = []
-    for start in range(0, motion.num_frames, _FRAMES_PER_CHUNK):  # a long clip, a chunk at once
-        frames = slice(start, start + _FRAMES_PER_CHUNK)
-        vertices, normals = skin_character(
-            character, global_rotations[frames], positions[frames], with_normals=True
-        )
-        rates.append(penetration_rate(vertices, normals, groups))
-    pen = float(torch.cat(rates).mean()) * 100.0
-    local = _local_positions(motion)
-    # A second difference needs 3 frames; a shorter clip has Pen but no Curv.
-    curv = float(curvature(local, motion.fps)) if motion.num_frames >= 3 else math.nan
-    mse_lc = None
-    if reference is not None:
-        mse_lc = float(mse(local, _local_positions(reference), character.height_cm))
-    return MotionScores(pen, curv, mse_lc)
+    local_reference = None if reference is None else _local_positions(reference)
+    return _scores(character, motion, clip_pen(character, {"": motion})[""], local_reference)

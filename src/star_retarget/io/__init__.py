@@ -50,6 +50,7 @@ __all__ = [
     "check_outputs",
     "check_run_folder",
     "clip_names",
+    "default_clip",
     "file_kind",
     "file_kinds",
     "full_rig_file",
@@ -90,6 +91,8 @@ _CLIP_LISTERS: dict[str, Callable[[BinaryIO, Path], list[str]]] = {
     ".glb": gltf.clip_names,
     ".gltf": gltf.clip_names,
 }
+# The clip read without clip=, where it is not the first (FBX: the longest take).
+_DEFAULT_CLIPS: dict[str, Callable[[BinaryIO, Path], int]] = {".fbx": fbx.default_clip}
 # A writer suffix ending in ".gz" is gzip-compressed around the plain writer's output.
 _MOTION_WRITERS: dict[str, MotionWriter] = {".bvh": bvh.write, ".bvh.gz": bvh.write}
 
@@ -104,6 +107,15 @@ def _write_onto_glb_file(
     target: str, motion: Motion, character: Character | None, stream: BinaryIO
 ) -> None:
     gltf_full_rig.write_onto_glb(target, motion, stream)
+
+
+def _write_fbx_look(
+    look: fbx.FbxLook, motion: Motion, character: Character | None, stream: BinaryIO
+) -> None:
+    gltf_write.write(
+        look.character, motion, stream, materials=look.materials,
+        face_materials=look.face_materials,
+    )  # fmt: skip
 
 
 # Every output a retargeted clip can be saved as (``save``): a motion writer writes the
@@ -143,13 +155,28 @@ def _unsupported(path: Path, tables: dict[str, object]) -> StarInputError:
     return StarInputError(path, f"unsupported file type; expected one of {', '.join(tables)}")
 
 
+def _existing(path: str | os.PathLike) -> Path:
+    """``path`` as a ``Path`` if a file is there: a reader says "not found" before it
+    looks at the type (a misspelt folder is not an "unsupported file type").
+
+    Raises:
+        StarInputError: if nothing, or a folder, is at ``path``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise StarInputError(path, "not found")
+    if path.is_dir():
+        raise StarInputError(path, "is a folder; expected a file")
+    return path
+
+
 def file_kinds(path: str | os.PathLike) -> tuple[Literal["character", "motion"], ...]:
     """The kinds of object this path's suffix can be read as, character first.
 
     Raises:
         StarInputError: for an unsupported suffix.
     """
-    path = Path(path)
+    path = _existing(path)
     kinds: list[Literal["character", "motion"]] = []
     if _suffix(path, _CHARACTER_READERS) is not None:
         kinds.append("character")
@@ -200,7 +227,7 @@ def load_motion(
             any humanoid rig, mapped by ``rig.map_rig``); False: the file's full
             rig, names namespace-stripped.
         clip: for glTF and FBX files, the clip's index or name (``clip_names``); default
-            the file's first (FBX: "mixamo.com" where present).
+            the file's first (FBX: its longest take).
         joint_map: map the rig with this naming convention only (``read_name_map``).
         t_pose: the T-pose that other rigs are aligned onto, e.g. the target character's
             skeleton (``rig.align_to_canonical``).
@@ -210,7 +237,7 @@ def load_motion(
         StarInputError: if the file is unreadable or malformed, the clip is not in it (a
             BVH file's one clip is 0, or its stem), or (canonical) the rig cannot be mapped.
     """
-    path = Path(path)
+    path = _existing(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
     reader = _MOTION_READERS[suffix]
@@ -234,13 +261,30 @@ def clip_names(path: str | os.PathLike) -> list[str]:
     Raises:
         StarInputError: for an unsupported suffix or an unreadable file.
     """
-    path = Path(path)
+    path = _existing(path)
     if (suffix := _suffix(path, _MOTION_READERS)) is None:
         raise _unsupported(path, _MOTION_READERS)
     if suffix not in _CLIP_LISTERS:
         return [path.name[: -len(suffix)]]
     with open_binary(path) as stream:
         return _CLIP_LISTERS[suffix](stream, path)
+
+
+def default_clip(path: str | os.PathLike) -> str:
+    """The name of the clip ``load_motion`` reads when no clip is given.
+
+    Raises:
+        StarInputError: for an unsupported suffix, an unreadable file or one with no clip.
+    """
+    path = _existing(path)
+    names = clip_names(path)
+    if not names:
+        raise StarInputError(path, "no clip")
+    suffix = _suffix(path, _MOTION_READERS)
+    if suffix not in _DEFAULT_CLIPS:
+        return names[0]
+    with open_binary(path) as stream:
+        return names[_DEFAULT_CLIPS[suffix](stream, path)]
 
 
 def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Character:
@@ -255,7 +299,7 @@ def load_character(path: str | os.PathLike, *, canonical: bool = True) -> Charac
     Raises:
         StarInputError: if the file is unreadable, malformed or lacks a field.
     """
-    path = Path(path)
+    path = _existing(path)
     if (suffix := _suffix(path, _CHARACTER_READERS)) is None:
         raise _unsupported(path, _CHARACTER_READERS)
     with open_binary(path) as stream:
@@ -290,10 +334,10 @@ def save_motion(motion: Motion, path: str | os.PathLike, *, rig: Skeleton | None
 
 
 def full_rig_file(character: Character | None) -> str | None:
-    """The GLB file onto whose own full rig ``save`` writes a canonical clip of
+    """The GLB or FBX file onto whose own full rig ``save`` writes a canonical clip of
     ``character`` (the file it was read from), or None (written on its canonical skeleton)."""
     rig_file = "" if character is None else character.metadata.get("file", "")
-    return rig_file if rig_file.lower().endswith(".glb") else None
+    return rig_file if rig_file.lower().endswith((".glb", ".fbx")) else None
 
 
 def save(
@@ -309,11 +353,12 @@ def save(
     mesh animated by the motion. The one writer path of the project: the CLI, the API, the
     renderer and the viewer all save through it.
 
-    A canonical motion of a character read from a GLB file (``character.metadata["file"]``,
-    set by ``load_character``) is written onto that file's own full rig
-    (``rig.from_canonical``): every joint in the BVH, and as the GLB the file itself,
+    A canonical motion of a character read from a GLB or FBX file (``character.metadata
+    ["file"]``, set by ``load_character``) is written onto that file's own full rig
+    (``rig.from_canonical``): every joint in the BVH; as the GLB, the GLB file itself,
     materials, textures and node names kept, with this clip as its one animation
-    (``gltf_full_rig``). The rig's other joints stay at rest, or take the local rotations of
+    (``gltf_full_rig``), or the FBX file's full rig, meshes and materials (``fbx.read_look``).
+    The rig's other joints stay at rest, or take the local rotations of
     the joints of the same names in ``source_rig_motion`` (e.g. a Mixamo source's fingers).
 
     Args:
@@ -387,7 +432,15 @@ def _result_writer(
         raise StarInputError(path, "a GLB output needs the character the motion animates")
     writer = _RESULT_WRITERS[suffix]
     rig_file = full_rig_file(character)
-    if rig_file is not None and motion.skeleton.is_canonical:
+    if rig_file is not None and motion.skeleton.is_canonical and rig_file.lower().endswith(".fbx"):
+        # An FBX target's GLB is written from its full rig, mesh and materials (read again:
+        # the canonical character folded the rig's other joints away).
+        with open_binary(rig_file) as stream:
+            look = fbx.read_look(stream, Path(rig_file), canonical=False)
+        motion = from_canonical(motion, look.character.skeleton, rig_file, others=source_rig_motion)
+        if suffix == ".glb":
+            writer = functools.partial(_write_fbx_look, look)
+    elif rig_file is not None and motion.skeleton.is_canonical:
         rig = gltf_full_rig.glb_rig(rig_file)
         motion = from_canonical(motion, rig, rig_file, others=source_rig_motion)
         if suffix == ".glb":

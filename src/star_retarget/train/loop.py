@@ -35,13 +35,13 @@ from typing import Any
 import torch
 import torch.distributed as dist
 from torch import Tensor
-from tqdm.auto import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..config import config_from_dict
 from ..core import CANONICAL_PARENTS, CURVATURE_JOINTS
 from ..data.build import BUILD_FEATURES
 from ..data.clips import training_set
+from ..data.progress import StepProgress
 from ..data.protocol import DEFAULT_BENCHMARK, load_benchmark
 from ..data.scoring import PenetrationScorer
 from ..data.training import TrainBatch, TrainingData
@@ -56,6 +56,7 @@ from ..model.star import StarNet
 from .checkpoint import load_training_state, save_training_state
 from .config import TrainConfig
 from .curves import plot_curves
+from .stop import StopRequest
 
 __all__ = ["Run", "lr_at", "train", "train_step"]
 
@@ -447,6 +448,8 @@ def train(
     if resume:
         remove_stale_temporaries(out)  # of a checkpoint write that was killed
     torch.manual_seed(config.seed)
+    if os.environ.get("RANK", "0") == "0":  # the first line: reading the data takes minutes
+        log.info("train: reading the training set from %s", config.data)
     data, pct, pct_metadata = _load_data(config)
     run = _start(config, data, out, resume)
     if run.rank == 0:
@@ -457,19 +460,23 @@ def train(
              run.steps_per_epoch, run.total_steps)  # fmt: skip
     stop = run.total_steps if max_steps is None else min(run.total_steps, max_steps)
     run.net.train()
-    bar = tqdm(total=run.total_steps, initial=run.step, desc="train", unit="step",
-               disable=None if recorder is not None else True)  # fmt: skip
-    with logging_redirect_tqdm():
+    bar = StepProgress(run.total_steps, run.step, enabled=recorder is not None)
+    with logging_redirect_tqdm(), StopRequest() as interrupt:
         for batch in _batches(run, stop):
             started = time.perf_counter()
             loss, terms = train_step(run, batch)
-            if recorder is None:
-                continue
-            row = recorder.step(loss, terms, time.perf_counter() - started)
-            bar.update()
-            bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", *terms)})
-            if run.step % config.checkpoint_every == 0 or run.step in (run.total_steps, stop):
-                recorder.checkpoint()
+            if recorder is not None:
+                row = recorder.step(loss, terms, time.perf_counter() - started)
+                bar.update({k: row[k] for k in ("loss", *terms)})
+                if run.step % config.checkpoint_every == 0 or run.step in (run.total_steps, stop):
+                    recorder.checkpoint()
+            if interrupt.requested(run.world):  # Ctrl-C or SIGTERM: the resume state first
+                if recorder is not None:
+                    recorder.checkpoint()
+                    log.info("stopped after step %d; --resume continues from %s", run.step,
+                             out / "last.safetensors")  # fmt: skip
+                bar.close()
+                interrupt.stop()
     bar.close()
     if recorder is not None:
         recorder.close()
