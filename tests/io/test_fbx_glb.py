@@ -108,4 +108,4 @@ def test_outputs_pass_the_khronos_validator(fbx_outputs) -> None:
     for report in reports:
         assert report["errors"] == 0, report
         assert report["bones"] == look.character.skeleton.num_joints, report
-        assert report["materials"] == len(look.materials)
+        assert report["materials"] == [m["name"] for m in look.materials]
