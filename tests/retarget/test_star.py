@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -104,4 +105,4 @@ def test_star_optimize_runs_through_the_public_api(model_file, slim, stout) -> N
     options = {"steps": 3, "min_steps": 3}
     result = retarget(motion, slim, stout, "star_optimize", checkpoint=model_file, options=options)
     assert result.num_frames == motion.num_frames
-    assert torch.isfinite(torch.as_tensor(result.rotations)).all()
+    assert np.isfinite(result.rotations).all()
