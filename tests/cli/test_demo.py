@@ -52,7 +52,7 @@ def _check_output(out: list[str], err: list[str], folder, methods: tuple[str, ..
     rows = [line.split() for line in out[2 : 3 + len(methods)]]
     assert [row[0] for row in rows] == ["source", *methods]
     assert [row[3] == "-" for row in rows] == [True, True] + [False] * (len(methods) - 1)
-    files = ["star-demo/Slim.glb", "star-demo/Stout.glb", "star-demo/cmu_02_01_walk.bvh.gz"]
+    files = ["star-demo/Slim.glb", "star-demo/Stout.glb", "star-demo/walk.bvh.gz"]
     files += ["star-demo/Slim_walk_and_clap.bvh", "star-demo/Slim_walk_and_clap.glb"]
     for method in methods:
         files += [f"star-demo/Stout_walk_and_clap_{method}.{s}" for s in ("bvh", "glb")]
@@ -61,7 +61,7 @@ def _check_output(out: list[str], err: list[str], folder, methods: tuple[str, ..
     assert [line.split()[0] for line in legend] == ["Pen", "Curv", "MSE_lc"]
     assert all("lower is" in line or "0 = Copy" in line for line in legend)  # which way
     assert out[6 + len(methods) : -1] == [f"wrote {p}" for p in files]
-    assert out[-1].startswith("try: star retarget star-demo/cmu_02_01_walk.bvh.gz --target")
+    assert out[-1].startswith("try: star retarget star-demo/walk.bvh.gz --target")
     written = sorted(p.name for p in (folder / "star-demo").iterdir())
     assert written == sorted(p.rsplit("/", 1)[1] for p in files)
     # Piped, the progress is one line per stage as it starts, numbered, with the time.

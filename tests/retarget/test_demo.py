@@ -18,7 +18,7 @@ from star_retarget.retarget.demo import (
     demo_stages,
     run_demo,
     sample_path,
-    write_sample_characters,
+    write_samples,
 )
 from star_retarget.rig import to_canonical
 
@@ -37,7 +37,7 @@ def test_writes_bvh_and_glb_of_source_and_result(demo) -> None:
     assert names == [
         "Slim.glb",
         "Stout.glb",
-        "cmu_02_01_walk.bvh.gz",
+        "walk.bvh.gz",
         "Slim_walk_and_clap.bvh",
         "Slim_walk_and_clap.glb",
         "Stout_walk_and_clap_copy.bvh",
@@ -101,7 +101,7 @@ def test_the_stages_are_reported_in_order(tmp_path) -> None:
 
 def test_the_packaged_characters_are_what_the_generator_makes(tmp_path) -> None:
     # src/star_retarget/samples/{Slim,Stout}.glb must not drift from data.humanoid.
-    for made in write_sample_characters(tmp_path):
+    for made in write_samples(tmp_path)[:2]:
         packaged = sample_path(made.name)
         ours = load_character(made)
         theirs = load_character(packaged)
@@ -110,8 +110,10 @@ def test_the_packaged_characters_are_what_the_generator_makes(tmp_path) -> None:
         np.testing.assert_allclose(ours.skinning_weights, theirs.skinning_weights, atol=1e-6)
 
 
-def test_the_sample_walk_is_cmu_02_01_and_reads() -> None:
-    walk = load_motion(sample_path("cmu_02_01_walk.bvh.gz"))
-    assert walk.num_frames == 343 and walk.fps == pytest.approx(120.0, rel=1e-4)
+def test_the_sample_walk_is_what_our_code_makes(tmp_path) -> None:
+    write_samples(tmp_path)
+    assert (tmp_path / "walk.bvh.gz").read_bytes() == sample_path("walk.bvh.gz").read_bytes()
+    walk = load_motion(sample_path("walk.bvh.gz"))
+    assert walk.fps == pytest.approx(30.0) and walk.num_frames > 60
     with pytest.raises(ValueError, match=r"no sample file 'x\.bvh'"):
         sample_path("x.bvh")

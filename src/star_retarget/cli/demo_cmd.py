@@ -101,6 +101,6 @@ def run(args: argparse.Namespace) -> int:
     for path in (*result.files, still):
         print(f"wrote {path}")
     folder = args.output
-    print(f"try: star retarget {folder / 'cmu_02_01_walk.bvh.gz'} --target"
+    print(f"try: star retarget {folder / 'walk.bvh.gz'} --target"
           f" {folder / 'Stout.glb'} -o walk.glb --method star --metrics")  # fmt: skip
     return 0

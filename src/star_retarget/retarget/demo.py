@@ -9,9 +9,9 @@ vertices inside another part), Curv (12 limb joints, m/s²) and, for each method
 copy, MSE_lc against the copy result (generated characters have no ground truth).
 
 The inputs are written beside the results, so that the user can try their own commands on
-them: the two characters, the clip, and the packaged CMU walk (``SAMPLE_FILES``). The sample
-characters are packaged files (``samples/``), made by ``write_sample_characters``; nothing is
-read from outside the package.
+them: the two characters, the clip, and a packaged walk (``SAMPLE_FILES``). The samples are
+packaged files (``samples/``), made by our own code (``write_samples``); nothing is read from
+outside the package.
 """
 
 from __future__ import annotations
@@ -40,13 +40,13 @@ __all__ = [
     "demo_stages",
     "run_demo",
     "sample_path",
-    "write_sample_characters",
+    "write_samples",
 ]
 
 # Copy (the reference of MSE_lc) and the network of the paper.
 DEMO_METHODS: tuple[str, ...] = ("copy", "star")
 # The package's sample files (src/star_retarget/samples/, licences in its SOURCES.md).
-SAMPLE_FILES: tuple[str, ...] = ("Slim.glb", "Stout.glb", "cmu_02_01_walk.bvh.gz")
+SAMPLE_FILES: tuple[str, ...] = ("Slim.glb", "Stout.glb", "walk.bvh.gz")
 
 
 @dataclass(frozen=True)
@@ -79,11 +79,12 @@ def sample_path(name: str) -> Path:
     return Path(str(resources.files("star_retarget").joinpath("samples", name)))
 
 
-def write_sample_characters(folder: str | os.PathLike) -> list[Path]:
-    """Write ``Slim.glb`` and ``Stout.glb``, the sample characters, made by ``data.humanoid``.
+def write_samples(folder: str | os.PathLike) -> list[Path]:
+    """Write the sample files: ``Slim.glb`` and ``Stout.glb``, made by ``data.humanoid``, and
+    ``walk.bvh.gz``, Slim's walk and clap at 30 fps (``data.procedural``).
 
-    Each is the skinned mesh in its bind T-pose with a one-frame clip of that pose (a GLB
-    character needs no clip, but a file with one opens in every viewer posed).
+    Each character is the skinned mesh in its bind T-pose with a one-frame clip of that pose
+    (a GLB character needs no clip, but a file with one opens in every viewer posed).
     """
     paths = []
     for build in (SLIM, STOUT):
@@ -93,6 +94,8 @@ def write_sample_characters(folder: str | os.PathLike) -> list[Path]:
         pose = Motion(skeleton, rest, skeleton.offsets_cm[:1].copy(), 30.0, "bind pose")
         paths.append(Path(folder) / f"{build.name}.glb")
         gltf_write.write_glb(character, pose, paths[-1])
+    paths.append(Path(folder) / "walk.bvh.gz")
+    io.save_motion(walk_and_clap(make_humanoid(SLIM).skeleton, fps=30.0, name="walk"), paths[-1])
     return paths
 
 
