@@ -15,15 +15,15 @@ __all__ = ["METHOD_GUIDE"]
 
 METHOD_GUIDE = """\
 which method (full benchmark: 400 pairs, 1,319 windows; s per 120-frame clip, 2-core CPU):
-  method         Pen %  MSE_lc          Curv  s (AVX2)  s (AVX-512)  use it for
-  copy           7.86   0.0172          7.58  0.006     0.002        the source's own rotations
-  star           5.17   0.0232 (1.35x)  8.01  0.03      0.017        a third less Pen, fast
-  optimize       6.00   0.0174 (1.01x)  7.59  6-8       3-3.5        never more Pen than copy
-  star_optimize  5.38   0.0178 (1.03x)  7.92  -         1.4          the best: never more Pen
-                                                                     than copy, near its pose
+  method         Pen %  MSE_lc          Curv  s         use it for
+  copy           7.86   0.0172          7.58  0.002     the source's own rotations
+  star           5.17   0.0232 (1.35x)  8.01  0.017     a third less Pen, fast
+  optimize       6.00   0.0174 (1.01x)  7.59  3-3.5     never more Pen than copy
+  star_optimize  5.38   0.0178 (1.03x)  7.92  1.4       the best: never more Pen than copy,
+                                                        near its pose
 Pen: % of limb vertices inside the body (lower is better). MSE_lc: the local pose's
 distance from Mixamo's own retargeting, over the height (x: against copy's). Curv: limb
-acceleration, m/s². star and star_optimize also encode each character once (0.8 s, AVX2).
+acceleration, m/s². star and star_optimize also encode each character once (about 1 s).
 star raised Pen above copy's on 148 of 1,115 windows, optimize and star_optimize on none.
 copy is the default: the packaged network (star_v1) applies one fixed limb correction to
 every build; the shape-aware model that would make star the default has not yet met its
