@@ -82,3 +82,18 @@ def test_yaml_file_with_overrides_round_trips(tmp_path: Path) -> None:
         load_config(Outer, path)
     with pytest.raises(StarInputError, match="--set: expected KEY=VALUE, got 'lr'"):
         parse_overrides(["lr"])
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("!!python/object/apply:os.system ['true']\n", "could not determine a constructor"),
+        ("a: [" * 3000 + "]" * 3000 + "\n", "cannot read config"),
+    ],
+)
+def test_unsafe_or_deep_yaml_is_one_line(tmp_path, text: str, message: str) -> None:
+    path = tmp_path / "run.yaml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(StarInputError, match=message) as info:
+        load_config(Inner, path)
+    assert "\n" not in str(info.value)

@@ -274,7 +274,11 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     try:
         values = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise StarInputError(path, f"cannot read config: {err}") from err
+        # YAML's messages run over several lines (a python tag, a bad indent): the first says it.
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise StarInputError(path, f"cannot read config: {first}") from err
+    except RecursionError as err:  # nesting deeper than the parser's stack
+        raise StarInputError(path, "cannot read config: nested too deeply") from err
     if values is None:
         return {}
     if not isinstance(values, Mapping):
