@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -280,40 +280,44 @@ class Runner:
             offsets = torch.tensor(self._character(target_path).skeleton.offsets_cm)
         lbs = offsets.detach().to(torch.float64).clone()
         lbs[0] = 0.0
+        body, height = self._body(target_path), float(height_cm(offsets))
+        distances = self._per_frame(
+            self._contacts, target_path, lbs, rotations, lambda r: body.distances(r, lbs, height)
+        )
+        return torch.stack(distances)
+
+    @staticmethod
+    def _per_frame(
+        cache: dict, target_path: Path, lbs: Tensor, rotations: Tensor, compute: Callable
+    ) -> list:
+        """``compute(frames)``'s value of each frame, computed once per distinct (target, LBS
+        skeleton, frame rotations) and kept in ``cache``: a clip's last window overlaps the one
+        before it (17 % of the full benchmark's window frames), one GT clip serves several
+        sources, and Copy can equal GT."""
         rotations = rotations.to(torch.float64)
         skeleton_key = _digest(lbs)
         keys = [(target_path, skeleton_key, _digest(frame)) for frame in rotations]
-        todo = {key: t for t, key in enumerate(keys) if key not in self._contacts}
+        todo = {key: t for t, key in enumerate(keys) if key not in cache}
         if todo:
             frames = torch.tensor(list(todo.values()))
-            distances = self._body(target_path).distances(
-                rotations[frames], lbs, float(height_cm(offsets))
-            )
-            self._contacts.update(zip(todo, distances, strict=True))
-        return torch.stack([self._contacts[key] for key in keys])
+            cache.update(zip(todo, compute(rotations[frames]), strict=True))
+        return [cache[key] for key in keys]
 
     # -- metrics -------------------------------------------------------------------------
     def _penetration(self, target_path: Path, rotations: Tensor, offsets: Tensor) -> np.ndarray:
         """(T,) per-frame penetration rate of the target posed by rotations on offsets.
 
-        A frame's rate depends only on its pose, so it is computed once per distinct
-        (target, LBS skeleton, frame rotations): a clip's last window overlaps the one before
-        it (17 % of the full benchmark's window frames), one GT clip serves several sources,
-        and Copy can equal GT.
+        A frame's rate depends only on its pose, so it is computed once per distinct pose
+        (``_per_frame``).
         """
         scorer = self._target(target_path)
         if self.lbs_skeleton == "npz":
             offsets = torch.tensor(scorer.character.skeleton.offsets_cm, dtype=torch.float64)
         lbs = scorer.lbs_offsets(offsets)
-        rotations = rotations.to(torch.float64)
-        skeleton_key = _digest(lbs)
-        keys = [(target_path, skeleton_key, _digest(frame)) for frame in rotations]
-        todo = {key: t for t, key in enumerate(keys) if key not in self._pen}
-        if todo:
-            frames = torch.tensor(list(todo.values()))
-            rates = scorer(rotations[frames], lbs).tolist()
-            self._pen.update(zip(todo, rates, strict=True))
-        return np.array([self._pen[key] for key in keys])
+        rates = self._per_frame(
+            self._pen, target_path, lbs, rotations, lambda r: scorer(r, lbs).tolist()
+        )
+        return np.array(rates)
 
     def _feet(
         self,
