@@ -75,8 +75,8 @@ def test_export_writes_both_graphs_that_match_pytorch(shared_data, tmp_path, cap
     from star_retarget.geometry.representation import encode_motion
     from star_retarget.io import load_character, load_motion
     from star_retarget.model.file import load_model
-    from star_retarget.model.pct import shape_points
-    from star_retarget.retarget.star import SHAPE_SEED, default_model
+    from star_retarget.model.pct import SHAPE_SEED, shape_points
+    from star_retarget.retarget.star import default_model
 
     out = tmp_path / "onnx"
     assert main(["export-onnx", "-o", str(out)]) == ExitStatus.OK

@@ -161,7 +161,7 @@ class TrainingData:
         self.shapes = torch.stack([
             self._shape_code(pct, m, draws if i < len(originals) else 1, draw_generator)
             .expand(draws, -1)
-            for i, m in enumerate(track(self.meshes, "shape codes", "body"))
+            for i, m in enumerate(track(self.meshes, "shape codes", "shape"))
         ])  # (M, draws, D)  # fmt: skip
         self.mesh_offsets = [torch.tensor(originals[o].skeleton.offsets_cm, dtype=torch.float32)
                              for o in self.origin]  # fmt: skip

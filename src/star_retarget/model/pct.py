@@ -25,6 +25,7 @@ from torch.nn import functional
 __all__ = [
     "PCT",
     "PCT_SCALE",
+    "SHAPE_SEED",
     "encode_shape",
     "encode_vertices",
     "encoder_state",
@@ -39,6 +40,7 @@ __all__ = [
 
 NUM_POINTS = 1024  # points per character (Decision 9)
 PCT_SCALE = 0.007  # [C]: centred cm x 0.007; a 186 cm character spans about +-0.65
+SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 NUM_CLASSES = 40  # the pretraining head, as ModelNet40
 
 

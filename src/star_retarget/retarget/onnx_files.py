@@ -33,9 +33,9 @@ from ..errors import StarDependencyError, StarInputError
 from ..io import atomic_write, check_outputs
 from ..model.file import LoadedModel, load_model
 from ..model.onnx_export import OPSET, retarget_onnx, shape_encoder_onnx
-from ..model.pct import NUM_POINTS, PCT_SCALE
+from ..model.pct import NUM_POINTS, PCT_SCALE, SHAPE_SEED
 from .shape_cache import file_digest
-from .star import SHAPE_SEED, StarOptions, resolve_model
+from .star import StarOptions, resolve_model
 
 __all__ = ["DESCRIPTION", "RETARGET_FILE", "SHAPE_FILE", "describe", "export_onnx"]
 

@@ -48,7 +48,7 @@ from ..errors import StarInputError
 from ..geometry.windows import join_windows, window_spans
 from ..io import load_character
 from ..model.file import LoadedModel, load_model
-from ..model.pct import encode_vertices
+from ..model.pct import SHAPE_SEED, encode_vertices
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .onnx_runtime import OnnxRetarget
 from .optimize import OptimizeConfig, optimize_rotations
@@ -68,7 +68,6 @@ __all__ = [
 
 DEFAULT_MODEL = "star_v1.safetensors"
 RUNTIMES: tuple[str, ...] = ("torch", "onnxruntime")  # what runs the network (StarOptions)
-SHAPE_SEED = 42  # Decision 5: the test-time PCT point draw is fixed ([C] seed 42)
 
 
 def packaged_model(name: str) -> Path:
