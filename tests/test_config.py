@@ -27,6 +27,7 @@ class Outer:
     steps: tuple[int, ...] = (30,)
     model: Inner = field(default_factory=Inner)
     flags: dict[str, bool] = field(default_factory=dict)
+    betas: tuple[float, float] = (0.5, 0.9)
 
     def __post_init__(self) -> None:
         if self.lr <= 0:
@@ -60,6 +61,8 @@ def test_strings_are_converted_into_nested_sections() -> None:
         ({"lr": 1.0}, "missing key 'name'"),
         ({"name": "x", "lr": -1.0}, "run.yaml: lr must be > 0, got -1.0"),
         ({"name": "x", "model": 3}, "model: expected a mapping or a preset name, got 3"),
+        ({"name": "x", "betas": "0.5"}, "betas: expected a list of 2 values, got ['0.5']"),
+        ({"name": "x", "betas": [0.5, 0.9, 0.9]}, "betas: expected a list of 2 values"),
     ],
 )
 def test_bad_values_are_one_line(values: dict, message: str) -> None:
@@ -71,8 +74,10 @@ def test_bad_values_are_one_line(values: dict, message: str) -> None:
 def test_yaml_file_with_overrides_round_trips(tmp_path: Path) -> None:
     path = tmp_path / "run.yaml"
     path.write_text("name: run\nmodel:\n  heads: 8\n")
-    config = load_config(Outer, path, ["model.dropout=0.1", "lr=0.5"])
-    assert config.model == Inner(8, 0.1) and config.lr == 0.5
+    config = load_config(Outer, path, ["model.dropout=0.1", "lr=0.5", "steps=[10, 20]"])
+    assert config.model == Inner(8, 0.1) and config.lr == 0.5 and config.steps == (10, 20)
+    with pytest.raises(StarInputError, match=r"run\.yaml with --set lr=-2: lr must be > 0"):
+        load_config(Outer, path, ["lr=-2"])
     assert config_from_dict(Outer, config_to_dict(config), "dict") == config
     path.write_text("- a list\n")
     with pytest.raises(StarInputError, match=r"run\.yaml: expected a mapping"):

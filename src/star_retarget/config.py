@@ -79,12 +79,17 @@ def _convert(value: Any, kind: Any, key: str, source: str) -> Any:
                 return allowed
         raise fail(f"one of {', '.join(repr(a) for a in args)}")
     if origin in (tuple, frozenset, list):
-        if isinstance(value, str):
-            value = [v.strip() for v in value.split(",") if v.strip()]
+        if isinstance(value, str):  # --set k=1,2 or k=[1, 2]
+            inner = value.strip().removeprefix("[").removesuffix("]")
+            value = [v.strip() for v in inner.split(",") if v.strip()]
         if not isinstance(value, list | tuple):
             raise fail("a list")
-        item = args[0] if args else Any
-        items = [_convert(v, item, f"{key}[{i}]", source) for i, v in enumerate(value)]
+        fixed = origin is tuple and args and args[-1] is not Ellipsis
+        if fixed and len(value) != len(args):
+            raise fail(f"a list of {len(args)} values")
+        kinds = args if fixed else [args[0] if args else Any] * len(value)
+        pairs = enumerate(zip(value, kinds, strict=True))
+        items = [_convert(v, k, f"{key}[{i}]", source) for i, (v, k) in pairs]
         return frozenset(items) if origin is frozenset else tuple(items)
     if origin is dict:
         if not isinstance(value, Mapping):
@@ -319,6 +324,7 @@ def load_config(cls: type[T], path: str | os.PathLike, overrides: Sequence[str] 
     """
     path = Path(path)
     values = _expand_presets(cls, _read_yaml(path), str(path))
-    if overrides:
-        values = _merge(values, parse_overrides(overrides))
-    return config_from_dict(cls, values, str(path))
+    if not overrides:
+        return config_from_dict(cls, values, str(path))
+    values = _merge(values, parse_overrides(overrides))
+    return config_from_dict(cls, values, f"{path} with --set {' '.join(overrides)}")

@@ -299,3 +299,29 @@ def test_set_reaches_a_loss_weight_and_the_model_file_records_every_weight(
     recorded = card["config"]["losses"]
     assert recorded == {**asdict(LossConfig()), "lambda_lp": 30.0}
     assert json.loads((tmp_path / "run" / "config.json").read_text())["losses"] == recorded
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("betas=0.5", "betas: expected a list of 2 values"),
+        ("betas=0.5,0.9,0.9", "betas: expected a list of 2 values"),
+        ("betas=1.5,0.9", "betas must be in [0, 1)"),
+        ("weight_decay=-1", "weight_decay must be >= 0"),
+        ("val_windows=0", "val_windows must be in [1, 4096]"),
+        (f"seed={2**70}", "seed must be in [0, 2**32)"),
+        ("batch_size=100000000", "batch_size must be in [1, 4096]"),
+        ("window_frames=100000000", "window_frames must be in [3, 3600]"),
+        ("shape_draws=100000000", "shape_draws must be in [1, 64]"),
+        ("model.hidden_channels=100000000", "hidden_channels must be an integer in [1, 4096]"),
+        ("epochs=10000000000", "epochs must be in [1, 100000]"),
+        ("augment_bodies=-1", "augment_bodies must be in [0, 1000]"),
+    ],
+)
+def test_config_values_out_of_range_are_one_line_naming_the_set(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], override: str, message: str
+) -> None:
+    code = main(["train", "--out", str(tmp_path / "run"), "--set", override])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and message in err and f"--set {override}" in err and "\n" not in err
+    assert not (tmp_path / "run").exists()

@@ -7,6 +7,8 @@ from typing import Literal
 
 __all__ = ["ModelConfig"]
 
+MAX_WIDTH = 4096  # the largest layer width or head count a config may ask for
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -52,8 +54,10 @@ class ModelConfig:
             "descriptor_hidden",
         ):
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            # The bound keeps a typo from allocating terabytes: 4096 is 64 x the paper's widths.
+            largest = 16 * MAX_WIDTH if name == "shape_feature_dim" else MAX_WIDTH
+            if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= largest:
+                raise ValueError(f"{name} must be an integer in [1, {largest}], got {value!r}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
         for width, heads in (

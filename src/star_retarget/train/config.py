@@ -20,6 +20,8 @@ from ..model.config import ModelConfig
 
 __all__ = ["TrainConfig", "load_train_config"]
 
+MAX_WINDOW_FRAMES = 3600  # a minute at 60 fps; training uses 60
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -59,11 +61,27 @@ class TrainConfig:
     matmul: Literal["float32", "bfloat16"] = "float32"
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size", "shape_draws", "val_every", "checkpoint_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.window_frames < 3:
-            raise ValueError(f"window_frames must be >= 3, got {self.window_frames}")
+        # Upper bounds keep a typo from allocating terabytes or looping for years; each is
+        # far above any run this project has made.
+        for name, smallest, largest in (
+            ("epochs", 1, 100_000), ("batch_size", 1, 4096), ("shape_draws", 1, 64),
+            ("val_windows", 1, 4096), ("val_every", 1, 10**9), ("checkpoint_every", 1, 10**9),
+            ("augment_bodies", 0, 1000), ("val_bodies", 0, 100),
+        ):  # fmt: skip
+            if not smallest <= getattr(self, name) <= largest:
+                raise ValueError(
+                    f"{name} must be in [{smallest}, {largest}], got {getattr(self, name)}"
+                )
+        if not 3 <= self.window_frames <= MAX_WINDOW_FRAMES:
+            raise ValueError(
+                f"window_frames must be in [3, {MAX_WINDOW_FRAMES}], got {self.window_frames}"
+            )
+        if not 0 <= self.seed < 2**32:
+            raise ValueError(f"seed must be in [0, 2**32), got {self.seed}")
+        if not all(0.0 <= b < 1.0 for b in self.betas):
+            raise ValueError(f"betas must be in [0, 1), got {list(self.betas)}")
+        if self.weight_decay < 0:
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
         if self.lp_frames is not None and not 1 <= self.lp_frames <= self.window_frames:
             raise ValueError(
                 f"lp_frames must be in [1, window_frames] or null, got {self.lp_frames}"
@@ -72,8 +90,8 @@ class TrainConfig:
             raise ValueError("self_prob must be in [0, 1] and validation_fraction in [0, 1)")
         if self.lr <= 0 or self.grad_clip <= 0 or not 0 < self.lr_gamma <= 1:
             raise ValueError("lr and grad_clip must be > 0 and lr_gamma in (0, 1]")
-        if self.augment_bodies < 0 or self.val_bodies < 0 or not 0 <= self.augment_prob <= 1:
-            raise ValueError("augment_bodies and val_bodies must be >= 0, augment_prob in [0, 1]")
+        if not 0 <= self.augment_prob <= 1:
+            raise ValueError(f"augment_prob must be in [0, 1], got {self.augment_prob}")
         if self.max_clips is not None and self.max_clips < 1:
             raise ValueError(f"max_clips must be >= 1 or null, got {self.max_clips}")
 
