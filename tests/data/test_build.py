@@ -43,6 +43,16 @@ def test_descriptor_is_finite_scale_free_and_named(shared_data: Path) -> None:
     assert np.allclose(build_descriptor(doubled), descriptor, rtol=1e-5, atol=1e-6)
 
 
+def test_a_descriptor_keeps_the_named_features_in_their_order(shared_data: Path) -> None:
+    kaya = _character(shared_data, "Kaya")
+    full = build_descriptor(kaya)
+    picked = build_descriptor(kaya, ("girth_leg", "girth_torso"))
+    assert picked.tolist() == [full[2], full[0]]
+    for bad in (("girth",), ("girth_leg", "girth_leg")):
+        with pytest.raises(ValueError, match="descriptor features must be distinct names"):
+            build_descriptor(kaya, bad)
+
+
 def test_build_index_orders_slim_and_broad_characters(shared_data: Path) -> None:
     # Kaya and Sporty_Granny are the slim builds of the set, Big_Vegas the broad one (the
     # data README's renders); the belly section says the same (measured: 0.17, 0.15, 0.51).

@@ -29,6 +29,7 @@ left-right symmetric jitter per part.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -41,6 +42,7 @@ __all__ = [
     "augment_build",
     "build_descriptor",
     "build_index",
+    "descriptor_index",
     "part_radii_cm",
     "random_part_amounts",
 ]
@@ -140,14 +142,17 @@ def _clearances(character: Character, radii: np.ndarray, sections: np.ndarray) -
     return np.array([arms - 0.5 * chest_width, thighs - radii[list(THIGHS)].sum()])
 
 
-def build_descriptor(character: Character) -> np.ndarray:
-    """(11,) float32 build of a canonical character, divided by its height h (module docstring).
+def build_descriptor(character: Character, features: Sequence[str] = ()) -> np.ndarray:
+    """(D,) float32 build of a canonical character, divided by its height h (module docstring).
 
-    Entries are named by ``BUILD_FEATURES``.
-
+    Args:
+        character: on the canonical skeleton, with a mesh.
+        features: the entries to keep, by name (``BUILD_FEATURES``), in that order; (): all 11.
     Raises:
-        ValueError: if the character is not on the canonical skeleton or has no torso vertex.
+        ValueError: if the character is not on the canonical skeleton, has no torso vertex, or
+            a feature name is unknown.
     """
+    index = descriptor_index(features)
     if not character.skeleton.is_canonical:
         raise ValueError("the build is defined on the canonical 22-joint skeleton only")
     if not np.isin(character.vertex_part, TORSO_PARTS).any():
@@ -155,7 +160,24 @@ def build_descriptor(character: Character) -> np.ndarray:
     radii, sections = part_radii_cm(character), _torso_sections(character)
     girths = [radii[list(parts)].mean() for _, parts in GIRTHS]
     values = np.concatenate((girths, sections, _clearances(character, radii, sections)))
-    return (values / character.height_cm).astype(np.float32)
+    return (values / character.height_cm).astype(np.float32)[index]
+
+
+def descriptor_index(features: Sequence[str] = ()) -> list[int]:
+    """Positions of ``features`` in ``BUILD_FEATURES`` (all of them for ()).
+
+    Raises:
+        ValueError: on an unknown or repeated name.
+    """
+    if not features:
+        return list(range(len(BUILD_FEATURES)))
+    unknown = [f for f in features if f not in BUILD_FEATURES]
+    if unknown or len(set(features)) != len(features):
+        raise ValueError(
+            f"descriptor features must be distinct names of {', '.join(BUILD_FEATURES)}; "
+            f"got {', '.join(features)}"
+        )
+    return [BUILD_FEATURES.index(f) for f in features]
 
 
 def build_index(character: Character) -> float:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,6 +104,7 @@ class TrainingData:
         augment_bodies: augmented training bodies per target (0: no augmentation).
         val_bodies: held-out augmented bodies per target for the validation.
         build_range: the augmentation's ranges (None: ``BuildRange()``).
+        descriptor_features: the build values of the descriptor code (``build_descriptor``).
     """
 
     def __init__(
@@ -116,6 +118,7 @@ class TrainingData:
         augment_bodies: int = 0,
         val_bodies: int = 0,
         build_range: BuildRange | None = None,
+        descriptor_features: Sequence[str] = (),
     ) -> None:
         build_range = build_range or BuildRange()
         self.losses = losses
@@ -159,7 +162,8 @@ class TrainingData:
         draws = 1 if pct is None else shape_draws
         # An augmented body gets one PCT draw, repeated (each draw costs a PCT pass).
         self.shapes = torch.stack([
-            self._shape_code(pct, m, draws if i < len(originals) else 1, draw_generator)
+            self._shape_code(pct, m, draws if i < len(originals) else 1, draw_generator,
+                             descriptor_features)
             .expand(draws, -1)
             for i, m in enumerate(track(self.meshes, "shape codes", "shape"))
         ])  # (M, draws, D)  # fmt: skip
@@ -172,11 +176,15 @@ class TrainingData:
 
     @staticmethod
     def _shape_code(
-        pct: PCT | None, character: Character, draws: int, generator: torch.Generator
+        pct: PCT | None,
+        character: Character,
+        draws: int,
+        generator: torch.Generator,
+        features: Sequence[str],
     ) -> Tensor:
         """(draws, D) frozen shape codes of a body (D = 1024 with PCT, else the build's)."""
         if pct is None:
-            return torch.from_numpy(build_descriptor(character))[None]
+            return torch.from_numpy(build_descriptor(character, features))[None]
         vertices = torch.tensor(character.rest_vertices_cm, dtype=torch.float32)
         return encode_vertices(pct, vertices, generator, draws)
 

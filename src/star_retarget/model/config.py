@@ -35,6 +35,8 @@ class ModelConfig:
     shape_encoder: Literal["pct", "descriptor"] = "pct"
     shape_feature_dim: int = 1024  # the PCT global feature (Decision 9), or the build's size
     descriptor_hidden: int = 128  # the descriptor MLP's hidden width
+    # The build values the descriptor keeps, by name (data.build.BUILD_FEATURES); (): all.
+    descriptor_features: tuple[str, ...] = ()
     # Decision 3's optional flags, all off in the paper's model:
     use_rot6d: bool = False  # the decoder emits a 6D rotation per limb joint
     temporal_pe: bool = False  # sinusoidal frame code before the temporal layer (not equivariant)

@@ -68,7 +68,8 @@ def _shape_code(model: LoadedModel, dim: int) -> dict[str, Any]:
         "kind": "descriptor",
         "file": None,
         "how": (
-            f"the {dim} build values of star_retarget.data.build.build_descriptor(character) "
+            f"the {dim} build values of star_retarget.data.build.build_descriptor(character, "
+            f"{list(model.net.config.descriptor_features)!r}) "
             "(girths, torso sections and clearances over the character's height, from its "
             "rest mesh and skinning weights); no network: compute them once per character"
         ),

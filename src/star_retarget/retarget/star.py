@@ -186,7 +186,8 @@ class _Network:
 
     def _encode(self, character: Character) -> Tensor:
         if self.model.pct is None:  # the descriptor shape encoder
-            return torch.from_numpy(build_descriptor(character)).to(self.device)
+            features = self.model.net.config.descriptor_features
+            return torch.from_numpy(build_descriptor(character, features)).to(self.device)
         generator = torch.Generator().manual_seed(SHAPE_SEED)
         vertices = torch.tensor(character.rest_vertices_cm, dtype=torch.float32)
         return encode_vertices(self.model.pct, vertices, generator, device=self.device)[0]

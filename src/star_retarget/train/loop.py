@@ -39,7 +39,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..config import config_from_dict
 from ..core import CANONICAL_PARENTS, CURVATURE_JOINTS
-from ..data.build import BUILD_FEATURES
+from ..data.build import descriptor_index
 from ..data.clips import training_set
 from ..data.progress import StepProgress
 from ..data.protocol import DEFAULT_BENCHMARK, load_benchmark
@@ -57,6 +57,7 @@ from .checkpoint import load_training_state, save_training_state
 from .config import TrainConfig
 from .curves import plot_curves
 from .stop import StopRequest
+from .warm_start import warm_start
 
 __all__ = ["Run", "lr_at", "train", "train_step"]
 
@@ -93,11 +94,14 @@ def _warn_if_bfloat16_is_emulated(config: TrainConfig, device: torch.device) -> 
 
 def _pct(config: TrainConfig) -> tuple[PCT | None, dict[str, str]]:
     if config.model.shape_encoder == "descriptor":
-        if config.model.shape_feature_dim != len(BUILD_FEATURES):
+        try:
+            size = len(descriptor_index(config.model.descriptor_features))
+        except ValueError as err:
+            raise StarInputError("model.descriptor_features", str(err)) from err
+        if config.model.shape_feature_dim != size:
             raise StarInputError(
                 "model.shape_feature_dim",
-                f"the build descriptor has {len(BUILD_FEATURES)} values, "
-                f"got {config.model.shape_feature_dim}",
+                f"the build descriptor has {size} values, got {config.model.shape_feature_dim}",
             )
         return None, {"weights": "none", "shape_code": "build descriptor"}
     if config.pct == "random":
@@ -320,6 +324,7 @@ def _load_data(config: TrainConfig) -> tuple[TrainingData, PCT | None, dict[str,
         augment_bodies=config.augment_bodies,
         val_bodies=config.val_bodies,
         build_range=config.build_range,
+        descriptor_features=config.model.descriptor_features,
     )
     return data, pct, pct_metadata
 
@@ -336,6 +341,10 @@ def _start(config: TrainConfig, data: TrainingData, out: Path, resume: bool) -> 
     net.set_quat_stats(*data.stats)
     if config.model.shape_encoder == "descriptor":
         net.set_shape_stats(*data.shape_statistics())
+    if config.init is not None and not resume:
+        fresh = warm_start(net, config.init, data)
+        if rank == 0:
+            log.info("started from %s; fresh: %s", config.init, ", ".join(fresh) or "nothing")
     net.set_matmul_dtype(torch.bfloat16 if config.matmul == "bfloat16" else None)
     net.to(device)
     model: torch.nn.Module = net
