@@ -34,7 +34,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
-from .errors import StarInputError
+from .errors import StarInputError, check_regular
 
 __all__ = [
     "config_from_dict",
@@ -47,6 +47,8 @@ __all__ = [
 ]
 
 T = TypeVar("T")
+
+MAX_CONFIG_BYTES = 1 << 20  # the packaged presets are under 2 KiB
 
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
@@ -276,8 +278,13 @@ def preset_path(kind: str, name: str, source: str = "--config") -> Path:
 def _read_yaml(path: Path) -> dict[str, Any]:
     import yaml
 
+    check_regular(path)  # a FIFO would block forever, /dev/zero never end
     try:
-        values = yaml.safe_load(path.read_text(encoding="utf-8"))
+        with path.open("rb") as stream:
+            data = stream.read(MAX_CONFIG_BYTES + 1)
+        if len(data) > MAX_CONFIG_BYTES:
+            raise StarInputError(path, f"cannot read config: over {MAX_CONFIG_BYTES} bytes")
+        values = yaml.safe_load(data.decode("utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         # YAML's messages run over several lines (a python tag, a bad indent): the first says it.
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__

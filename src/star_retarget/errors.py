@@ -1,14 +1,17 @@
 """The error family of star-retarget.
 
 Library code raises these; only ``cli`` turns them into one line on stderr and an exit code.
+``check_regular`` is the one refusal of a path that is not a regular file, for every reader
+of files (``io``) and the config loader alike.
 """
 
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
-__all__ = ["StarError", "StarInputError", "StarDependencyError"]
+__all__ = ["StarDependencyError", "StarError", "StarInputError", "check_regular"]
 
 
 class StarError(Exception):
@@ -42,3 +45,32 @@ class StarDependencyError(StarError):
 
     def __reduce__(self) -> tuple[type, tuple[str, str | None]]:
         return type(self), (self.package, self.extra)
+
+
+_SPECIAL_KINDS = (
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def check_regular(path: str | os.PathLike, verb: str = "cannot read") -> None:
+    """Refuse, before it is opened, a path that is not a regular file (links followed).
+
+    Args:
+        path: the file.
+        verb: the message's start, e.g. "cannot read" or "cannot write".
+    Raises:
+        StarInputError: for a missing path, a folder, a FIFO, a device or a socket.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as err:
+        raise StarInputError(path, f"{verb} file: {err.strerror or err}") from err
+    if stat.S_ISREG(mode):
+        return
+    if stat.S_ISDIR(mode):
+        raise StarInputError(path, f"{verb}: it is a folder, not a file")
+    kind = next((name for test, name in _SPECIAL_KINDS if test(mode)), "a special file")
+    raise StarInputError(path, f"{verb}: it is {kind}, not a regular file")

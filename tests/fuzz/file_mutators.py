@@ -1,12 +1,14 @@
 """Seeded mutators of the files a user hands besides motions and characters (issue 35):
-joint maps (``--joint-map``) and model files (``--checkpoint``).
+joint maps (``--joint-map``), model files (``--checkpoint``) and train configs (``--config``).
 
 Joint maps: the packaged ``rig/rig_maps/*.json``, mutated as JSON (any value replaced by an
 interesting one, deleted, duplicated, nested deeper) or as bytes. Model files: the packaged
 ``star_v1`` model, mutated in its safetensors header (a tensor's dtype, shape or offsets),
 in a metadata value (its JSON: the model config's sizes, the card), in a tensor's values (NaN,
-inf, huge floats) or as bytes. Each case is a pure function of its numbers, as in
-``mutators``.
+inf, huge floats) or as bytes. Train configs: the packaged ``configs/train_*.yaml``, mutated
+as their YAML values (as the joint maps' JSON), as YAML itself (a python tag, an alias that
+expands a billion times, deep flow nesting) or as bytes. Each case is a pure function of its
+numbers, as in ``mutators``.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ from importlib import resources
 from typing import Any
 
 import numpy as np
+import yaml
 
-__all__ = ["load_file_seeds", "mutate_joint_map", "mutate_model"]
+__all__ = ["load_file_seeds", "mutate_config", "mutate_joint_map", "mutate_model"]
 
 _VALUES: tuple[Any, ...] = (
     None, -1, 0, 1, 0.5, 1.0, 2**31, 2**63, 10**30, -(10**9), 1e-300, 1e300, float("nan"),
@@ -29,11 +32,12 @@ _DTYPES = ("F16", "F32", "F64", "BF16", "I8", "I32", "I64", "U8", "BOOL", "F8_E4
 
 
 def load_file_seeds(fmt: str) -> list[tuple[str, bytes]]:
-    """The seeds of "jointmap" or "model", as (label, bytes), from the package."""
+    """The seeds of "jointmap", "model" or "config", as (label, bytes), from the package."""
     package = resources.files("star_retarget")
-    if fmt == "jointmap":
-        folder = package / "rig" / "rig_maps"
-        files = sorted((f for f in folder.iterdir() if f.name.endswith(".json")), key=str)
+    if fmt in ("jointmap", "config"):
+        folder = package / ("rig/rig_maps" if fmt == "jointmap" else "configs")
+        wanted = (".json",) if fmt == "jointmap" else ("train_",)
+        files = sorted((f for f in folder.iterdir() if any(w in f.name for w in wanted)), key=str)
         return [(f.name, f.read_bytes()) for f in files]
     model = package / "model" / "weights" / "star_v1.safetensors"
     return [(model.name, model.read_bytes())]
@@ -135,3 +139,32 @@ def mutate_model(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str
         return _join(header, body), [f"{name}: a weight = {value}"]
     data, what = _bytes_mutation(_join(header, body), rng)
     return data, [what]
+
+
+# YAML the JSON mutations cannot make: each is a whole document or a line added to one.
+_YAML_CASES: tuple[tuple[str, str], ...] = (
+    ("a python tag", "epochs: !!python/object/apply:os.system ['true']\n"),
+    ("a billion laughs", "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+        f"{n}: &{n} [{', '.join(['*' + p] * 9)}]\n"
+        for p, n in zip("abcdefgh", "bcdefghi", strict=True)
+    ) + "lr_milestones: *i\n"),
+    ("flow nesting 10,000 deep", "model: " + "[" * 10_000 + "]" * 10_000 + "\n"),
+    ("an anchor merged into model", "base: &m {dropout: 2}\nmodel:\n  <<: *m\n"),
+    ("a duplicate key", "epochs: 1\nepochs: 2\n"),
+    ("a tab indent", "model:\n\tdropout: 0.1\n"),
+)  # fmt: skip
+
+
+def mutate_config(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str]]:
+    roll = rng.random()
+    if roll < 0.15:
+        data, what = _bytes_mutation(seed, rng)
+        return data, [what]
+    if roll < 0.3:
+        what, text = _YAML_CASES[int(rng.integers(len(_YAML_CASES)))]
+        return (text if rng.random() < 0.5 else seed.decode() + text).encode(), [what]
+    document, whats = yaml.safe_load(seed), []
+    for _ in range(int(rng.integers(1, 4))):
+        document, what = _json_mutation(document, rng)
+        whats.append(what)
+    return yaml.safe_dump(document).encode(), whats

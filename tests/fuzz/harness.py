@@ -56,7 +56,8 @@ _CLI_START_CPU_S = 60.0  # CPU seconds a fresh command may spend importing (torc
 
 # What runs a case, by format: ``star inspect --json FILE`` for the motion and character
 # readers; a joint map is read by inspecting a shared clip with it; a model file by a star
-# retarget of 3 frames (--json: the summary on stdout).
+# retarget of 3 frames (--json: the summary on stdout); a train config by printing the config
+# a run would use (--print-config: JSON on stdout, nothing trained).
 _MAP_CLIP = "mocap/cmu/02_01.bvh"
 _MODEL_CLIP = "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
 _MODEL_TARGET = "mixamo/characters/Castle_Guard.npz"
@@ -66,6 +67,8 @@ def command(fmt: str, path: Path) -> list[str]:
     """The ``star`` arguments of one case of ``fmt`` on the mutated file ``path``."""
     if fmt == "jointmap":
         return ["inspect", "--json", str(SHARED_DATA / _MAP_CLIP), "--joint-map", str(path)]
+    if fmt == "config":
+        return ["train", "--config", str(path), "--print-config"]
     if fmt == "model":
         clip, target = str(SHARED_DATA / _MODEL_CLIP), str(SHARED_DATA / _MODEL_TARGET)
         out = str(path.parent / "out.bvh")

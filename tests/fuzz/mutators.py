@@ -27,13 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from .file_mutators import load_file_seeds, mutate_joint_map, mutate_model
+from .file_mutators import load_file_seeds, mutate_config, mutate_joint_map, mutate_model
 
 __all__ = ["FORMATS", "Case", "build_glb", "fuzz_case", "load_seeds", "mutate", "split_glb"]
 
-FORMATS = ("bvh", "bvh.gz", "glb", "gltf", "npz", "fbx", "jointmap", "model")
+FORMATS = ("bvh", "bvh.gz", "glb", "gltf", "npz", "fbx", "jointmap", "model", "config")
 # The file name suffix of a format's cases, where it is not ".FORMAT".
-_SUFFIXES = {"jointmap": ".json", "model": ".safetensors"}
+_SUFFIXES = {"jointmap": ".json", "model": ".safetensors", "config": ".yaml"}
 
 _SEED_FRAMES = 12  # frames kept of each BVH seed
 _INTERESTING_INTS = (0, 1, -1, 2, 255, 256, 65535, 2**31 - 1, -(2**31), 2**32 - 1, 2**63 - 1)
@@ -85,7 +85,7 @@ def load_seeds(data: Path, fmt: str) -> list[tuple[str, bytes]]:
         return cut + [(p.name, _cut_bvh(p.read_text(), _SEED_FRAMES).encode()) for p in mocap]
     if fmt in ("glb", "gltf"):
         return [(p.name, p.read_bytes()) for p in sorted((data / "gltf").glob("*.glb"))]
-    if fmt in ("jointmap", "model"):
+    if fmt in ("jointmap", "model", "config"):
         return load_file_seeds(fmt)
     if fmt == "npz":
         names = ("Castle_Guard", "XBot")
@@ -417,6 +417,7 @@ _BYTE_MUTATORS: dict[str, Callable[[bytes, np.random.Generator], tuple[bytes, li
     "fbx": _mutate_bytes_only,
     "jointmap": mutate_joint_map,
     "model": mutate_model,
+    "config": mutate_config,
 }
 
 

@@ -13,8 +13,9 @@ from .mutators import FORMATS
 # Cases per format in the default suite, a few seconds in all: a glTF case takes about 0.1 s,
 # an FBX one about 0.5 s (ufbx runs in children of a fork server, five per inspect).
 # A joint map's case inspects a CMU clip (0.1 s); a model file's retargets 3 frames with it.
+# A config case prints the config a run would use (a few ms).
 SHORT_RUN = {"bvh": 30, "bvh.gz": 30, "glb": 8, "gltf": 8, "npz": 30, "fbx": 2, "jointmap": 12,
-             "model": 4}  # fmt: skip
+             "model": 4, "config": 40}  # fmt: skip
 # Formats whose case 0 also runs through the real command (a fresh process imports torch).
 THROUGH_THE_CLI = {"bvh"}
 

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from star_retarget.errors import StarInputError
+from star_retarget.errors import StarInputError, check_regular
 from star_retarget.io import MARKER_NAME, Inputs, OwnedFolder, check_outputs, check_run_folder
-from star_retarget.io._stream import check_regular
 
 
 def test_inputs_are_found_by_path_link_and_inode(tmp_path: Path) -> None:

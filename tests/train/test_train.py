@@ -325,3 +325,29 @@ def test_config_values_out_of_range_are_one_line_naming_the_set(
     err = capsys.readouterr().err.strip()
     assert code == 1 and message in err and f"--set {override}" in err and "\n" not in err
     assert not (tmp_path / "run").exists()
+
+
+def test_print_config_shows_the_resolved_run_and_trains_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["train", "--config", "v2", "--set", "epochs=3", "--print-config"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["epochs"] == 3 and printed["model"]["shape_encoder"] == "descriptor"
+    assert printed["losses"]["lambda_lp"] == 40.0  # the `code` loss preset, expanded
+    assert main(["train", "--config", "v2"]) == 1  # a real run needs its folder
+    assert "--out is required" in capsys.readouterr().err
+
+
+def test_a_config_that_is_a_fifo_or_a_device_is_refused_unread(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fifo = tmp_path / "run.yaml"
+    os.mkfifo(fifo)
+    for path in (fifo, Path("/dev/zero")):
+        assert main(["train", "--config", str(path), "--print-config"]) == 1
+        err = capsys.readouterr().err.strip()
+        assert str(path) in err and "not a regular file" in err and "\n" not in err
+    big = tmp_path / "big.yaml"
+    big.write_text("epochs: 1\n" + "#" * (1 << 20) + "\n")
+    assert main(["train", "--config", str(big), "--print-config"]) == 1
+    assert "over 1048576 bytes" in capsys.readouterr().err

@@ -69,5 +69,5 @@ def test_a_descriptor_network_starts_where_the_pct_model_is(data: TrainingData) 
 def test_a_file_that_is_not_a_model_is_one_line(data: TrainingData, tmp_path: Path) -> None:
     bad = tmp_path / "notes.safetensors"
     bad.write_bytes(b"not a model")
-    with pytest.raises(StarInputError, match="notes.safetensors"):
+    with pytest.raises(StarInputError, match=r"notes\.safetensors"):
         warm_start(_descriptor_net(data), bad, data)

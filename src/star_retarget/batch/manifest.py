@@ -32,9 +32,8 @@ import numpy as np
 
 from .. import io
 from ..core import Character
-from ..errors import StarError, StarInputError
+from ..errors import StarError, StarInputError, check_regular
 from ..io._documents import loads_json
-from ..io._stream import check_regular
 from ..rig.joint_maps import NameMap
 
 __all__ = [

@@ -1,7 +1,7 @@
 """Opening input files: plain or gzip (found by magic bytes, not by the name).
 
-Every reader first checks that its path is a regular file (``check_regular``): a FIFO
-would block the read forever and a device (``/dev/zero``, ``/dev/urandom``) never ends.
+Every reader first checks that its path is a regular file (``errors.check_regular``): a
+FIFO would block the read forever and a device (``/dev/zero``, ``/dev/urandom``) never ends.
 """
 
 from __future__ import annotations
@@ -9,44 +9,15 @@ from __future__ import annotations
 import gzip
 import io
 import os
-import stat
 import zlib
 from pathlib import Path
 from typing import BinaryIO
 
-from ..errors import StarInputError
+from ..errors import StarInputError, check_regular
 
-__all__ = ["check_regular", "open_binary", "read_bytes"]
+__all__ = ["open_binary", "read_bytes"]
 
 _GZIP_MAGIC = b"\x1f\x8b"
-
-_SPECIAL_KINDS = (
-    (stat.S_ISFIFO, "a FIFO"),
-    (stat.S_ISCHR, "a character device"),
-    (stat.S_ISBLK, "a block device"),
-    (stat.S_ISSOCK, "a socket"),
-)
-
-
-def check_regular(path: str | os.PathLike, verb: str = "cannot read") -> None:
-    """Refuse, before it is opened, a path that is not a regular file (links followed).
-
-    Args:
-        path: the file.
-        verb: the message's start, e.g. "cannot read" or "cannot write".
-    Raises:
-        StarInputError: for a missing path, a folder, a FIFO, a device or a socket.
-    """
-    try:
-        mode = os.stat(path).st_mode
-    except OSError as err:
-        raise StarInputError(path, f"{verb} file: {err.strerror or err}") from err
-    if stat.S_ISREG(mode):
-        return
-    if stat.S_ISDIR(mode):
-        raise StarInputError(path, f"{verb}: it is a folder, not a file")
-    kind = next((name for test, name in _SPECIAL_KINDS if test(mode)), "a special file")
-    raise StarInputError(path, f"{verb}: it is {kind}, not a regular file")
 
 
 def read_bytes(path: str | os.PathLike) -> bytes:

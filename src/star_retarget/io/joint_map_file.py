@@ -6,10 +6,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..errors import StarInputError
+from ..errors import StarInputError, check_regular
 from ..rig.joint_maps import NameMap, name_map_from_document
 from ._documents import loads_json
-from ._stream import check_regular
 
 __all__ = ["MAX_MAP_BYTES", "read_name_map"]
 

@@ -25,9 +25,8 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from ..errors import StarInputError
+from ..errors import StarInputError, check_regular
 from ._atomic import atomic_write
-from ._stream import check_regular
 
 __all__ = [
     "MARKER_NAME",

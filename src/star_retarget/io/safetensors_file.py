@@ -19,10 +19,9 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save
 from torch import Tensor
 
-from ..errors import StarInputError
+from ..errors import StarInputError, check_regular
 from ._atomic import atomic_write
 from ._documents import loads_json
-from ._stream import check_regular
 
 __all__ = ["MAX_METADATA_BYTES", "read_tensors", "tensors_to_bytes", "write_tensors"]
 
