@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+import star_retarget.model.file as model_file_module
 import star_retarget.model.pct as pct_module
 import star_retarget.retarget.star as star_method
 from star_retarget.core import LIMB_JOINTS
@@ -48,7 +49,7 @@ def test_star_on_a_gltf_character_from_a_cmu_clip(model_file, cmu_onto_xbot, mon
 def test_star_model_errors_are_one_line(tmp_path: Path, monkeypatch) -> None:
     with pytest.raises(StarInputError, match="checkpoint not found"):
         build_method("star", tmp_path / "missing.safetensors")
-    monkeypatch.setattr(star_method, "default_model", lambda: tmp_path / "none.safetensors")
+    monkeypatch.setattr(model_file_module, "default_model", lambda: tmp_path / "none.safetensors")
     with pytest.raises(StarInputError, match="the packaged STaR model not found"):
         build_method("star")
     with pytest.raises(StarInputError, match="unknown key 'window'"):

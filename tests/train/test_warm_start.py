@@ -37,7 +37,7 @@ def _descriptor_net(data: TrainingData) -> StarNet:
 
 def test_a_descriptor_network_starts_where_the_pct_model_is(data: TrainingData) -> None:
     net = _descriptor_net(data)
-    fresh = warm_start(net, default_model(), data)
+    fresh = warm_start(net, "star_v1.safetensors", data)  # a packaged model by its name
     assert fresh == [
         "shape_encoder.feature_mean", "shape_encoder.feature_std",
         "shape_encoder.hidden.bias", "shape_encoder.hidden.weight",

@@ -36,13 +36,17 @@ from .pct import PCT, encoder_state, freeze
 from .star import StarNet
 
 __all__ = [
+    "DEFAULT_MODEL",
     "FORMAT_VERSION",
     "PRETRAINED_PCT",
     "LoadedModel",
+    "default_model",
     "load_model",
     "load_pct",
+    "packaged_model",
     "prefixed",
     "read_star_file",
+    "resolve_model",
     "save_model",
     "save_pct",
     "write_star_file",
@@ -52,6 +56,34 @@ FORMAT_VERSION = "1"
 KIND_MODEL, KIND_PCT = "star-model", "star-pct-encoder"
 # The packaged, self-pretrained PCT weights (Decision 9); see train/pretrain_shape.py.
 PRETRAINED_PCT = "pct_shape_v1.safetensors"
+DEFAULT_MODEL = "star_v1.safetensors"  # the model star and star_optimize load by default
+
+
+def packaged_model(name: str) -> Path:
+    """The path of a model file shipped in the package (``star_v1.safetensors``, ...)."""
+    return Path(str(resources.files("star_retarget.model") / "weights" / name))
+
+
+def default_model() -> Path:
+    """The packaged model file."""
+    return packaged_model(DEFAULT_MODEL)
+
+
+def resolve_model(checkpoint: str | os.PathLike | None) -> Path:
+    """The model file that ``checkpoint`` names: a path, a packaged model's name
+    (``star_v1.safetensors``), or None for the packaged default.
+
+    Raises:
+        StarInputError: if there is no such file.
+    """
+    path = Path(checkpoint) if checkpoint is not None else default_model()
+    if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
+        packaged = packaged_model(path.name)
+        path = packaged if packaged.is_file() else path
+    if not path.is_file():
+        what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
+        raise StarInputError(path, f"{what} not found")
+    return path
 
 
 def write_star_file(

@@ -34,7 +34,6 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import torch
@@ -44,10 +43,16 @@ from ..config import config_from_dict
 from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
-from ..errors import StarInputError
 from ..geometry.windows import join_windows, window_spans
 from ..io import load_character
-from ..model.file import LoadedModel, load_model
+from ..model.file import (
+    DEFAULT_MODEL,
+    LoadedModel,
+    default_model,
+    load_model,
+    packaged_model,
+    resolve_model,
+)
 from ..model.pct import SHAPE_SEED, encode_vertices
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .onnx_runtime import OnnxRetarget
@@ -66,35 +71,7 @@ __all__ = [
     "resolve_model",
 ]
 
-DEFAULT_MODEL = "star_v1.safetensors"
 RUNTIMES: tuple[str, ...] = ("torch", "onnxruntime")  # what runs the network (StarOptions)
-
-
-def packaged_model(name: str) -> Path:
-    """The path of a model file shipped in the package (``star_v1.safetensors``, ...)."""
-    return Path(str(resources.files("star_retarget.model") / "weights" / name))
-
-
-def default_model() -> Path:
-    """The packaged model file."""
-    return packaged_model(DEFAULT_MODEL)
-
-
-def resolve_model(checkpoint: str | os.PathLike | None) -> Path:
-    """The model file that ``checkpoint`` names: a path, a packaged model's name
-    (``star_v1.safetensors``), or None for the packaged default.
-
-    Raises:
-        StarInputError: if there is no such file.
-    """
-    path = Path(checkpoint) if checkpoint is not None else default_model()
-    if not path.is_file() and path.name == str(checkpoint):  # a packaged model's name
-        packaged = packaged_model(path.name)
-        path = packaged if packaged.is_file() else path
-    if not path.is_file():
-        what = "checkpoint" if checkpoint is not None else "the packaged STaR model"
-        raise StarInputError(path, f"{what} not found")
-    return path
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ class TrainConfig:
     losses: LossConfig = field(default_factory=LossConfig)  # defaults: the `code` λ (Decision 7)
     model: ModelConfig = field(default_factory=ModelConfig)
     pct: str | None = None  # frozen PCT weights; None: the packaged ones, "random": seeded init
-    init: str | None = None  # a model file whose network starts the run (train.warm_start)
+    init: str | None = None  # a model file (or packaged name) that starts the run (warm_start)
     # Shape augmentation (data.build): bodies made from each target's mesh, parts inflated or
     # slimmed along their normals; a cross pair takes one with probability augment_prob.
     augment_bodies: int = 0  # per training target; 0: no augmentation

@@ -468,6 +468,8 @@ def train(
              next(run.net.parameters()).device, run.world, len(data.train_clips),
              run.steps_per_epoch, run.total_steps)  # fmt: skip
     stop = run.total_steps if max_steps is None else min(run.total_steps, max_steps)
+    if recorder is not None and config.init is not None and run.step == 0:
+        recorder.validation()  # the model it starts from: the score the run has to beat
     run.net.train()
     bar = StepProgress(run.total_steps, run.step, enabled=recorder is not None)
     with logging_redirect_tqdm(), StopRequest() as interrupt:

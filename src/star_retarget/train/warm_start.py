@@ -19,7 +19,7 @@ from torch import Tensor
 
 from ..data.training import TrainingData
 from ..errors import StarInputError
-from ..model.file import load_model
+from ..model.file import load_model, resolve_model
 from ..model.pct import SHAPE_SEED, encode_vertices
 from ..model.star import DescriptorEncoder, ShapeEncoder, StarNet
 
@@ -43,12 +43,14 @@ def _mean_pct_tokens(encoder: ShapeEncoder, pct: torch.nn.Module, data: Training
 def warm_start(net: StarNet, path: str | Path, data: TrainingData) -> list[str]:
     """Copy a model file's network into ``net`` (module docstring); call after the stats are set.
 
+    ``path`` is a file or a packaged model's name (``star_v1.safetensors``).
+
     Returns:
         The names of ``net``'s tensors that kept their fresh values (for the run's log).
     Raises:
         StarInputError: if the file is not a model file, or the two networks share no layer.
     """
-    loaded = load_model(path)
+    loaded = load_model(resolve_model(path))
     source = loaded.net.state_dict()
     state = net.state_dict()
     copied = {k: v for k, v in source.items() if k in state and state[k].shape == v.shape}
