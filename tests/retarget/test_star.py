@@ -13,6 +13,7 @@ import star_retarget.model.pct as pct_module
 import star_retarget.retarget.star as star_method
 from star_retarget.core import LIMB_JOINTS
 from star_retarget.errors import StarInputError
+from star_retarget.geometry import quat_angle, quat_conjugate, quat_mul
 from star_retarget.io import load_character, load_motion
 from star_retarget.retarget import build_method, retarget
 
@@ -90,6 +91,29 @@ def test_target_code_option_zeroes_or_stands_in_another_characters_code(
     assert torch.allclose(stand_in, onto_broad, atol=1e-6)
     with pytest.raises(StarInputError, match="target_code must be"):
         build_method("star", model_file, {"target_code": "nofile.npz"})
+
+
+def test_strength_scales_the_limb_correction_from_copy_to_the_network(shared_data: Path) -> None:
+    characters = shared_data / "mixamo" / "characters"
+    source, target = (load_character(characters / f"{n}.npz") for n in ("Kaya", "Big_Vegas"))
+    motion = load_motion(
+        shared_data / "mixamo" / "motions" / "san" / "Kaya" / "Baseball Pitching.bvh.gz"
+    ).slice(0, 40)
+
+    def rotations(method: str, **options) -> torch.Tensor:
+        return torch.tensor(retarget(motion, source, target, build_method(method, None, options))
+                            .rotations)  # fmt: skip
+
+    copy, full = rotations("copy"), rotations("star")
+    assert torch.allclose(rotations("star", strength=0.0), copy, atol=1e-6)
+    assert torch.equal(rotations("star", strength=1.0), full)
+    angle = quat_angle(quat_mul(quat_conjugate(copy), full))[:, list(LIMB_JOINTS)]
+    for strength in (0.5, 1.5):
+        scaled = rotations("star", strength=strength)
+        moved = quat_angle(quat_mul(quat_conjugate(copy), scaled))[:, list(LIMB_JOINTS)]
+        assert torch.allclose(moved, strength * angle, atol=1e-4)
+    with pytest.raises(StarInputError, match=r"strength must be in \[0, 2\]"):
+        build_method("star", None, {"strength": "3"})
 
 
 def test_a_packaged_model_loads_by_its_name(tmp_path: Path, monkeypatch) -> None:

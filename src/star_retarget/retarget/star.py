@@ -43,6 +43,7 @@ from ..config import config_from_dict
 from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
+from ..geometry.quat import quat_slerp
 from ..geometry.windows import join_windows, window_spans
 from ..io import load_character
 from ..model.file import (
@@ -95,19 +96,24 @@ class StarOptions:
 
     ``target_code`` is for ablations: ``own`` (the target's own shape code), ``zero`` (the
     code of a mesh-less rig), or a character file whose code every target is given instead.
-    ``runtime`` runs the network in ``torch`` (default) or ``onnxruntime``.
+    ``runtime`` runs the network in ``torch`` (default) or ``onnxruntime``. ``strength``
+    scales the network's limb correction: Q_B = Q_A ⊗ ΔQ^strength (a slerp from Q_A to the
+    network's Q_B), 0 gives Copy, 1 the network, above 1 extrapolates along the same rotation.
     """
 
     window_frames: int = 240  # frames per network pass of a long clip
     overlap_frames: int = 40  # shared by consecutive passes, cross-faded
     target_code: str = "own"
     runtime: str = "torch"  # or "onnxruntime" (``onnx_runtime``; the ``onnx`` extra)
+    strength: float = 1.0
 
     def __post_init__(self) -> None:
         if self.runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {self.runtime!r}")
         if self.window_frames < 3 or not 0 <= self.overlap_frames < self.window_frames // 2:
             raise ValueError("window_frames must be >= 3, overlap_frames in [0, window_frames / 2)")
+        if not 0.0 <= self.strength <= 2.0:
+            raise ValueError(f"strength must be in [0, 2], got {self.strength}")
         if self.target_code not in ("own", "zero") and not Path(self.target_code).is_file():
             raise ValueError(
                 f"target_code must be 'own', 'zero' or a character file, got {self.target_code!r}"
@@ -193,7 +199,8 @@ class _Network:
             ].to(q_a)
             for start, stop in spans
         ]
-        return join_windows(q_a, spans, outputs)
+        q_b = join_windows(q_a, spans, outputs)
+        return q_b if options.strength == 1.0 else quat_slerp(q_a, q_b, options.strength)
 
 
 @register_method("star", default_model=default_model, devices=("cpu", "cuda"))
