@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -25,6 +27,26 @@ def _isolated_shape_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch)
     user's cache. Subprocesses inherit the variable."""
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path_factory.mktemp("star_cache")))
     monkeypatch.delenv("STAR_NO_CACHE", raising=False)
+
+
+def fresh_user_env(root: Path) -> dict[str, str]:
+    """The environment of a new user for subprocesses: a fresh HOME (no shape-code cache)
+    under ``root``, no STAR_ variables, and ``star`` on the PATH as this checkout's command
+    (``python -m star_retarget``), whatever is installed."""
+    home, bin_dir = root / "home", root / "bin"
+    home.mkdir()
+    bin_dir.mkdir()
+    star = bin_dir / "star"
+    star.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m star_retarget "$@"\n')
+    star.chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("STAR_")}
+    env.update(
+        HOME=str(home),
+        PATH=f"{bin_dir}{os.pathsep}{env.get('PATH', '')}",
+        PYTHONPATH=str(PROJECT_ROOT / "src"),
+        XDG_CACHE_HOME=str(home / ".cache"),
+    )
+    return env
 
 
 @pytest.fixture(scope="session")

@@ -7,16 +7,14 @@ block may use only what the install brings (``star demo`` writes the packaged sa
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from .conftest import PROJECT_ROOT
+from .conftest import PROJECT_ROOT, fresh_user_env
 
 
 def quick_start_block(readme: str) -> str:
@@ -41,19 +39,9 @@ def test_the_block_is_found() -> None:
 def test_the_quick_start_runs_as_written(tmp_path: Path) -> None:
     block = quick_start_block((PROJECT_ROOT / "README.md").read_text(encoding="utf-8"))
     assert "../shared" not in block  # it needs nothing but the install
-    folder, home, bin_dir = tmp_path / "empty", tmp_path / "home", tmp_path / "bin"
-    for d in (folder, home, bin_dir):
-        d.mkdir()
-    star = bin_dir / "star"
-    star.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m star_retarget "$@"\n')
-    star.chmod(0o755)
-    env = {k: v for k, v in os.environ.items() if not k.startswith("STAR_")}
-    env.update(
-        HOME=str(home),
-        PATH=f"{bin_dir}{os.pathsep}{env.get('PATH', '')}",
-        PYTHONPATH=str(PROJECT_ROOT / "src"),
-        XDG_CACHE_HOME=str(home / ".cache"),
-    )
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    env = fresh_user_env(tmp_path)
     assert not (folder.parent / "shared").exists()
     done = subprocess.run(
         [shutil.which("bash") or "/bin/bash", "-euo", "pipefail", "-c", block],
