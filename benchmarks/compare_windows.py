@@ -24,6 +24,8 @@ Key = tuple[str, str, str, str]
 
 
 def _rows(folder: Path, method: str) -> dict[Key, dict[str, str]]:
+    if not (folder / "windows.csv").is_file():
+        raise SystemExit(f"{folder}: no windows.csv (not a finished star evaluate folder)")
     with (folder / "windows.csv").open(newline="", encoding="utf-8") as stream:
         return {
             (r["subset"], r["source_motion"], r["target_character"], r["start"]): r
