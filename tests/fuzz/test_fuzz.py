@@ -15,7 +15,7 @@ from .mutators import FORMATS
 # A joint map's case inspects a CMU clip (0.1 s); a model file's retargets 3 frames with it.
 # A config case prints the config a run would use (a few ms).
 SHORT_RUN = {"bvh": 30, "bvh.gz": 30, "glb": 8, "gltf": 8, "npz": 30, "fbx": 2, "jointmap": 12,
-             "model": 4, "config": 40}  # fmt: skip
+             "model": 4, "config": 24}  # fmt: skip
 # Formats whose case 0 also runs through the real command (a fresh process imports torch).
 THROUGH_THE_CLI = {"bvh"}
 

@@ -77,12 +77,15 @@ def _config(**changes: object) -> str:
         ({"card": "[" * 100_000 + "]" * 100_000}, "nested deeper than"),
         ({"card": "[" * 60 + "]" * 60}, "nested deeper than"),
         ({"card": "{not json"}, "is not JSON"),
-        # 800 TB of weights if built: the meta-device check refuses it with no allocation.
-        ({"model_config": _config(hidden_channels=10**7)}, "do not fit the network"),
+        # 800 TB of weights if built: the config's bounds refuse it before anything is built.
+        ({"model_config": _config(hidden_channels=10**7)}, "must be an integer in [1, 4096]"),
+        # Within the bounds, a network the tensors do not fit: checked on the meta device,
+        # with no allocation.
+        ({"model_config": _config(hidden_channels=4096)}, "do not fit the network"),
         ({"model_config": _config(hidden_channels=0)}, "hidden_channels"),
         ({"model_config": _config(quat_heads=3)}, "model_config"),
     ],
-    ids=["deep", "deep_60", "not_json", "huge", "zero", "heads"],
+    ids=["deep", "deep_60", "not_json", "huge", "large", "zero", "heads"],
 )
 def test_bad_metadata_is_one_line(tmp_path: Path, metadata: dict[str, str], cause: str) -> None:
     path = _edited(tmp_path, **metadata)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+import torch
 from torch import Tensor
 
 
@@ -13,3 +15,13 @@ def check_last_dims(name: str, tensor: Tensor, dims: tuple[int, ...]) -> None:
     if tuple(tensor.shape[tensor.ndim - len(dims) :]) != dims or tensor.ndim < len(dims):
         want = ", ".join(["..."] + [str(d) for d in dims])
         raise ValueError(f"{name} must have shape ({want}), got {tuple(tensor.shape)}")
+
+
+def broadcast_shapes(*shapes: tuple[int, ...]) -> torch.Size:
+    """``torch.broadcast_shapes`` without its first call's import of ``torch.fx`` (0.4-0.7 s
+    of every process that poses a skeleton).
+
+    Raises:
+        ValueError: if the shapes do not broadcast.
+    """
+    return torch.Size(np.broadcast_shapes(*shapes))

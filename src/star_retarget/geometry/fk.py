@@ -20,7 +20,7 @@ from functools import lru_cache
 import torch
 from torch import Tensor
 
-from ._checks import check_last_dims
+from ._checks import broadcast_shapes, check_last_dims
 from .quat import quat_mul, quat_rotate
 
 __all__ = ["forward_kinematics", "joint_vectors", "rest_positions"]
@@ -75,7 +75,7 @@ def forward_kinematics(
     check_last_dims("offsets", offsets, (len(parents), 3))
     if parents[0] != -1 or any(not 0 <= p < j for j, p in enumerate(parents) if j > 0):
         raise ValueError("parents must start with -1 and satisfy 0 <= parents[j] < j")
-    batch = torch.broadcast_shapes(local_rotations.shape[:-2], offsets.shape[:-2])
+    batch = broadcast_shapes(local_rotations.shape[:-2], offsets.shape[:-2])
     local_rotations = local_rotations.expand(batch + local_rotations.shape[-2:])
     offsets = offsets.expand(batch + offsets.shape[-2:])
     root = offsets[..., 0, :] if root_positions is None else root_positions.expand(batch + (3,))

@@ -17,7 +17,7 @@ import torch
 from pykdtree.kdtree import KDTree
 from torch import Tensor
 
-from ._checks import check_last_dims
+from ._checks import broadcast_shapes, check_last_dims
 
 __all__ = [
     "DEFAULT_NN_CHUNK_SIZE",
@@ -42,7 +42,7 @@ def _check_pair(queries: Tensor, references: Tensor) -> tuple[torch.Size, int, i
         raise ValueError("queries and references must have shape (..., N, 3) and (..., M, 3)")
     if references.shape[-2] == 0:
         raise ValueError("references must hold at least one point")
-    batch = torch.broadcast_shapes(queries.shape[:-2], references.shape[:-2])
+    batch = broadcast_shapes(queries.shape[:-2], references.shape[:-2])
     return batch, queries.shape[-2], references.shape[-2]
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ._checks import check_last_dims
+from ._checks import broadcast_shapes, check_last_dims
 
 __all__ = [
     "EULER_ORDERS",
@@ -105,7 +105,7 @@ def quat_rotate(q: Tensor, v: Tensor) -> Tensor:
     """
     check_last_dims("q", q, (4,))
     check_last_dims("v", v, (3,))
-    shape = torch.broadcast_shapes(q.shape[:-1], v.shape[:-1])
+    shape = broadcast_shapes(q.shape[:-1], v.shape[:-1])
     q, v = q.expand(shape + (4,)), v.expand(shape + (3,))
     w, u = q[..., :1], q[..., 1:]
     # Rodrigues form of q v q*, cheaper than two products: v + 2w(u×v) + 2u×(u×v).
@@ -197,7 +197,7 @@ def quat_between(a: Tensor, b: Tensor, eps: float = 1e-9) -> Tensor:
     """
     check_last_dims("a", a, (3,))
     check_last_dims("b", b, (3,))
-    shape = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1])
+    shape = broadcast_shapes(a.shape[:-1], b.shape[:-1])
     a = a.expand(shape + (3,)) / torch.linalg.vector_norm(a, dim=-1, keepdim=True)
     b = b.expand(shape + (3,)) / torch.linalg.vector_norm(b, dim=-1, keepdim=True)
     q = torch.cat(((a * b).sum(-1, keepdim=True) + 1.0, torch.linalg.cross(a, b)), dim=-1)

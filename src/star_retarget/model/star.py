@@ -394,6 +394,10 @@ class StarNet(nn.Module):
         drawn from N(0, 1e-6²). Token, decoder, convolution, LayerNorm and BatchNorm layers
         keep PyTorch's default initialisation, as in [C].
         """
+        if self.quat_mean.is_meta:
+            # A network built on the meta device (a model file's shape check) holds no values
+            # to draw, and torch's meta normal_ imports its compiler: 1.5 s of every load.
+            return
         for module in self.modules():
             if isinstance(module, Attn):
                 for linear in (module.qkv, module.proj):
