@@ -10,10 +10,16 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import io
-from ..core import Character
+from ..core import Character, Motion
 from ..errors import StarInputError
 
-__all__ = ["SCENE_HINT", "USAGE_HINT", "check_motion_path", "load_role_character"]
+__all__ = [
+    "SCENE_HINT",
+    "USAGE_HINT",
+    "check_motion_path",
+    "load_role_character",
+    "load_scene",
+]
 
 USAGE_HINT = "the motion goes first: star retarget MOTION --target CHARACTER -o OUT"
 SCENE_HINT = "the motion goes after --motion, the characters after --source and --target"
@@ -58,3 +64,16 @@ def load_role_character(path: Path, flag: str, usage: str = USAGE_HINT) -> Chara
                 path, f"{err.cause}: a motion only; {flag} takes a character, {usage}"
             ) from err
         raise
+
+
+def load_scene(motion: Path, source: Path, target: Path) -> tuple[Motion, Character, Character]:
+    """The clip and the two characters of a ``star render`` or ``star view`` scene
+    (``--motion``, ``--source``, ``--target``), each checked for its role before any is read.
+
+    Raises:
+        StarInputError: as ``check_motion_path`` and ``load_role_character``, or a reader's.
+    """
+    check_motion_path(motion, SCENE_HINT)
+    source_character = load_role_character(source, "--source", SCENE_HINT)
+    target_character = load_role_character(target, "--target", SCENE_HINT)
+    return io.load_motion(motion), source_character, target_character

@@ -32,7 +32,7 @@ from ..render.video import (
     video_frames,
 )
 from ..retarget import METHODS
-from .input_roles import SCENE_HINT, check_motion_path, load_role_character
+from .input_roles import load_scene
 from .method_options import add_method_options, method_options
 from .text import count
 
@@ -126,10 +126,7 @@ def run(args: argparse.Namespace) -> int:
         clip = io.load_motion(glbs[0])
     else:
         options = method_options(args)
-        check_motion_path(args.motion, SCENE_HINT)
-        source = load_role_character(args.source, "--source", SCENE_HINT)
-        target = load_role_character(args.target, "--target", SCENE_HINT)
-        clip = io.load_motion(args.motion)
+        clip, source, target = load_scene(args.motion, args.source, args.target)
     if args.frames is not None:
         frames = parse_frames(args.frames, clip.num_frames)
     else:

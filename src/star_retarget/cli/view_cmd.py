@@ -22,7 +22,7 @@ from ..errors import StarError
 from ..render.scene import glb_panel, retarget_panels
 from ..render.viewer import serve, viewer_folder, write_viewer
 from ..retarget.selection import frame_range
-from .input_roles import SCENE_HINT, check_motion_path, load_role_character
+from .input_roles import load_scene
 from .method_options import method_options
 from .render_cmd import add_scene_arguments, check_scene_arguments, scene_methods, split_paths
 from .text import count
@@ -65,10 +65,7 @@ def run(args: argparse.Namespace) -> int:
             panels = [glb_panel(path, progress=not args.quiet, span=span) for path in glbs]
         else:
             options = method_options(args)
-            check_motion_path(args.motion, SCENE_HINT)
-            source = load_role_character(args.source, "--source", SCENE_HINT)
-            target = load_role_character(args.target, "--target", SCENE_HINT)
-            motion = io.load_motion(args.motion)
+            motion, source, target = load_scene(args.motion, args.source, args.target)
             if args.frames is not None:
                 motion = motion.slice(*_span(args.frames, motion))
             panels = retarget_panels(
