@@ -90,3 +90,17 @@ def slim() -> Character:
 @pytest.fixture(scope="session")
 def stout() -> Character:
     return make_humanoid(STOUT)
+
+
+@pytest.fixture(scope="session")
+def humanoid_files(tmp_path_factory: pytest.TempPathFactory, slim, stout) -> dict[str, Path]:
+    """Input files for commands, written once: Slim's walk as BVH ("clip") and the Slim and
+    Stout humanoids as npz characters. Tests read them; none may change them."""
+    from .retarget._files import write_clip, write_npz
+
+    root = tmp_path_factory.mktemp("humanoid_files")
+    return {
+        "clip": write_clip(SLIM, root / "walk.bvh"),
+        "slim": write_npz(slim, root / "slim.npz"),
+        "stout": write_npz(stout, root / "stout.npz"),
+    }

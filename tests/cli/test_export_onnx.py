@@ -11,18 +11,11 @@ import pytest
 import torch
 
 from star_retarget.cli import ExitStatus, main
-from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
-
-from ..retarget._files import write_clip, write_npz
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("files")
-    return {
-        "clip": write_clip(SLIM, root / "walk.bvh"),
-        "stout": write_npz(make_humanoid(STOUT), root / "stout.npz"),
-    }
+def files(humanoid_files: dict[str, Path]) -> dict[str, Path]:
+    return humanoid_files
 
 
 def _one_error_line(capsys) -> str:

@@ -12,13 +12,13 @@ import torch
 import star_retarget.io as star_io
 from star_retarget.cli import ExitStatus, main
 from star_retarget.core import Motion, Skeleton
-from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
+from star_retarget.data.humanoid import SLIM, STOUT
 from star_retarget.geometry.posing import motion_fk
 from star_retarget.io import MARKER_NAME, gltf, gltf_write, load_motion, save_motion
 from star_retarget.io._stream import open_binary
 from star_retarget.rig import to_canonical
 
-from ..retarget._files import write_clip, write_npz
+from ..retarget._files import write_clip
 
 
 def _positions(motion: Motion) -> torch.Tensor:
@@ -38,13 +38,8 @@ def assert_glb_matches_bvh(glb: Path, bvh: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("files")
-    return {
-        "clip": write_clip(SLIM, root / "walk.bvh"),
-        "slim": write_npz(make_humanoid(SLIM), root / "slim.npz"),
-        "stout": write_npz(make_humanoid(STOUT), root / "stout.npz"),
-    }
+def files(humanoid_files: dict[str, Path]) -> dict[str, Path]:
+    return humanoid_files
 
 
 def test_one_clip_to_bvh_and_glb(files, tmp_path, capsys) -> None:

@@ -12,7 +12,6 @@ import torch
 from PIL import Image
 
 from star_retarget.cli import ExitStatus, main
-from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import load_character, load_motion, save_motion
@@ -21,18 +20,14 @@ from star_retarget.render.raster import Camera, PanelRenderer, is_red
 from star_retarget.render.scene import pose_panel
 from star_retarget.render.video import parse_frames, video_frames
 
-from ..retarget._files import write_clip, write_npz
 from ._files import CLAP, STANDING, WALK, write_clap_glb
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("render")
+def files(tmp_path_factory, humanoid_files: dict[str, Path]) -> dict[str, Path]:
     return {
-        "clip": write_clip(SLIM, root / "walk.bvh"),
-        "slim": write_npz(make_humanoid(SLIM), root / "slim.npz"),
-        "stout": write_npz(make_humanoid(STOUT), root / "stout.npz"),
-        "glb": write_clap_glb(root / "stout.glb"),
+        **humanoid_files,
+        "glb": write_clap_glb(tmp_path_factory.mktemp("render") / "stout.glb"),
     }
 
 
