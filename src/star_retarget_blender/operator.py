@@ -50,6 +50,16 @@ class RetargetOptions:
     feet_lock: bpy.props.BoolProperty(
         name="Foot lock", description="plant the feet where the source plants them"
     )
+    strength: bpy.props.FloatProperty(
+        name="Strength",
+        description=(
+            "how much of the network's limb correction (method STaR): 0 is Copy, 1 the "
+            "network; less stays closer to the source, more keeps the limbs further out"
+        ),
+        default=1.0,
+        min=0.0,
+        max=2.0,
+    )
     use_frame_range: bpy.props.BoolProperty(
         name="Frame range", description="only these frames; off: the action's own frame range"
     )
@@ -156,6 +166,7 @@ class STAR_RETARGET_OT_retarget(RetargetOptions, bpy.types.Operator):  # noqa: N
             method=self.method,
             root=self.root,
             feet_lock=self.feet_lock,
+            strength=self.strength,
             joint_map=bpy.path.abspath(self.joint_map) if self.joint_map else "",
         )
         return _Job(source, BoneTree(source), action, frames, target, target_tree, meshes,

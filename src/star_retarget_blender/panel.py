@@ -10,7 +10,8 @@ __all__ = ["STAR_RETARGET_PT_retarget", "StarRetargetSettings"]
 
 # The settings the panel hands to the operator, by the same names.
 _OPERATOR_SETTINGS = (
-    "method", "root", "feet_lock", "use_frame_range", "frame_start", "frame_end", "joint_map",
+    "method", "root", "feet_lock", "strength", "use_frame_range", "frame_start", "frame_end",
+    "joint_map",
 )  # fmt: skip
 
 
@@ -55,6 +56,8 @@ class STAR_RETARGET_PT_retarget(bpy.types.Panel):  # noqa: N801 (Blender's CATEG
             for mesh in meshes:
                 column.label(text=mesh.name, icon="MESH_DATA")
         layout.prop(settings, "method")
+        if settings.method == "star":
+            layout.prop(settings, "strength", slider=True)
         layout.prop(settings, "root")
         layout.prop(settings, "feet_lock")
         layout.prop(settings, "use_frame_range")

@@ -91,6 +91,7 @@ def retarget_command(
     root: str,
     feet_lock: bool,
     joint_map: str = "",
+    strength: float = 1.0,
 ) -> list[str]:
     """The argv of ``star retarget SOURCE --target TARGET -o OUTPUT ...``.
 
@@ -100,6 +101,8 @@ def retarget_command(
         method, root: ``--method`` and ``--root``.
         feet_lock: ``--feet lock``.
         joint_map: ``--joint-map`` (a JSON file), or "" for none.
+        strength: ``--option strength=S`` of ``star`` (how much of the network's correction);
+            the other methods take no strength, and 1 is star's default.
 
     Raises:
         RetargetError: for a method or root policy that star does not have.
@@ -111,6 +114,7 @@ def retarget_command(
     command = [star, "retarget", source, "--target", target, "-o", output]
     command += ["--method", method, "--root", root]
     command += ["--feet", "lock"] if feet_lock else []
+    command += ["--option", f"strength={strength:g}"] if method == "star" and strength != 1 else []
     return command + (["--joint-map", joint_map] if joint_map else [])
 
 

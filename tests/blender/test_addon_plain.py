@@ -283,6 +283,14 @@ def test_retarget_command_carries_every_setting() -> None:
         "star", "retarget", "s.bvh", "--target", "t.glb", "-o", "r.glb", "--method", "optimize",
         "--root", "in_place", "--feet", "lock", "--joint-map", "map.json",
     ]  # fmt: skip
+    star = star_process.retarget_command("star", "s.bvh", "t.glb", "r.glb", method="star",
+                                         root="legs", feet_lock=False, strength=0.6)  # fmt: skip
+    assert star[-2:] == ["--option", "strength=0.6"]
+    # Only star takes a strength; at 1 (star's own default) none is passed.
+    for method, strength in (("optimize", 0.6), ("star", 1.0)):
+        assert "--option" not in star_process.retarget_command(
+            "star", "s", "t", "r", method=method, root="legs", feet_lock=False, strength=strength
+        )
     with pytest.raises(RetargetError, match="unknown method"):
         star_process.retarget_command("star", "s", "t", "r", method="x", root="legs",
                                       feet_lock=False)  # fmt: skip
