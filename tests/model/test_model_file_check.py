@@ -107,3 +107,24 @@ def test_nan_weights_through_the_cli(
     assert code == ExitStatus.ERROR and err.count("\n") == 1, err
     assert f"{path}: model tensor 'decoder.out.weight' has non-finite values" in err
     assert not (tmp_path / "out.bvh").exists()
+
+
+def test_a_huge_finite_weight_is_one_line_naming_the_model(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Fuzz case 3455 (seed 1): one exponent bit flipped made a weight 2.3e37, finite, so the
+    # file passes its checks, and the attention overflowed into a non-finite motion.
+    tensors, meta = _packaged()
+    weight = tensors["model.spatial_encoder.layer.attn.qkv.weight"].clone()
+    weight.view(-1)[47834] = 2.26e37  # in a value row
+    tensors["model.spatial_encoder.layer.attn.qkv.weight"] = weight
+    path = tmp_path / "flipped.safetensors"
+    save_file(tensors, path, meta)
+    clip = shared_data / "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
+    target = shared_data / "mixamo/characters/Castle_Guard.npz"
+    argv = ["retarget", str(clip), "--target", str(target), "--frames=0:3", "--method", "star"]
+    code = main([*argv, "--checkpoint", str(path), "-o", str(tmp_path / "out.bvh")])
+    err = capsys.readouterr().err
+    assert code == ExitStatus.ERROR and err.count("\n") == 1, err
+    assert f"{path}: the network's output is not finite: the model file is corrupt" in err
+    assert not (tmp_path / "out.bvh").exists()

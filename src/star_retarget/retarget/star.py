@@ -43,6 +43,7 @@ from ..config import config_from_dict
 from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
+from ..errors import StarInputError
 from ..geometry.quat import quat_slerp
 from ..geometry.windows import join_windows, window_spans
 from ..io import load_character
@@ -127,6 +128,7 @@ class _Network:
         self, checkpoint: str | os.PathLike | None, device: torch.device, runtime: str = "torch"
     ) -> None:
         path = resolve_model(checkpoint)
+        self.path = path
         self.model: LoadedModel = load_model(path, device)
         self.device = device
         self._codes: dict[int, tuple[Character, Tensor]] = {}
@@ -200,6 +202,11 @@ class _Network:
             for start, stop in spans
         ]
         q_b = join_windows(q_a, spans, outputs)
+        if not bool(torch.isfinite(q_b).all()):
+            # Finite weights can still overflow: one exponent bit flipped makes a weight 1e37.
+            raise StarInputError(
+                self.path, "the network's output is not finite: the model file is corrupt"
+            )
         return q_b if options.strength == 1.0 else quat_slerp(q_a, q_b, options.strength)
 
 
