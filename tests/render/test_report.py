@@ -27,7 +27,7 @@ def test_the_worst_windows_get_a_still_and_a_viewer(tmp_path: Path) -> None:
     worst_pen = max(w.pen for w in results[0].methods["copy"])
     assert worst_pen > 0.01
     out = tmp_path / "report"
-    written = write_html_report(results, ["copy"], out, "a title", ["a note"], num_worst=5)
+    written = write_html_report(results, ["copy"], out, "a title", notes=["a note"], num_worst=5)
     assert written == [out / "report.html", out / "views" / "1", out / "views" / "2"]  # one a pair
     page = (out / "report.html").read_text()
     assert "<h1>a title</h1>" in page and "<p>a note</p>" in page

@@ -214,8 +214,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_plots:
         written += write_plots(results, methods, args.out, baseline)
     written += write_html_report(
-        results, methods, args.out, title, notes, max(args.views, 0), args.checkpoint
-    )
+        results, methods, args.out, title, notes=notes, num_worst=max(args.views, 0),
+        checkpoint=args.checkpoint,
+    )  # fmt: skip
     for subset, n in counts.items():
         log.info("%s: %d pairs", subset, n)
     log.info(

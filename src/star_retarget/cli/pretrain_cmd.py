@@ -36,11 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, help="shape generator and torch seed")
     parser.add_argument("--epochs", type=_positive, help="passes over the training shapes")
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue the run that Ctrl-C or SIGTERM stopped (same --out and settings)",
-    )
+    # The run Ctrl-C or SIGTERM stopped, with the same --out and settings.
+    parser.add_argument("--resume", action="store_true", help="continue a stopped run, same --out")
     parser.add_argument(
         "--recalibrate",
         type=Path,

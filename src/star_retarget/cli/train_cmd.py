@@ -39,11 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override a config key (repeatable), e.g. --set epochs=10",
     )
-    parser.add_argument(
-        "--print-config",
-        action="store_true",
-        help="print the config the run would use as JSON, and train nothing",
-    )
+    parser.add_argument("--print-config", action="store_true", help="print the config as JSON")
 
 
 def run(args: argparse.Namespace) -> int:

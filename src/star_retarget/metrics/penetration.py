@@ -83,10 +83,9 @@ def penetration_counts(
     Raises:
         ValueError: on bad shapes, an unknown search, or queries with no reference.
     """
-    counts = torch.zeros(vertices.shape[0], dtype=torch.int64, device=vertices.device)
-    for _, phi in _limb_phi(vertices, normals, limb_groups, search):
-        counts += (phi > 0).sum(dim=-1)
-    return counts
+    zero = torch.zeros(vertices.shape[0], dtype=torch.int64, device=vertices.device)
+    phis = _limb_phi(vertices, normals, limb_groups, search)
+    return sum(((phi > 0).sum(dim=-1) for _, phi in phis), start=zero)
 
 
 def penetration_mask(

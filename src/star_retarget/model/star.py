@@ -498,6 +498,7 @@ class StarNet(nn.Module):
         q_a: Tensor,
         shape_a: Tensor,
         shape_b: Tensor,
+        *,
         mask: Tensor | None = None,
         shape_index: Tensor | None = None,
     ) -> Tensor:
@@ -569,15 +570,12 @@ class StarNet(nn.Module):
     ) -> Tensor:
         """Retarget local rotations from character A to character B.
 
-        Args:
-            q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z), root included; any T.
-            shape_a, shape_b: (B, 1024) PCT global features of A and B (Decision 9).
-            mask: (B, T) bool, True on valid frames; None when every frame is valid.
-            shape_index: optional (B,) rows of (G, 1024) shape features (``raw_output``).
+        Args: as ``raw_output`` (``q_a`` with the root included; any T).
+
         Returns:
             (B, T, 22, 4) Q_B; equal to Q_A bit-exactly outside ``LIMB_JOINTS``.
         Raises:
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
-        o = self.raw_output(q_a, shape_a, shape_b, mask, shape_index)
+        o = self.raw_output(q_a, shape_a, shape_b, mask=mask, shape_index=shape_index)
         return self.compose(q_a, self.decode_delta(o))

@@ -122,6 +122,7 @@ def write_html_report(
     methods: Sequence[str],
     out_dir: str | os.PathLike,
     title: str,
+    *,
     notes: Sequence[str] = (),
     num_worst: int = 5,
     checkpoint: str | os.PathLike | None = None,
