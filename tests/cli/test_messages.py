@@ -127,3 +127,22 @@ def test_render_says_which_goes_where_too(files, tmp_path, capsys) -> None:
     assert main([*argv, "--source", str(files["stout"]), "--target", str(files["stout"])]) == 1
     line = _one_error_line(capsys)
     assert "a character file, not a motion; the motion goes after --motion" in line
+
+
+def test_other_packages_info_lines_stay_out_of_stderr(files, monkeypatch, capsys) -> None:
+    import logging
+
+    from star_retarget.cli import inspect_cmd
+
+    real = inspect_cmd.run
+
+    def noisy(args):
+        logging.getLogger("matplotlib.font_manager").info("generated new fontManager")
+        logging.getLogger("star_retarget.cli").info("ours")
+        return real(args)
+
+    monkeypatch.setattr(inspect_cmd, "run", noisy)
+    monkeypatch.setattr(logging.getLogger(), "handlers", [])  # main's basicConfig runs anew
+    assert main(["inspect", str(files["clip"]), "--json"]) == 0
+    err = capsys.readouterr().err
+    assert "ours" in err and "fontManager" not in err

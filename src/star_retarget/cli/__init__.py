@@ -143,9 +143,14 @@ def main(argv: list[str] | None = None) -> int:
         sub = command.choices[args.command]
         sub.error(unknown_arguments_message(extras, sub))
     level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
+    # Other packages' INFO lines (matplotlib's "generated new fontManager") are not ours to
+    # show; --verbose shows everything.
     logging.basicConfig(
-        level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr
+        level=level if args.verbose else max(level, logging.WARNING),
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
     )
+    logging.getLogger("star_retarget").setLevel(level)
     try:
         with _sigterm_as_interrupt():
             return int(args.run(args))
