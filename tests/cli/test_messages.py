@@ -142,7 +142,9 @@ def test_other_packages_info_lines_stay_out_of_stderr(files, monkeypatch, capsys
         return real(args)
 
     monkeypatch.setattr(inspect_cmd, "run", noisy)
-    monkeypatch.setattr(logging.getLogger(), "handlers", [])  # main's basicConfig runs anew
+    root = logging.getLogger()
+    monkeypatch.setattr(root, "handlers", [])  # main's basicConfig runs anew
+    monkeypatch.setattr(root, "level", root.level)
     assert main(["inspect", str(files["clip"]), "--json"]) == 0
     err = capsys.readouterr().err
     assert "ours" in err and "fontManager" not in err

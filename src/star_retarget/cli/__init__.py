@@ -26,6 +26,8 @@ from .parser import StarParser, unknown_arguments_message
 
 __all__ = ["ExitStatus", "Terminated", "build_parser", "main"]
 
+_OURS = "star_retarget"  # the loggers whose INFO lines stderr shows
+
 
 class ExitStatus(IntEnum):
     OK = 0
@@ -143,14 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         sub = command.choices[args.command]
         sub.error(unknown_arguments_message(extras, sub))
     level = logging.ERROR if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
-    # Other packages' INFO lines (matplotlib's "generated new fontManager") are not ours to
-    # show; --verbose shows everything.
-    logging.basicConfig(
-        level=level if args.verbose else max(level, logging.WARNING),
-        format="%(levelname)s %(name)s: %(message)s",
-        stream=sys.stderr,
-    )
-    logging.getLogger("star_retarget").setLevel(level)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    if not args.verbose:  # other packages' INFO lines (matplotlib's "generated new fontManager")
+        handler.addFilter(lambda r: r.levelno >= logging.WARNING or r.name.startswith(_OURS))
+    logging.basicConfig(level=level, handlers=[handler])
     try:
         with _sigterm_as_interrupt():
             return int(args.run(args))
