@@ -214,3 +214,21 @@ def test_truncated_real_glb(shared_data: Path) -> None:
     data = _path(shared_data, "Soldier").read_bytes()
     with pytest.raises(StarInputError, match="header says"):
         gltf.read_character(io.BytesIO(data[: len(data) // 2]), "cut.glb")
+
+
+def test_a_rig_with_no_facing_is_one_line_naming_the_file(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    # Found by the fuzz job (gltf seed 1 case 1039, replayed here by the mutator): Xbot's
+    # inverse bind matrices deleted. The thighs then give no left across the up axis, and the
+    # axis finder's error spoke of flags nobody gave ("--forward None lies along --up None").
+    from ..fuzz.mutators import fuzz_case, load_seeds
+
+    case = fuzz_case("gltf", load_seeds(shared_data, "gltf"), 1, 1039)
+    path = tmp_path / f"fuzz{case.suffix}"
+    path.write_bytes(case.data)
+    assert case.sidecar is not None
+    (tmp_path / case.sidecar[0]).write_bytes(case.sidecar[1])
+    with pytest.raises(StarInputError, match="cannot find the rig's facing") as raised:
+        load_motion(path)
+    assert str(path) in str(raised.value)

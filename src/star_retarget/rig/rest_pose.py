@@ -350,7 +350,10 @@ def canonicalize_motion(
         return motion
     mapping = map_rig(motion.skeleton, source, name_map=joint_map)
     full = mapping.apply(motion)
-    full = to_our_axes(full, mapping.joint_map, up, forward)  # a Z-up rig turned Y up
+    try:
+        full = to_our_axes(full, mapping.joint_map, up, forward)  # a Z-up rig turned Y up
+    except ValueError as err:
+        raise StarInputError(source, str(err)) from err
     if mapping.joint_map.aligns_rest_pose:
         canonical = align_to_canonical(full, mapping.joint_map, source, t_pose=t_pose)
     else:

@@ -105,7 +105,8 @@ def to_our_axes(
         joint_map: its map (the reference pose and the anchor joints' names).
         up, forward: the rig's axes ("z", "-y", ...), or None to find them.
     Raises:
-        StarError: for a bad axis name, or a forward along the up axis.
+        StarError: for a bad axis name, or a forward given along the up axis.
+        ValueError: when no forward is given and the thighs give none.
     """
     motion_up, pose_up, left = find_axes(motion, joint_map)
     # Turned only when the clip and its pose agree: a rig whose zero pose lies along +X in a
@@ -115,8 +116,14 @@ def to_our_axes(
         return motion  # Y up: the alignment finds its facing
     u = motion_up if up is None else axis_vector(up)
     f = _nearest_axis(np.cross(left, u), exclude=u) if forward is None else axis_vector(forward)
+    if float(f @ u) != 0.0 and forward is None:  # the thighs give no left across the up axis
+        raise ValueError(
+            "cannot find the rig's facing: its thighs are not side by side across its up "
+            "axis; give --up and --forward"
+        )
     if float(f @ u) != 0.0:
-        raise StarError(f"--forward {forward} lies along --up {up}: give two different axes")
+        along = f"--up {up}" if up is not None else "the rig's up axis"
+        raise StarError(f"--forward {forward} lies along {along}: give two different axes")
     turn = np.stack([np.cross(u, f), u, f])  # rows: the rig's left, up, forward -> X, Y, Z
     if np.array_equal(turn, np.eye(3)):
         return motion
