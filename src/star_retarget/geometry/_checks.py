@@ -18,8 +18,8 @@ def check_last_dims(name: str, tensor: Tensor, dims: tuple[int, ...]) -> None:
 
 
 def broadcast_shapes(*shapes: tuple[int, ...]) -> torch.Size:
-    """``torch.broadcast_shapes`` without its first call's import of ``torch.fx`` (0.4-0.7 s
-    of every process that poses a skeleton).
+    """``torch.broadcast_shapes`` without its first call's import of ``torch.fx``, which every
+    process that poses a skeleton paid at start-up (docs/results/speed.md, CLI start-up).
 
     Raises:
         ValueError: if the shapes do not broadcast.

@@ -163,7 +163,7 @@ def load_pct(path: str | os.PathLike | None = None) -> tuple[PCT, dict[str, Any]
         StarInputError: if the file is not a PCT shape-encoder file or its tensors do not fit.
     """
     if path is None:
-        path = Path(str(resources.files("star_retarget.model") / "weights" / PRETRAINED_PCT))
+        path = packaged_model(PRETRAINED_PCT)
     tensors, metadata = read_star_file(path, KIND_PCT)
     check_tensors(path, tensors, _meta_pct_state(path), "pct")
     try:

@@ -396,7 +396,7 @@ class StarNet(nn.Module):
         """
         if self.quat_mean.is_meta:
             # A network built on the meta device (a model file's shape check) holds no values
-            # to draw, and torch's meta normal_ imports its compiler: 1.5 s of every load.
+            # to draw, and torch's meta normal_ imports its compiler into every load.
             return
         for module in self.modules():
             if isinstance(module, Attn):

@@ -20,14 +20,14 @@ from torch import Tensor
 from ..data.training import TrainingData
 from ..errors import StarInputError
 from ..model.file import load_model, resolve_model
-from ..model.pct import SHAPE_SEED, encode_vertices
+from ..model.pct import PCT, SHAPE_SEED, encode_vertices
 from ..model.star import DescriptorEncoder, ShapeEncoder, StarNet
 
 __all__ = ["warm_start"]
 
 
 @torch.no_grad()
-def _mean_pct_tokens(encoder: ShapeEncoder, pct: torch.nn.Module, data: TrainingData) -> Tensor:
+def _mean_pct_tokens(encoder: ShapeEncoder, pct: PCT, data: TrainingData) -> Tensor:
     """(22 * token_channels,) the PCT model's shape tokens before their layer, averaged over
     the original training characters (one seeded point draw each, as at test time)."""
     generator = torch.Generator().manual_seed(SHAPE_SEED)
@@ -36,7 +36,6 @@ def _mean_pct_tokens(encoder: ShapeEncoder, pct: torch.nn.Module, data: Training
         encode_vertices(pct, torch.tensor(m.rest_vertices_cm, dtype=torch.float32), generator)
         for m in originals
     ])  # fmt: skip
-    encoder.eval()
     return encoder.convs(features[:, None]).mean(0).flatten()
 
 
