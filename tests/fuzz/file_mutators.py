@@ -87,14 +87,20 @@ def _bytes_mutation(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
     return bytes(flipped), f"bit flip at {at}"
 
 
+def _value_mutations(document: Any, rng: np.random.Generator) -> tuple[Any, list[str]]:
+    """One to three ``_json_mutation`` of a parsed document, and what each did."""
+    whats = []
+    for _ in range(int(rng.integers(1, 4))):
+        document, what = _json_mutation(document, rng)
+        whats.append(what)
+    return document, whats
+
+
 def mutate_joint_map(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str]]:
     if rng.random() < 0.15:
         data, what = _bytes_mutation(seed, rng)
         return data, [what]
-    document, whats = json.loads(seed), []
-    for _ in range(int(rng.integers(1, 4))):
-        document, what = _json_mutation(document, rng)
-        whats.append(what)
+    document, whats = _value_mutations(json.loads(seed), rng)
     return json.dumps(document).encode(), whats
 
 
@@ -163,8 +169,5 @@ def mutate_config(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[st
     if roll < 0.3:
         what, text = _YAML_CASES[int(rng.integers(len(_YAML_CASES)))]
         return (text if rng.random() < 0.5 else seed.decode() + text).encode(), [what]
-    document, whats = yaml.safe_load(seed), []
-    for _ in range(int(rng.integers(1, 4))):
-        document, what = _json_mutation(document, rng)
-        whats.append(what)
+    document, whats = _value_mutations(yaml.safe_load(seed), rng)
     return yaml.safe_dump(document).encode(), whats

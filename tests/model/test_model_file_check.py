@@ -95,18 +95,33 @@ def test_bad_metadata_is_one_line(tmp_path: Path, metadata: dict[str, str], caus
     assert cause in message and "\n" not in message, message
 
 
+def _retarget_error(
+    shared_data: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    model: Path,
+    target: str,
+    frames: str,
+) -> str:
+    """stderr of ``star retarget`` of Ortiz's Angry onto ``target`` with ``model``, which must
+    fail in one line (exit 1) and write nothing."""
+    clip = shared_data / "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
+    character = shared_data / "mixamo/characters" / f"{target}.npz"
+    out = tmp_path / "out.bvh"
+    code = main(["retarget", str(clip), "--target", str(character), f"--frames={frames}",
+                 "--method", "star", "--checkpoint", str(model), "-o", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == ExitStatus.ERROR and err.count("\n") == 1, err
+    assert not out.exists()
+    return err
+
+
 def test_nan_weights_through_the_cli(
     shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     path = _edited(tmp_path, _with_value(float("nan")))
-    clip = shared_data / "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
-    target = shared_data / "mixamo/characters/Kaya.npz"
-    argv = ["retarget", str(clip), "--target", str(target), "--frames=0:4", "--method", "star"]
-    code = main([*argv, "--checkpoint", str(path), "-o", str(tmp_path / "out.bvh")])
-    err = capsys.readouterr().err
-    assert code == ExitStatus.ERROR and err.count("\n") == 1, err
+    err = _retarget_error(shared_data, tmp_path, capsys, path, "Kaya", "0:4")
     assert f"{path}: model tensor 'decoder.out.weight' has non-finite values" in err
-    assert not (tmp_path / "out.bvh").exists()
 
 
 def test_a_huge_finite_weight_is_one_line_naming_the_model(
@@ -120,11 +135,5 @@ def test_a_huge_finite_weight_is_one_line_naming_the_model(
     tensors["model.spatial_encoder.layer.attn.qkv.weight"] = weight
     path = tmp_path / "flipped.safetensors"
     save_file(tensors, path, meta)
-    clip = shared_data / "mixamo/motions/r2et_demo/Ortiz/Angry.bvh.gz"
-    target = shared_data / "mixamo/characters/Castle_Guard.npz"
-    argv = ["retarget", str(clip), "--target", str(target), "--frames=0:3", "--method", "star"]
-    code = main([*argv, "--checkpoint", str(path), "-o", str(tmp_path / "out.bvh")])
-    err = capsys.readouterr().err
-    assert code == ExitStatus.ERROR and err.count("\n") == 1, err
+    err = _retarget_error(shared_data, tmp_path, capsys, path, "Castle_Guard", "0:3")
     assert f"{path}: the network's output is not finite: the model file is corrupt" in err
-    assert not (tmp_path / "out.bvh").exists()
