@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 import torch
 from torch import nn
 
 from star_retarget.core import LIMB_JOINTS
-from star_retarget.geometry import quat_normalize
+from star_retarget.geometry import quat_angle, quat_inverse, quat_mul, quat_normalize
 from star_retarget.model import ModelConfig, StarNet
 from star_retarget.model.star import Attn, Dropout
 
@@ -276,3 +278,43 @@ def test_shape_stats_need_the_descriptor_encoder_and_finite_values() -> None:
         _descriptor_net().set_shape_stats(torch.full((11,), float("nan")), torch.ones(11))
     with pytest.raises(ValueError, match="shape_encoder must be"):
         ModelConfig(shape_encoder="voxels")  # type: ignore[arg-type]
+
+
+def _gain_net() -> StarNet:
+    torch.manual_seed(0)
+    net = StarNet(ModelConfig(shape_encoder="descriptor", shape_feature_dim=3, build_gain=True))
+    net.set_quat_stats(*_random_stats())
+    net.set_shape_stats(torch.full((3,), 0.05), torch.full((3,), 0.01))
+    return net.eval()
+
+
+def test_a_new_build_gain_is_one_and_changes_nothing() -> None:
+    net = _gain_net()
+    plain = StarNet(replace(net.config, build_gain=False)).eval()
+    plain.load_state_dict({k: v for k, v in net.state_dict().items() if not k.startswith("gain.")})
+    q, _, _ = _inputs()
+    shape_a, shape_b = torch.full((2, 3), 0.05), torch.tensor([[0.04] * 3, [0.09] * 3])
+    torch.testing.assert_close(net.build_gains(shape_b), torch.ones(2))
+    torch.testing.assert_close(net(q, shape_a, shape_b), plain(q, shape_a, shape_b))
+
+
+def test_the_build_gain_scales_each_targets_residual_angle_by_its_gain() -> None:
+    net = _gain_net()
+    with torch.no_grad():
+        net.gain.linear.weight.fill_(0.5)  # a broader build gets a larger gain
+    q, _, _ = _inputs()
+    shape_a, shape_b = torch.full((2, 3), 0.05), torch.tensor([[0.04] * 3, [0.09] * 3])
+    gains = net.build_gains(shape_b)
+    assert 0 < gains[0] < 1 < gains[1] < 2
+    o = net.raw_output(q, shape_a, shape_b)
+    angle = quat_angle(net.decode_delta(o))  # (B, T, 10)
+    out = net(q, shape_a, shape_b)[:, :, list(LIMB_JOINTS)]
+    scaled = quat_angle(quat_mul(quat_inverse(q[:, :, list(LIMB_JOINTS)]), out))
+    torch.testing.assert_close(scaled, angle * gains[:, None, None], atol=1e-4, rtol=1e-4)
+    # A mesh-less target (zero descriptor) reads the standardised zero: g = 2 σ(c).
+    torch.testing.assert_close(net.build_gains(torch.zeros(1, 3)), torch.ones(1))
+
+
+def test_a_build_gain_needs_the_descriptor() -> None:
+    with pytest.raises(ValueError, match="build_gain reads the build descriptor"):
+        ModelConfig(build_gain=True)

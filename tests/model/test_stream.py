@@ -77,3 +77,16 @@ def test_bad_settings_and_frames_are_refused(net) -> None:
         SlidingStar(StarNet(replace(SMALL, temporal_pe=True)).eval(), *codes, 8, 2)
     with pytest.raises(ValueError, match="eval mode"):
         SlidingStar(StarNet(SMALL), *codes, 8, 2)
+
+
+def test_a_build_gain_streams_as_the_network_applies_it() -> None:
+    torch.manual_seed(0)
+    config = replace(SMALL, shape_encoder="descriptor", shape_feature_dim=3, build_gain=True)
+    net = StarNet(config).eval()
+    with torch.no_grad():
+        net.gain.linear.weight.fill_(0.7)
+    q_a, codes = _clip(12, 1), torch.tensor([[0.5, 0.2, 0.1], [1.5, 0.9, 1.2]])
+    streamed = _streamed(SlidingStar(net, codes[0], codes[1], 12, 11), q_a)
+    with torch.no_grad():
+        expected = net(q_a[None], codes[:1], codes[1:])[0]
+    torch.testing.assert_close(streamed, expected, atol=2e-6, rtol=0)

@@ -21,7 +21,7 @@ from star_retarget.cli import main
 from star_retarget.data.clips import training_set
 from star_retarget.data.protocol import load_benchmark
 from star_retarget.data.training import TrainingData
-from star_retarget.errors import StarInputError
+from star_retarget.errors import StarError, StarInputError
 from star_retarget.losses import LossConfig, loss_preset, retarget_loss
 from star_retarget.model import load_model, save_model
 from star_retarget.model.config import ModelConfig
@@ -351,3 +351,20 @@ def test_a_config_that_is_a_fifo_or_a_device_is_refused_unread(
     big.write_text("epochs: 1\n" + "#" * (1 << 20) + "\n")
     assert main(["train", "--config", str(big), "--print-config"]) == 1
     assert "over 1048576 bytes" in capsys.readouterr().err
+
+
+def test_train_only_moves_the_named_parameters_and_freezes_the_rest(
+    tmp_path: Path, shared_data: Path
+) -> None:
+    model = ModelConfig(
+        dropout=0.0, shape_encoder="descriptor", shape_feature_dim=11, build_gain=True
+    )
+    config = _config(shared_data, model=model, train_only=("gain",), epochs=1, lr=0.05)
+    train(config, tmp_path / "run")
+    trained = load_model(tmp_path / "run" / "model.safetensors").net.state_dict()
+    torch.manual_seed(config.seed)  # what the run's network was built from
+    fresh = dict(StarNet(model).named_parameters())  # the statistics are buffers, set anew
+    moved = sorted(k for k, v in fresh.items() if not torch.equal(v, trained[k]))
+    assert moved == ["gain.linear.bias", "gain.linear.weight"]
+    with pytest.raises(StarError, match="train_only names no parameter"):
+        train(replace(config, train_only=("gian",)), tmp_path / "typo")

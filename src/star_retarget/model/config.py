@@ -21,6 +21,12 @@ class ModelConfig:
     frozen PCT's 1024-d global feature through strided convolutions) or ``"descriptor"``
     (ours: the interpretable build of ``data.build``, ``shape_feature_dim`` = 11 values, through
     a small MLP). Both end in the same per-joint shape tokens f^s.
+
+    ``build_gain`` (descriptor only) scales the residual by a gain read from the target's
+    build: Q_B = Q_A ⊗ ΔQ^g, g = 2 σ(w · x_B + c) in (0, 2), with x_B the standardised
+    descriptor. It is one number per target from ``shape_feature_dim`` + 1 weights, too few to
+    tell the training identities apart, so a correction can grow with the build without being
+    relearned for each body.
     """
 
     token_channels: int = 64  # per-joint quaternion tokens; also the shape-token length
@@ -37,6 +43,8 @@ class ModelConfig:
     descriptor_hidden: int = 128  # the descriptor MLP's hidden width
     # The build values the descriptor keeps, by name (data.build.BUILD_FEATURES); (): all.
     descriptor_features: tuple[str, ...] = ()
+    # A gain on the residual from the target's build (StarNet.build_gain); needs a descriptor.
+    build_gain: bool = False
     # Decision 3's optional flags, all off in the paper's model:
     use_rot6d: bool = False  # the decoder emits a 6D rotation per limb joint
     temporal_pe: bool = False  # sinusoidal frame code before the temporal layer (not equivariant)
@@ -76,6 +84,10 @@ class ModelConfig:
         if self.shape_encoder not in ("pct", "descriptor"):
             raise ValueError(
                 f"shape_encoder must be 'pct' or 'descriptor', got {self.shape_encoder!r}"
+            )
+        if self.build_gain and self.shape_encoder != "descriptor":
+            raise ValueError(
+                "build_gain reads the build descriptor: it needs shape_encoder = 'descriptor'"
             )
         # Four stride-2 convolutions turn the feature into 22 tokens of token_channels.
         if self.shape_encoder == "pct" and self.shape_feature_dim != 16 * self.token_channels:

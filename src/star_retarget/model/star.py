@@ -27,7 +27,7 @@ from torch import Tensor, nn
 from torch.nn import functional
 
 from ..core import CANONICAL_JOINTS, LIMB_JOINTS
-from ..geometry import quat_identity, quat_mul, quat_normalize, rot6d_to_quat
+from ..geometry import quat_identity, quat_mul, quat_normalize, quat_slerp, rot6d_to_quat
 from .config import ModelConfig
 
 __all__ = [
@@ -287,12 +287,33 @@ class DescriptorEncoder(nn.Module):
             config.token_channels, config.shape_heads, config.embed_channels, config.dropout
         )
 
+    def standardise(self, feature: Tensor) -> Tensor:
+        """(B, D) build descriptors -> (B, D) in the training bodies' units (zero: no mesh)."""
+        has_mesh = (feature != 0).any(dim=-1, keepdim=True)
+        return torch.where(has_mesh, (feature - self.feature_mean) / self.feature_std, 0.0)
+
     def forward(self, feature: Tensor) -> Tensor:
         """(B, D) build descriptors -> (B, 22, embed_channels) shape tokens."""
-        has_mesh = (feature != 0).any(dim=-1, keepdim=True)
-        x = torch.where(has_mesh, (feature - self.feature_mean) / self.feature_std, 0.0)
-        x = self.tokens(functional.relu(self.hidden(x)))
+        x = self.tokens(functional.relu(self.hidden(self.standardise(feature))))
         return self.layer(x.view(-1, NUM_JOINTS, self.token_channels))
+
+
+class BuildGain(nn.Module):
+    """The target's build -> the gain g on its residual (``ModelConfig.build_gain``).
+
+    g = 2 σ(w · x_B + c) for the standardised (B, D) descriptor x_B; w and c start at zero, so
+    a new gain is 1 and the network retargets as it did without one.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.linear = nn.Linear(config.shape_feature_dim, 1)
+        nn.init.zeros_(self.linear.weight)
+        nn.init.zeros_(self.linear.bias)
+
+    def forward(self, standardised: Tensor) -> Tensor:
+        """(B, D) standardised descriptors -> (B,) gains in (0, 2)."""
+        return 2.0 * torch.sigmoid(self.linear(standardised))[..., 0]
 
 
 class Decoder(nn.Module):
@@ -382,6 +403,7 @@ class StarNet(nn.Module):
             sinusoidal_pe=c.temporal_pe,
         )
         self.decoder = Decoder(c)
+        self.gain = BuildGain(c) if c.build_gain else None
         self.register_buffer("quat_mean", quat_identity((NUM_JOINTS,)))
         self.register_buffer("quat_std", torch.ones(NUM_JOINTS, 4))
         self.register_buffer("limb_index", torch.tensor(LIMB_JOINTS), persistent=False)
@@ -548,6 +570,28 @@ class StarNet(nn.Module):
             return rot6d_to_quat(o)
         return quat_normalize(o * self.quat_std[self.limb_index] + self.quat_mean[self.limb_index])
 
+    def build_gains(self, shape_b: Tensor) -> Tensor | None:
+        """(B,) gains on each target's residual from its (B, D) descriptor; None without."""
+        if self.gain is None:
+            return None
+        assert isinstance(self.shape_encoder, DescriptorEncoder)  # ModelConfig checks it
+        return self.gain(self.shape_encoder.standardise(shape_b))
+
+    def residual(self, o: Tensor, gains: Tensor | None) -> Tensor:
+        """Raw output -> the ΔQ that ``compose`` applies: ``decode_delta``, then ΔQ^g.
+
+        Args:
+            o: (B, ..., 10, 4 or 6) raw output.
+            gains: (B,) from ``build_gains``, or None (g = 1).
+        Returns:
+            (B, ..., 10, 4) unit quaternions.
+        """
+        delta = self.decode_delta(o)
+        if gains is None:
+            return delta
+        g = gains.reshape(gains.shape + (1,) * (delta.ndim - 2))
+        return quat_slerp(quat_identity(delta.shape[:-1], like=delta), delta, g)
+
     def compose(self, q_a: Tensor, delta: Tensor) -> Tensor:
         """Q_B = Q_A ⊗ ΔQ on ``LIMB_JOINTS`` (post-multiplied, [C]); elsewhere Q_B = Q_A exactly.
 
@@ -578,4 +622,7 @@ class StarNet(nn.Module):
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
         o = self.raw_output(q_a, shape_a, shape_b, mask=mask, shape_index=shape_index)
-        return self.compose(q_a, self.decode_delta(o))
+        gains = self.build_gains(shape_b)
+        if gains is not None and shape_index is not None:
+            gains = gains[shape_index]
+        return self.compose(q_a, self.residual(o, gains))

@@ -74,6 +74,7 @@ class SlidingStar:
             codes = torch.stack((shape_a, shape_b)).to(self._device, self._dtype)
             tokens = net.shape_encoder(codes)  # (2, 22, E): one batch, as eval mode allows
             self._f_a, self._f_b = tokens[:1], tokens[1:]
+            self._gains = net.build_gains(codes[1:])
         attn = net.temporal_encoder.layer.attn
         C = net.config.fused_channels
         H = attn.heads
@@ -146,4 +147,5 @@ class SlidingStar:
         a = layer.attn.attend(q, k, v)  # (K, n, C)
         x = layer.merge(self._tokens.index_select(0, slots).transpose(0, 1), a)  # (K, n, C)
         o = self.net.decoder(x.transpose(0, 1)[None])[0]  # (n, 10, 4 or 6)
-        return self.net.compose(self._q_a.index_select(0, slots), self.net.decode_delta(o))
+        delta = self.net.residual(o[None], self._gains)[0]
+        return self.net.compose(self._q_a.index_select(0, slots), delta)

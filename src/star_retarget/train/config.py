@@ -33,6 +33,9 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     pct: str | None = None  # frozen PCT weights; None: the packaged ones, "random": seeded init
     init: str | None = None  # a model file (or packaged name) that starts the run (warm_start)
+    # The network's parameters the run trains, by name prefix ("gain" trains only a build
+    # gain over a frozen network); (): all of them.
+    train_only: tuple[str, ...] = ()
     # Shape augmentation (data.build): bodies made from each target's mesh, parts inflated or
     # slimmed along their normals; a cross pair takes one with probability augment_prob.
     augment_bodies: int = 0  # per training target; 0: no augmentation

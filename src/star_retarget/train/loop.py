@@ -329,6 +329,21 @@ def _load_data(config: TrainConfig) -> tuple[TrainingData, PCT | None, dict[str,
     return data, pct, pct_metadata
 
 
+def _trained_parameters(net: StarNet, prefixes: tuple[str, ...]) -> list[torch.nn.Parameter]:
+    """The parameters named by ``prefixes`` (all for ()); the others are frozen."""
+    if not prefixes:
+        return list(net.parameters())
+    named = dict(net.named_parameters())
+    if unknown := [p for p in prefixes if not any(n.startswith(p) for n in named)]:
+        raise StarError(
+            f"train_only names no parameter of this network: {', '.join(unknown)} "
+            f"(its parameters start with {', '.join(sorted({n.split('.')[0] for n in named}))})"
+        )
+    for name, parameter in named.items():
+        parameter.requires_grad_(name.startswith(prefixes))
+    return [p for p in named.values() if p.requires_grad]
+
+
 def _start(config: TrainConfig, data: TrainingData, out: Path, resume: bool) -> Run:
     """The network, optimiser and schedule, fresh or from ``OUT/last.safetensors``."""
     rank, world = _world()
@@ -347,12 +362,16 @@ def _start(config: TrainConfig, data: TrainingData, out: Path, resume: bool) -> 
             log.info("started from %s; fresh: %s", config.init, ", ".join(fresh) or "nothing")
     net.set_matmul_dtype(torch.bfloat16 if config.matmul == "bfloat16" else None)
     net.to(device)
+    trained = _trained_parameters(net, config.train_only)  # frozen before DDP registers them
     model: torch.nn.Module = net
     if world > 1:
         model = torch.nn.parallel.DistributedDataParallel(net)
     steps_per_epoch = math.ceil(len(data.train_clips) / config.batch_size)
     optimizer = torch.optim.Adam(
-        net.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay
+        trained,
+        lr=config.lr,
+        betas=config.betas,
+        weight_decay=config.weight_decay,
     )
     scheduler = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda step: lr_at(step, steps_per_epoch, config) / config.lr
