@@ -52,7 +52,7 @@ def test_summary_line_and_frames(files, tmp_path, capsys) -> None:
     out = tmp_path / "part.bvh"
     assert _retarget(files, out, "--frames", "5:20") == ExitStatus.OK
     line = capsys.readouterr().out.strip()
-    assert line.startswith("walk: 15 frames at 20 fps (0.70 s) -> Stout by copy in ")
+    assert line.startswith("walk: 15 frames at 20 fps (0.70 s) -> Stout by star in ")  # the default
     assert line.endswith(f"; wrote {out}")
     assert load_motion(out).num_frames == 15
     assert _retarget(files, tmp_path / "s.bvh", "--frames", "0.5s:1s", "--quiet") == 0
@@ -61,7 +61,8 @@ def test_summary_line_and_frames(files, tmp_path, capsys) -> None:
 
 
 def test_json_and_metrics(files, tmp_path, capsys) -> None:
-    assert _retarget(files, tmp_path / "m.bvh", "--json", "--metrics", "--frames", ":8") == 0
+    argv = ("--json", "--metrics", "--frames", ":8", "--method", "copy")
+    assert _retarget(files, tmp_path / "m.bvh", *argv) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["frames"] == 8 and summary["method"] == "copy"
     assert summary["pen_pct"] == summary["copy_pen_pct"]  # the method is copy

@@ -91,11 +91,11 @@ def test_demo_help_gives_the_real_checkpoint_default_and_the_method_table(capsys
     with pytest.raises(SystemExit):
         main(["demo", "--help"])
     text = capsys.readouterr().out
-    assert "default: the model shipped in the package, star_v1.safetensors" in " ".join(
+    assert "default: the model shipped in the package, star_v2.safetensors" in " ".join(
         text.split()
     )
     assert "(default: none)" not in text
-    assert "star_optimize  5.38" in text and "copy is the default" in text
+    assert "star_optimize  5.38" in text and "star is the default" in text
 
 
 def test_demo_refuses_an_unknown_method(tmp_path) -> None:

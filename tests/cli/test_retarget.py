@@ -46,7 +46,7 @@ def test_one_clip_to_bvh_and_glb(files, tmp_path, capsys) -> None:
     out_bvh, out_glb = tmp_path / "out" / "walk.bvh", tmp_path / "out" / "walk.glb"
     argv = ["retarget", str(files["clip"]), "--source", str(files["slim"])]
     argv += ["--target", str(files["stout"]), "-o", str(out_bvh), "-o", str(out_glb)]
-    assert main(argv) == ExitStatus.OK
+    assert main([*argv, "--method", "copy"]) == ExitStatus.OK
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 1 and lines[0].startswith("walk: 35 frames at 20 fps (1.70 s) -> Stout")
     assert lines[0].endswith(f"; wrote {out_bvh}, {out_glb}")
@@ -57,9 +57,10 @@ def test_one_clip_to_bvh_and_glb(files, tmp_path, capsys) -> None:
     # Copy does not use the source mesh: without --source the result is the same.
     out2 = tmp_path / "meshless.bvh"
     assert (
-        main(["retarget", str(files["clip"]), "--target", str(files["stout"]), "-o", str(out2)])
+        main(["retarget", str(files["clip"]), "--target", str(files["stout"]), "-o", str(out2),
+              "--method", "copy"])
         == 0
-    )
+    )  # fmt: skip
     assert out2.read_bytes() == out_bvh.read_bytes()
 
 
@@ -150,7 +151,8 @@ def test_a_library_onto_two_targets_with_pen(files, tmp_path, capsys) -> None:
         (["--format", "glb"], "--format is for a folder of motions"),
         (["--method", "star", "--checkpoint", "model.pt"], "model.pt: checkpoint not found"),
         (["--option", "lambda_lp"], "--option: expected KEY=VALUE, got 'lambda_lp'"),
-        (["--option", "lambda_lp=30"], "method 'copy' takes no options"),
+        (["--method", "copy", "--option", "lambda_lp=30"], "method 'copy' takes no options"),
+        (["--option", "lambda_lp=30"], "--option: unknown key 'lambda_lp'"),  # star, the default
         (["--method", "optimize", "--option", "step=3"], "did you mean 'steps'?"),
         (["--jobs", "2"], "--jobs: for a folder of motions"),
         (["--pen", "--force"], "--force, --pen: for a folder of motions"),
@@ -199,7 +201,7 @@ def _retarget_pair(shared_data: Path, name: str, out: Path) -> tuple[Path, Path]
     bvh, glb = out / f"{stem}.bvh", out / f"{stem}.glb"
     argv = ["retarget", str(clip), "--source", str(characters / "Mousey.npz")]
     argv += ["--target", str(characters / "Ortiz.npz"), "-o", str(bvh), "-o", str(glb)]
-    assert main(argv) == ExitStatus.OK
+    assert main([*argv, "--method", "copy"]) == ExitStatus.OK
     return bvh, glb
 
 

@@ -68,6 +68,7 @@ def test_metrics_of_one_or_two_frames(
 ) -> None:
     argv = ["retarget", str(shared_data / CLIP), "--target", str(shared_data / TARGET)]
     argv += [f"--frames=0:{num_frames}", "--metrics", "-o", str(tmp_path / "o.bvh")]
+    argv += ["--method", "copy"]
     assert main([*argv, "--json"]) == ExitStatus.OK
     summary = json.loads(capsys.readouterr().out)
     assert summary["frames"] == num_frames

@@ -1,11 +1,10 @@
 """``star`` must depend on the target's build (benchmarks/shape_sensitivity.py).
 
-The first test holds the packaged model to it on real characters. The shipped star_v1 fails
-it: its PCT code is nearly the same for every character (the two residuals agree to about
-1e-5 of their size). It is marked as an expected failure, strictly: the day a packaged model
-passes it, the mark must go (an unexpected pass fails the suite).
-The others check, with random weights, that the descriptor path carries the target's code
-through to Q_B at all.
+The first test holds the packaged model to issue 32's line on real characters (residuals onto
+the slimmest and the broadest differ by at least 25 % of their mean, the slim one smaller);
+star_v1, still loadable, fails it: its PCT code is nearly the same for every character (the
+two residuals agree to about 1e-5 of their size). The others check, with random weights,
+that the descriptor path carries the target's code through to Q_B at all.
 """
 
 from __future__ import annotations
@@ -55,13 +54,22 @@ def _descriptor_net(bodies: tuple[Character, Character]) -> StarNet:
     return net
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="star_v1 applies one fixed correction to every target (issue 32); no trained "
-    "shape-aware model beat it on the benchmark yet, so it is still the packaged one",
+@pytest.mark.parametrize(
+    "checkpoint",
+    [
+        None,
+        pytest.param(
+            "star_v1.safetensors",
+            marks=pytest.mark.xfail(
+                strict=True, reason="star_v1 applies one fixed correction to every target"
+            ),
+        ),
+    ],
 )
-def test_the_packaged_model_depends_on_the_targets_build(sensitivity, shared_data: Path) -> None:
-    result = sensitivity.measure(data=shared_data / "mixamo")
+def test_the_packaged_model_depends_on_the_targets_build(
+    sensitivity, shared_data: Path, checkpoint: str | None
+) -> None:
+    result = sensitivity.measure(data=shared_data / "mixamo", checkpoint=checkpoint)
     summary = (
         f"{result.slim} (build {result.slim_index:.3f}): {result.slim_deg:.4f} deg, "
         f"{result.broad} (build {result.broad_index:.3f}): {result.broad_deg:.4f} deg, "

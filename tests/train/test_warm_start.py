@@ -15,9 +15,9 @@ from star_retarget.errors import StarInputError
 from star_retarget.losses import loss_preset
 from star_retarget.model import load_model
 from star_retarget.model.config import ModelConfig
+from star_retarget.model.file import packaged_model
 from star_retarget.model.pct import SHAPE_SEED, encode_vertices
 from star_retarget.model.star import StarNet
-from star_retarget.retarget.star import default_model
 from star_retarget.train.warm_start import warm_start
 
 
@@ -42,7 +42,7 @@ def test_a_descriptor_network_starts_where_the_pct_model_is(data: TrainingData) 
         "shape_encoder.feature_mean", "shape_encoder.feature_std",
         "shape_encoder.hidden.bias", "shape_encoder.hidden.weight",
     ]  # fmt: skip
-    v1 = load_model(default_model())
+    v1 = load_model(packaged_model("star_v1.safetensors"))
     clip = data.train_clips[0]
     q_a = data.clips[clip.path].window(0, 30).rotations.float()[None]
     generator = torch.Generator().manual_seed(SHAPE_SEED)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..model.file import DEFAULT_MODEL
 from ..retarget import METHODS
 from ..retarget.demo import DEMO_METHODS, demo_stages, run_demo
 from .method_guide import METHOD_GUIDE
@@ -47,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--checkpoint",
         type=Path,
         help="model file for star / star_optimize (default: the model shipped in the"
-        " package, star_v1.safetensors)",
+        f" package, {DEFAULT_MODEL})",
     )
 
 

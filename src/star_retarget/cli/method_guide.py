@@ -2,11 +2,11 @@
 
 Every figure is a measurement written down elsewhere, never made up here: the full
 benchmark's pooled rows (``star evaluate``, bench/mixamo_v1.yaml, 400 pairs, 1,319 windows),
-star's from the packaged model card (``model/weights/star_v1.md``), copy's and
+star's from the packaged model card (``model/weights/star_v2.md``), copy's and
 star_optimize's from docs/benchmark.md and docs/methods.md, optimize's from
 docs/feet-and-root.md (its per-subset run); the times per 120-frame clip from
 docs/results/speed.md (``benchmarks/infer_speed.py``, ``benchmarks/optimize_clips.py``).
-docs/methods.md has the same table with its sources and says why copy is the default.
+docs/methods.md has the same table with its sources and says why star is the default.
 """
 
 from __future__ import annotations
@@ -17,14 +17,13 @@ METHOD_GUIDE = """\
 which method (full benchmark: 400 pairs, 1,319 windows; s per 120-frame clip, 2-core CPU):
   method         Pen %  MSE_lc          Curv  s         use it for
   copy           7.86   0.0172          7.58  0.002     the source's own rotations
-  star           5.17   0.0232 (1.35x)  8.01  0.017     a third less Pen, fast
+  star           5.44   0.0208 (1.21x)  7.80  0.017     the default: less Pen, fast, more
+                                                        correction on broader builds
   optimize       6.00   0.0174 (1.01x)  7.59  3-3.5     never more Pen than copy
   star_optimize  5.38   0.0178 (1.03x)  7.92  1.4       the best: never more Pen than copy,
-                                                        near its pose
+                                                        near its pose (figures from star_v1)
 Pen: % of limb vertices inside the body (lower is better). MSE_lc: the local pose's
 distance from Mixamo's own retargeting, over the height (x: against copy's). Curv: limb
-acceleration, m/s². star and star_optimize also encode each character once (about 1 s).
-star raised Pen above copy's on 148 of 1,115 windows, optimize and star_optimize on none.
-copy is the default: the packaged network (star_v1) applies one fixed limb correction to
-every build; the shape-aware model that would make star the default has not yet met its
-per-character targets."""
+acceleration, m/s². star raised Pen above copy's on 138 of 1,115 windows, optimize and
+star_optimize on none. star is the default: the packaged network (star_v2) scales its limb
+correction to the target's build."""

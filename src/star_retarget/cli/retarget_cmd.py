@@ -82,9 +82,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method",
         choices=sorted(METHODS),
-        default="copy",
-        help="retargeting method (default copy: the source's joint rotations as they are;"
-        " the table below says when to use which)",
+        default="star",
+        help="retargeting method (default star: the packaged network, its correction"
+        " following the target's build; the table below says when to use which)",
     )
     add_method_options(
         parser, "a method setting, e.g. --option lambda_lp=30 for optimize (repeatable)"

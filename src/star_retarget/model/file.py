@@ -56,7 +56,7 @@ FORMAT_VERSION = "1"
 KIND_MODEL, KIND_PCT = "star-model", "star-pct-encoder"
 # The packaged, self-pretrained PCT weights (Decision 9); see train/pretrain_shape.py.
 PRETRAINED_PCT = "pct_shape_v1.safetensors"
-DEFAULT_MODEL = "star_v1.safetensors"  # the model star and star_optimize load by default
+DEFAULT_MODEL = "star_v2.safetensors"  # the model star and star_optimize load by default
 
 
 def packaged_model(name: str) -> Path:

@@ -25,8 +25,9 @@ optimize and Copy.
 ``runtime="onnxruntime"`` (``--runtime onnxruntime``) runs the network through onnxruntime
 on its ONNX graph (``onnx_runtime``) instead of PyTorch, the same Q_B to float32 rounding.
 
-The default model is the one shipped in the package (``model/weights/star_v1.safetensors``,
-with its model card ``star_v1.md``); ``checkpoint=`` takes another model file.
+The default model is the one shipped in the package (``model/weights/star_v2.safetensors``,
+with its model card ``star_v2.md``); ``checkpoint=`` takes another model file, a packaged
+one by its name (``star_v1.safetensors``).
 """
 
 from __future__ import annotations
