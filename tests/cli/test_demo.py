@@ -95,7 +95,7 @@ def test_demo_help_gives_the_real_checkpoint_default_and_the_method_table(capsys
         text.split()
     )
     assert "(default: none)" not in text
-    assert "star_optimize  5.38" in text and "star is the default" in text
+    assert "star_optimize  5.49" in text and "star is the default" in text
 
 
 def test_demo_refuses_an_unknown_method(tmp_path) -> None:

@@ -20,8 +20,8 @@ which method (full benchmark: 400 pairs, 1,319 windows; s per 120-frame clip, 2-
   star           5.44   0.0208 (1.21x)  7.80  0.017     the default: less Pen, fast, more
                                                         correction on broader builds
   optimize       6.00   0.0174 (1.01x)  7.59  3-3.5     never more Pen than copy
-  star_optimize  5.38   0.0178 (1.03x)  7.92  1.4       the best: never more Pen than copy,
-                                                        near its pose (figures from star_v1)
+  star_optimize  5.49   0.0177 (1.03x)  7.77  1.4       the best: never more Pen than copy,
+                                                        near its pose
 Pen: % of limb vertices inside the body (lower is better). MSE_lc: the local pose's
 distance from Mixamo's own retargeting, over the height (x: against copy's). Curv: limb
 acceleration, m/s². star raised Pen above copy's on 138 of 1,115 windows, optimize and
