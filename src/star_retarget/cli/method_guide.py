@@ -17,7 +17,7 @@ METHOD_GUIDE = """\
 which method (full benchmark: 400 pairs, 1,319 windows; s per 120-frame clip, 2-core CPU):
   method         Pen %  MSE_lc          Curv  s         use it for
   copy           7.86   0.0172          7.58  0.002     the source's own rotations
-  star           5.44   0.0208 (1.21x)  7.80  0.017     the default: less Pen, fast, more
+  star           5.44   0.0208 (1.21x)  7.80  0.046     the default: less Pen, fast, more
                                                         correction on broader builds
   optimize       6.00   0.0174 (1.01x)  7.59  3-3.5     never more Pen than copy
   star_optimize  5.49   0.0177 (1.03x)  7.77  1.4       the best: never more Pen than copy,
