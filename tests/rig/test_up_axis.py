@@ -103,7 +103,8 @@ def test_a_z_up_clip_through_the_cli(
     for label, clip in (("y", shared_data / CLIPS["cmu"]), ("z", z_files["cmu"])):
         outs[label] = tmp_path / f"{label}.bvh"
         argv = ["-q", "retarget", str(clip), "--target", str(shared_data / TARGET)]
-        assert main([*argv, "-o", str(outs[label])]) == ExitStatus.OK
+        # Copy: the axes alone decide its output, so the two clips must agree to rounding.
+        assert main([*argv, "--method", "copy", "-o", str(outs[label])]) == ExitStatus.OK
     y, z = load_motion(outs["y"]), load_motion(outs["z"])
     np.testing.assert_allclose(np.abs((y.rotations * z.rotations).sum(-1)), 1.0, atol=1e-6)
     np.testing.assert_allclose(z.root_positions_cm, y.root_positions_cm, atol=1e-3)
