@@ -43,7 +43,7 @@ class ModelConfig:
     descriptor_hidden: int = 128  # the descriptor MLP's hidden width
     # The build values the descriptor keeps, by name (data.build.BUILD_FEATURES); (): all.
     descriptor_features: tuple[str, ...] = ()
-    # A gain on the residual from the target's build (StarNet.build_gain); needs a descriptor.
+    # A gain on the residual from the target's build (model.star.BuildGain); needs a descriptor.
     build_gain: bool = False
     # Decision 3's optional flags, all off in the paper's model:
     use_rot6d: bool = False  # the decoder emits a 6D rotation per limb joint
