@@ -16,13 +16,20 @@ from __future__ import annotations
 import copy
 import json
 import struct
+from collections.abc import Callable
 from importlib import resources
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
 
-__all__ = ["load_file_seeds", "mutate_config", "mutate_joint_map", "mutate_model"]
+__all__ = [
+    "load_file_seeds",
+    "mutate_config",
+    "mutate_joint_map",
+    "mutate_model",
+    "repeat_mutation",
+]
 
 _VALUES: tuple[Any, ...] = (
     None, -1, 0, 1, 0.5, 1.0, 2**31, 2**63, 10**30, -(10**9), 1e-300, 1e300, float("nan"),
@@ -87,20 +94,27 @@ def _bytes_mutation(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
     return bytes(flipped), f"bit flip at {at}"
 
 
-def _value_mutations(document: Any, rng: np.random.Generator) -> tuple[Any, list[str]]:
-    """One to three ``_json_mutation`` of a parsed document, and what each did."""
+T = TypeVar("T")
+
+
+def repeat_mutation(
+    mutation: Callable[[T, np.random.Generator], tuple[T, str]],
+    value: T,
+    rng: np.random.Generator,
+) -> tuple[T, list[str]]:
+    """One to three ``mutation``s of ``value`` in turn, and what each did."""
     whats = []
     for _ in range(int(rng.integers(1, 4))):
-        document, what = _json_mutation(document, rng)
+        value, what = mutation(value, rng)
         whats.append(what)
-    return document, whats
+    return value, whats
 
 
 def mutate_joint_map(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str]]:
     if rng.random() < 0.15:
         data, what = _bytes_mutation(seed, rng)
         return data, [what]
-    document, whats = _value_mutations(json.loads(seed), rng)
+    document, whats = repeat_mutation(_json_mutation, json.loads(seed), rng)
     return json.dumps(document).encode(), whats
 
 
@@ -169,5 +183,5 @@ def mutate_config(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[st
     if roll < 0.3:
         what, text = _YAML_CASES[int(rng.integers(len(_YAML_CASES)))]
         return (text if rng.random() < 0.5 else seed.decode() + text).encode(), [what]
-    document, whats = _value_mutations(yaml.safe_load(seed), rng)
+    document, whats = repeat_mutation(_json_mutation, yaml.safe_load(seed), rng)
     return yaml.safe_dump(document).encode(), whats

@@ -27,7 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from .file_mutators import load_file_seeds, mutate_config, mutate_joint_map, mutate_model
+from .file_mutators import (
+    load_file_seeds,
+    mutate_config,
+    mutate_joint_map,
+    mutate_model,
+    repeat_mutation,
+)
 
 __all__ = ["FORMATS", "Case", "build_glb", "fuzz_case", "load_seeds", "mutate", "split_glb"]
 
@@ -178,10 +184,7 @@ def _mutate_bvh(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str]
     if rng.random() < 0.15:
         data, what = _bytes_mutation(seed, rng)
         return data, [what]
-    text, whats = seed.decode(), []
-    for _ in range(int(rng.integers(1, 4))):
-        text, what = _bvh_mutation(text, rng)
-        whats.append(what)
+    text, whats = repeat_mutation(_bvh_mutation, seed.decode(), rng)
     return text.encode(), whats
 
 
@@ -403,11 +406,7 @@ def _mutate_npz(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str]
 
 
 def _mutate_bytes_only(seed: bytes, rng: np.random.Generator) -> tuple[bytes, list[str]]:
-    whats = []
-    for _ in range(int(rng.integers(1, 4))):
-        seed, what = _bytes_mutation(seed, rng)
-        whats.append(what)
-    return seed, whats
+    return repeat_mutation(_bytes_mutation, seed, rng)
 
 
 _BYTE_MUTATORS: dict[str, Callable[[bytes, np.random.Generator], tuple[bytes, list[str]]]] = {
