@@ -10,8 +10,12 @@ import torch
 
 from star_retarget.data.humanoid import SLIM, HumanoidBuild, make_humanoid
 from star_retarget.data.procedural import walk_and_clap
+from star_retarget.data.scoring import PenetrationScorer
 from star_retarget.data.self_contacts import (
+    KEPT,
+    LOST,
     ContactBody,
+    contact_marks,
     motion_self_contacts,
     proxy_character,
     score_motion_self_contacts,
@@ -97,6 +101,32 @@ def test_a_wider_target_misses_the_clap_with_its_gap() -> None:
     score = score_motion_self_contacts(motion, retargeted, wide, source)
     assert score.source > 0 and score.kept == 0 and score.recall == 0.0
     assert score.gap_cm is not None and score.gap_cm > CONTACT_FRACTION * wide.height_cm
+
+
+def _marks(character, motion, touching) -> np.ndarray:
+    rotations = torch.tensor(motion.rotations)
+    offsets = torch.tensor(motion.skeleton.offsets_cm)
+    posed, _ = PenetrationScorer(character).skin(rotations, offsets)
+    return contact_marks(character, rotations, motion.skeleton, posed.numpy(), touching)
+
+
+def test_marks_are_kept_on_the_clapping_hands_and_lost_on_a_wider_body() -> None:
+    source = make_humanoid(HumanoidBuild("Average"))
+    motion = walk_and_clap(source.skeleton, walk_s=0.5, clap_s=1.0)
+    touching = motion_self_contacts(motion, source) <= CONTACT_FRACTION * source.height_cm
+    clap_frames = touching.any(dim=1).numpy()
+    hands = np.isin(source.vertex_part, (17, 21))
+    own = _marks(source, motion, touching)
+    # On itself every contact is kept: green patches on the hands, only in the clap's frames.
+    assert (own == KEPT).any() and not (own == LOST).any()
+    assert not own[~clap_frames].any()
+    assert (own[clap_frames][:, hands] == KEPT).any(axis=1).all()
+    wide = make_humanoid(HumanoidBuild("Wide", shoulder_width=0.4))
+    apart = type(motion)(wide.skeleton, motion.rotations, motion.root_positions_cm, motion.fps)
+    lost = _marks(wide, apart, touching)  # the hands never meet: every mark is orange
+    assert (lost == LOST).any() and not (lost == KEPT).any()
+    assert (lost[clap_frames][:, np.isin(wide.vertex_part, (17, 21))] == LOST).any(axis=1).all()
+    assert not lost[~clap_frames].any()
 
 
 def test_score_counts_and_nan_pairs() -> None:

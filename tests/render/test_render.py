@@ -16,11 +16,11 @@ from star_retarget.errors import StarError
 from star_retarget.geometry.posing import motion_fk, skin_character
 from star_retarget.io import load_character, load_motion, save_motion
 from star_retarget.metrics import penetration_rate
-from star_retarget.render.raster import Camera, PanelRenderer, is_red
+from star_retarget.render.raster import Camera, PanelRenderer, is_contact_colour, is_red
 from star_retarget.render.scene import pose_panel
 from star_retarget.render.video import parse_frames, video_frames
 
-from ._files import CLAP, STANDING, WALK, write_clap_glb
+from ._files import CLAP, STANDING, WALK, stout_walk_on_slim_panels, write_clap_glb
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +77,21 @@ def test_red_behind_the_body_shows_through_it(gl, files) -> None:
     finally:
         renderer.close()
     assert red > 100 and hidden == 0
+
+
+def test_kept_contacts_are_green_and_lost_ones_orange(gl) -> None:
+    panels = stout_walk_on_slim_panels()  # Source keeps its own contacts, Copy loses them
+    renderer = PanelRenderer(panels, Camera.framing(panels, "front", 4 / 3), (320, 240))
+    try:
+        image, plain = renderer.draw(0), renderer.draw(0, show_contacts=False)
+    finally:
+        renderer.close()
+    source, copy = image[:, :320], image[:, 320:]
+    # 9 and 195 pixels measured: red (the hands in the stout belly) covers most of the green.
+    assert is_contact_colour(source, "kept").sum() > 4
+    assert is_contact_colour(copy, "lost").sum() > 50
+    assert not (is_contact_colour(source, "lost").any() or is_contact_colour(copy, "kept").any())
+    assert not (is_contact_colour(plain, "kept") | is_contact_colour(plain, "lost")).any()
 
 
 def test_png_of_a_glb_is_red_only_where_it_penetrates(gl, files, tmp_path, capsys) -> None:

@@ -16,12 +16,13 @@ from PIL import Image
 
 from star_retarget.cli import ExitStatus, main
 from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
-from star_retarget.render.raster import is_red
+from star_retarget.data.self_contacts import KEPT, LOST
+from star_retarget.render.raster import is_contact_colour, is_red
 from star_retarget.render.scene import glb_panel
-from star_retarget.render.viewer import serve
+from star_retarget.render.viewer import serve, write_viewer
 
 from ..retarget._files import write_clip, write_npz
-from ._files import CLAP, NUM_FRAMES, STANDING, write_clap_glb
+from ._files import BRUSH, CLAP, NUM_FRAMES, STANDING, stout_walk_on_slim_panels, write_clap_glb
 
 CHROMIUM = Path("/usr/bin/chromium")  # Debian's package; .ci/run installs it
 CHROMIUM_FLAGS = [
@@ -63,6 +64,30 @@ def test_the_folder_holds_the_page_the_glb_and_the_masks(viewer, glb) -> None:
     unpacked = np.unpackbits(rows, axis=1, count=entry["num_vertices"], bitorder="little")
     assert np.array_equal(unpacked.astype(bool), panel.penetrating)
     assert (viewer / entry["glb"]).read_bytes()[:4] == b"glTF"
+    # A GLB has no source: its contact marks are there, and empty.
+    marks = np.frombuffer((viewer / entry["contacts"]).read_bytes(), np.uint8)
+    assert marks.size == 2 * rows.size and not marks.any()
+
+
+@pytest.fixture(scope="module")
+def contact_viewer(tmp_path_factory) -> tuple[Path, list]:
+    panels = stout_walk_on_slim_panels(every_frame=True)
+    folder = tmp_path_factory.mktemp("contacts") / "page"
+    write_viewer(panels, folder)
+    return folder, panels
+
+
+def test_contact_marks_are_two_bit_masks_per_frame(contact_viewer) -> None:
+    folder, panels = contact_viewer
+    scene = json.loads((folder / "scene.json").read_text())
+    for entry, panel in zip(scene["panels"], panels, strict=True):
+        raw = np.frombuffer((folder / entry["contacts"]).read_bytes(), np.uint8)
+        kept, lost = raw.reshape(panel.num_frames, 2, -1).transpose(1, 0, 2)
+        for bits, kind in ((kept, KEPT), (lost, LOST)):
+            unpacked = np.unpackbits(bits, axis=1, count=panel.character.num_vertices,
+                                     bitorder="little")  # fmt: skip
+            assert np.array_equal(unpacked.astype(bool), panel.contacts == kind)
+    assert (panels[0].contacts == KEPT).any() and (panels[1].contacts == LOST).any()
 
 
 def test_vendored_three_says_its_licence_and_version() -> None:
@@ -156,6 +181,38 @@ def test_the_page_in_headless_chromium(viewer) -> None:
         server.shutdown()
         server.server_close()
     assert messages == []
+
+
+def test_the_page_marks_kept_and_lost_contacts_in_headless_chromium(contact_viewer) -> None:
+    if not CHROMIUM.is_file():
+        pytest.skip(f"{CHROMIUM} not found (Debian: apt-get install chromium; .ci/run does)")
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    folder, _ = contact_viewer
+    server = serve(folder, 0)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    messages: list[str] = []
+    try:
+        with playwright.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
+            page = browser.new_page(viewport={"width": 800, "height": 600})
+            page.on("console", lambda m: m.type == "error" and messages.append(m.text))
+            page.on("pageerror", lambda e: messages.append(str(e)))
+            page.goto(f"http://127.0.0.1:{server.server_address[1]}/")
+            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
+            _scrub(page, BRUSH)
+            marked = _canvas(page)
+            page.locator("#contacts").uncheck()
+            plain = _canvas(page)
+            browser.close()
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert messages == []
+    # Copy, on the right, loses the contacts (the source's green is mostly under its red).
+    half = marked.shape[1] // 2
+    assert is_contact_colour(marked[:, half:], "lost").sum() > 50
+    assert not is_contact_colour(marked[:, :half], "lost").any()
+    assert not (is_contact_colour(plain, "kept") | is_contact_colour(plain, "lost")).any()
 
 
 def test_view_of_a_retarget_has_the_source_then_copy_then_methods(tmp_path, capsys) -> None:

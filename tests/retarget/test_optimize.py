@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 
+import numpy as np
 import pytest
 import torch
 from torch.testing import assert_close
@@ -11,6 +12,7 @@ from torch.testing import assert_close
 from star_retarget.core import LIMB_JOINTS
 from star_retarget.data.humanoid import SLIM, STOUT, humanoid_skeleton, make_humanoid
 from star_retarget.data.procedural import walk_and_clap
+from star_retarget.data.self_contacts import score_motion_self_contacts
 from star_retarget.errors import StarError, StarInputError
 from star_retarget.geometry import axis_angle_to_quat, quat_mul
 from star_retarget.geometry.posing import motion_fk, skin_character
@@ -262,3 +264,33 @@ def test_a_window_the_guard_sends_back_to_copy_is_copy_exactly(stout_clap) -> No
     retarget(motion, slim, stout, method)
     assert torch.equal(seen["result"], seen["copy"])
     assert seen["result"].data_ptr() != seen["copy"].data_ptr()  # a copy, not the caller's tensor
+
+
+@pytest.mark.slow
+def test_the_contact_term_keeps_contacts_a_slimmer_body_loses(stout_clap) -> None:
+    """The stout build's own walk and clap on the slim build: the stout's hands brush its
+    belly and meet in the clap; on the slim body Copy loses most of those contacts."""
+    motion, slim, stout = stout_clap
+    clip = retarget(motion, slim, stout, "copy")  # the clip on the stout body, its source here
+    scores = {}
+    for lambda_sc in (0.0, 3.0):
+        result = retarget(clip, stout, slim, "optimize", options={"lambda_sc": lambda_sc})
+        scores[lambda_sc] = score_motion_self_contacts(clip, result, slim, stout)
+    copy = score_motion_self_contacts(clip, retarget(clip, stout, slim, "copy"), slim, stout)
+    # Measured: recall 0.14 for Copy and L_sc off, 0.80 with L_sc at 3 (44 source events).
+    assert copy.source == scores[3.0].source > 20 and copy.recall < 0.3
+    assert scores[0.0].recall < 0.3 and scores[3.0].recall > 0.6
+
+
+def test_the_contact_term_acts_only_where_the_source_has_contacts(stout_clap) -> None:
+    motion, slim, stout = stout_clap
+    stout_clip = retarget(motion, slim, stout, "copy")  # its hands brush its belly: contacts
+    walk = motion.slice(0, 10)  # the slim build walking: its hands touch nothing
+    fast = {"steps": 6, "min_steps": 6, "refresh_every": 3, "guard": False}
+    for clip, source, target, has_contacts in ((stout_clip, stout, slim, True),
+                                               (walk, slim, stout, False)):  # fmt: skip
+        on, off = (
+            retarget(clip, source, target, "optimize", options={**fast, "lambda_sc": lambda_sc})
+            for lambda_sc in (3.0, 0.0)
+        )
+        assert np.array_equal(on.rotations, off.rotations) != has_contacts

@@ -14,6 +14,8 @@ average body of that build (docs/contacts.md measures how well they agree with a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -21,6 +23,7 @@ from torch import Tensor
 from ..core import CANONICAL_PARENTS, Character, Motion, Skeleton
 from ..geometry import forward_kinematics, skin
 from ..geometry.nearest import nearest_neighbor
+from ..losses.contact import contact_events
 from ..metrics.self_contacts import (
     CONTACT_FRACTION,
     CONTACT_PAIRS,
@@ -34,8 +37,13 @@ from .humanoid import HumanoidBuild, make_humanoid
 __all__ = [
     "CELL_FRACTION",
     "COARSE_CELL_FRACTION",
+    "KEPT",
+    "LOST",
+    "MARK_FRACTION",
     "ContactBody",
     "ContactBodies",
+    "clip_self_contacts",
+    "contact_marks",
     "motion_self_contacts",
     "proxy_character",
     "score_motion_self_contacts",
@@ -49,6 +57,12 @@ CELL_FRACTION = 0.01
 COARSE_CELL_FRACTION = 0.03
 # The slack is the bind pose's spread times this: skinning stretches the surface near joints.
 _SLACK_MARGIN = 1.5
+
+# Marks of ``contact_marks``: a source contact the clip keeps, and one it loses.
+KEPT, LOST = 1, 2
+# Of the character's size: the radius of a mark around the closest point of each surface,
+# 6 cm for h = 146 cm, a palm-sized patch.
+MARK_FRACTION = 0.04
 
 # ``HumanoidBuild``'s fixed proportions (data.humanoid): its Head joint sits at 0.88 of stature
 # (1 - 2 x 0.06 head radius) and its ankles at 0.045, so head to ankle is 0.835 of stature.
@@ -113,6 +127,7 @@ class ContactBody:
             for s, slack in zip(sets, slacks, strict=True)
         ]
         hips = character.skeleton.offsets_cm[0]
+        self.vertex_idx = torch.from_numpy(used)  # (V_c,) the posed vertices, in the mesh
         self.rest_vertices = torch.tensor(rest[used] - hips, dtype=torch.float64)
         self.weights = torch.tensor(character.skinning_weights[used], dtype=torch.float64)
 
@@ -121,7 +136,13 @@ class ContactBody:
         """Per pair of ``CONTACT_PAIRS``: both part groups have vertices."""
         return tuple(s is not None for s in self.surfaces)
 
-    def distances(self, rotations: Tensor, offsets: Tensor, size_cm: float | None = None) -> Tensor:
+    def distances(
+        self,
+        rotations: Tensor,
+        offsets: Tensor,
+        size_cm: float | None = None,
+        pairs: Sequence[int] | None = None,
+    ) -> Tensor:
         """(T, P) float64 closest distance of each pair's two surfaces, cm (NaN: not measurable).
 
         Exact on the thinned surfaces up to the contact threshold of ``size_cm``; farther,
@@ -131,17 +152,37 @@ class ContactBody:
             rotations: (T, 22, 4) local rotations.
             offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
             size_cm: the size the contacts will be judged at; default h of ``offsets``.
+            pairs: only these indices of ``CONTACT_PAIRS`` (the others NaN); default all.
         """
+        if size_cm is None:
+            size_cm = Skeleton.canonical(offsets.detach().to(torch.float64).numpy()).height_cm
+        surfaces = self.surfaces
+        if pairs is not None:
+            surfaces = [s if p in pairs else None for p, s in enumerate(surfaces)]
+        vertices = self.pose(rotations.detach().to(torch.float64), offsets)
+        return pair_distances(vertices, surfaces, CONTACT_FRACTION * size_cm)
+
+    def pose(self, rotations: Tensor, offsets: Tensor, vertices: Tensor | None = None) -> Tensor:
+        """(T, V_c, 3) the contact vertices posed by ``rotations``, in their dtype, with their
+        gradient (the contact term of ``retarget.optimize``); V_c indexes ``surfaces``.
+
+        Args:
+            rotations: (T, 22, 4) local rotations.
+            offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
+            vertices: optional (U,) int64 of those vertices to pose alone: (T, U, 3).
+        """
+        dtype = rotations.dtype
+        rest, weights = self.rest_vertices, self.weights
+        if vertices is not None:
+            rest, weights = rest[vertices], weights[vertices]
         lbs = offsets.detach().to(torch.float64).clone()
         lbs[0] = 0.0
-        skeleton = Skeleton.canonical(lbs.numpy())
-        size_cm = skeleton.height_cm if size_cm is None else size_cm
-        bind = torch.tensor(skeleton.rest_positions_cm)
+        bind = torch.tensor(Skeleton.canonical(lbs.numpy()).rest_positions_cm, dtype=dtype)
         global_rotations, positions = forward_kinematics(
-            rotations.detach().to(torch.float64), lbs, CANONICAL_PARENTS
+            rotations, lbs.to(dtype), CANONICAL_PARENTS
         )
-        vertices, _ = skin(self.rest_vertices, self.weights, bind, global_rotations, positions)
-        return pair_distances(vertices, self.surfaces, CONTACT_FRACTION * size_cm)
+        posed, _ = skin(rest.to(dtype), weights.to(dtype), bind, global_rotations, positions)
+        return posed
 
 
 class ContactBodies:
@@ -198,14 +239,33 @@ def motion_self_contacts(motion: Motion, character: Character | None = None) -> 
         character: its skinned character, or None for ``proxy_character(motion.skeleton)``,
             posed on the proxy's own bind skeleton.
     """
+    return clip_self_contacts(torch.tensor(motion.rotations), motion.skeleton, character)
+
+
+def clip_self_contacts(
+    rotations: Tensor,
+    skeleton: Skeleton,
+    character: Character | None = None,
+    bodies: ContactBodies | None = None,
+    pairs: Sequence[int] | None = None,
+) -> Tensor:
+    """(T, P) pair distances of local rotations on a clip's skeleton, judged at its size.
+
+    Args:
+        rotations: (T, 22, 4) local rotations of the clip.
+        skeleton: the clip's canonical skeleton (its size sets the contact threshold).
+        character: the skinned character posed on ``skeleton``, or None for
+            ``proxy_character(skeleton)``, posed on its own bind skeleton.
+        bodies: a cache of ``ContactBody`` to use for ``character``.
+        pairs: only these indices of ``CONTACT_PAIRS`` (the others NaN); default all.
+    """
     if character is None:
-        character = proxy_character(motion.skeleton)
+        character = proxy_character(skeleton)
         offsets = character.skeleton.offsets_cm
     else:
-        offsets = motion.skeleton.offsets_cm
-    body = ContactBody(character)
-    rotations = torch.tensor(motion.rotations)
-    return body.distances(rotations, torch.tensor(offsets), motion.skeleton.height_cm)
+        offsets = skeleton.offsets_cm
+    body = ContactBody(character) if bodies is None else bodies(character)
+    return body.distances(rotations, torch.tensor(offsets), skeleton.height_cm, pairs)
 
 
 def score_motion_self_contacts(
@@ -228,3 +288,54 @@ def score_motion_self_contacts(
         source.skeleton.height_cm,
         result.skeleton.height_cm,
     )
+
+
+def contact_marks(
+    character: Character,
+    rotations: Tensor,
+    skeleton: Skeleton,
+    vertices_cm: np.ndarray,
+    source_touching: Tensor,
+) -> np.ndarray:
+    """Where the source's self-contacts are kept and lost on a posed character, per vertex.
+
+    For each frame and pair the source touches in (``source_touching``), the vertices of
+    the pair's two part groups within ``MARK_FRACTION`` x h of the closest two vertices of
+    the character's surfaces are marked ``KEPT`` if the character touches there too (the
+    metric's test), else ``LOST``; a vertex in both kinds of mark is ``LOST``.
+
+    Args:
+        character: the canonical character posed by the clip.
+        rotations: (T, 22, 4) its local rotations.
+        skeleton: the clip's skeleton, posing the character and setting its size h.
+        vertices_cm: (T, V, 3) the same frames' posed vertices (any root position), cm.
+        source_touching: (T, P) bool, which ``CONTACT_PAIRS`` touch on the source.
+    Returns:
+        (T, V) uint8: 0, ``KEPT`` or ``LOST``.
+    """
+    marks = np.zeros(vertices_cm.shape[:2], dtype=np.uint8)
+    if not bool(source_touching.any()):
+        return marks
+    body = ContactBody(character)
+    offsets = torch.tensor(skeleton.offsets_cm)
+    rotations = rotations.detach().to(torch.float64)
+    size_cm = skeleton.height_cm
+    touching = body.distances(rotations, offsets, size_cm) <= CONTACT_FRACTION * size_cm
+    thin = body.pose(rotations, offsets)
+    posed = torch.from_numpy(np.ascontiguousarray(vertices_cm))
+    radius_cm = MARK_FRACTION * size_cm
+    for kind in (KEPT, LOST):  # LOST last: it wins where marks overlap
+        for p, (pair, surfaces) in enumerate(zip(CONTACT_PAIRS, body.surfaces, strict=True)):
+            frames = torch.nonzero(source_touching[:, p] & (touching[:, p] == (kind == KEPT)))
+            if surfaces is None or frames.numel() == 0:
+                continue
+            frames = frames.flatten()
+            events = contact_events(thin, [(frames, surfaces.fine_a, surfaces.fine_b)])
+            for parts, ends in ((pair.parts_a, events.vertex_a), (pair.parts_b, events.vertex_b)):
+                part = torch.from_numpy(character.part_vertex_idx(parts))
+                closest = body.vertex_idx[events.vertices[ends]]  # (F,) into the whole mesh
+                centre = posed[frames, closest][:, None]  # (F, 1, 3)
+                near = ((posed[frames][:, part] - centre) ** 2).sum(-1) <= radius_cm**2
+                rows, cols = torch.nonzero(near, as_tuple=True)
+                marks[frames[rows].numpy(), part[cols].numpy()] = kind
+    return marks

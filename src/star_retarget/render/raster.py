@@ -6,7 +6,9 @@ distance, height; it follows each panel's hips on the floor), a floor grid at y 
 lighting: each face shaded by the angle between its normal and the view direction, so the
 shape reads without a light rig. Penetrating vertices (``Panel.penetrating``) are red, and
 also where the body hides them (a hand inside the belly is what penetration looks like): a
-second pass draws the red faces without the depth test, at 70 % opacity.
+second pass draws the red faces without the depth test, at 70 % opacity. The source's
+self-contacts (``Panel.contacts``) colour the skin around them: green where the panel keeps
+the contact, orange where it loses it.
 Labels are drawn on the read-back image by Pillow. Coordinates: cm, Y up, characters face
 +Z, so the "front" camera stands on +Z looking towards −Z.
 """
@@ -29,11 +31,14 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BASE_RGB",
+    "KEPT_CONTACT_RGB",
+    "LOST_CONTACT_RGB",
     "CAMERAS",
     "PENETRATION_RGB",
     "Camera",
     "PanelRenderer",
     "gl_unavailable",
+    "is_contact_colour",
     "is_red",
 ]
 
@@ -41,6 +46,9 @@ CAMERAS = ("front", "side", "orbit")
 CameraMode = Literal["front", "side", "orbit"]
 BASE_RGB = (0.70, 0.73, 0.78)  # the skin: a light blue-grey
 PENETRATION_RGB = (0.90, 0.08, 0.08)
+# The source's self-contacts (``Panel.contacts``): kept green, lost orange, neither red.
+KEPT_CONTACT_RGB = (0.16, 0.66, 0.27)
+LOST_CONTACT_RGB = (0.98, 0.56, 0.05)
 _BACKGROUND_RGB = (0.96, 0.96, 0.96)
 _GRID_RGB = (0.62, 0.62, 0.62)
 _GRID_STEP_CM = 50.0
@@ -53,11 +61,14 @@ _MESH_VERTEX = """
 uniform mat4 view_proj;
 in vec3 in_position;
 in float in_red;
+in float in_mark;
 out vec3 v_world;
 out float v_red;
+flat out float v_mark;
 void main() {
     v_world = in_position;
     v_red = in_red;
+    v_mark = in_mark;
     gl_Position = view_proj * vec4(in_position, 1.0);
 }
 """
@@ -66,9 +77,12 @@ _MESH_FRAGMENT = """
 uniform vec3 eye;
 uniform vec3 base_rgb;
 uniform vec3 red_rgb;
+uniform vec3 kept_rgb;
+uniform vec3 lost_rgb;
 uniform float xray;
 in vec3 v_world;
 in float v_red;
+flat in float v_mark;
 out vec4 colour;
 void main() {
     // Flat lighting: the face normal from screen-space derivatives, lit from the eye.
@@ -76,7 +90,9 @@ void main() {
     float shade = 0.45 + 0.55 * abs(dot(normal, normalize(eye - v_world)));
     // Second pass (xray > 0): only the red, drawn over whatever hides it.
     if (xray > 0.0 && v_red < 0.5) discard;
-    colour = vec4(mix(base_rgb, red_rgb, v_red) * shade, xray > 0.0 ? xray : 1.0);
+    // A contact mark (data.self_contacts: 1 kept, 2 lost) colours the skin; red goes over it.
+    vec3 skin = v_mark > 1.5 ? lost_rgb : (v_mark > 0.5 ? kept_rgb : base_rgb);
+    colour = vec4(mix(skin, red_rgb, v_red) * shade, xray > 0.0 ? xray : 1.0);
 }
 """
 _LINE_VERTEX = """
@@ -102,6 +118,19 @@ def is_red(image: np.ndarray) -> np.ndarray:
     rgb = image.astype(np.int32)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     return (r > 80) & (r > 2 * g) & (r > 2 * b)
+
+
+def is_contact_colour(image: np.ndarray, kind: str) -> np.ndarray:
+    """(H, W) bool: pixels of an (H, W, 3) uint8 image drawn in a contact mark's colour,
+    ``kind`` "kept" (green: green at least 1.8 x red and blue) or "lost" (orange: red over
+    80, green 0.4-0.75 x red, blue under a quarter of red), at any shade."""
+    rgb = image.astype(np.int32)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    if kind == "kept":
+        return (g > 60) & (10 * g > 18 * r) & (10 * g > 18 * b)
+    if kind == "lost":
+        return (r > 80) & (5 * g > 2 * r) & (4 * g < 3 * r) & (4 * b < r)
+    raise ValueError(f"kind must be 'kept' or 'lost', got {kind!r}")
 
 
 def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -219,6 +248,7 @@ class _PanelBuffers:
     faces: np.ndarray
     positions: moderngl.Buffer  # (V, 3) float32
     red: moderngl.Buffer  # (V,) float32, 1 = penetrating
+    mark: moderngl.Buffer  # (V,) float32, the contact mark: 0, 1 kept, 2 lost
     red_faces: moderngl.Buffer  # (F, 3) uint32, the first R rows used
     mesh: moderngl.VertexArray  # every face
     red_mesh: moderngl.VertexArray  # the red faces
@@ -264,6 +294,8 @@ class PanelRenderer:
         self._mesh = ctx.program(vertex_shader=_MESH_VERTEX, fragment_shader=_MESH_FRAGMENT)
         self._mesh["base_rgb"].value = BASE_RGB
         self._mesh["red_rgb"].value = PENETRATION_RGB
+        self._mesh["kept_rgb"].value = KEPT_CONTACT_RGB
+        self._mesh["lost_rgb"].value = LOST_CONTACT_RGB
         self._line = ctx.program(vertex_shader=_LINE_VERTEX, fragment_shader=_LINE_FRAGMENT)
         self._line["rgb"].value = _GRID_RGB
         self._grid = ctx.vertex_array(
@@ -274,13 +306,16 @@ class PanelRenderer:
             faces = panel.character.faces.astype(np.uint32)
             positions = ctx.buffer(reserve=panel.vertices_cm[0].nbytes, dynamic=True)
             red = ctx.buffer(reserve=panel.character.num_vertices * 4, dynamic=True)
+            mark = ctx.buffer(reserve=panel.character.num_vertices * 4, dynamic=True)
             red_faces = ctx.buffer(reserve=faces.nbytes, dynamic=True)
-            content = [(positions, "3f", "in_position"), (red, "1f", "in_red")]
+            content = [(positions, "3f", "in_position"), (red, "1f", "in_red"),
+                       (mark, "1f", "in_mark")]  # fmt: skip
             self._buffers.append(
                 _PanelBuffers(
                     faces,
                     positions,
                     red,
+                    mark,
                     red_faces,
                     ctx.vertex_array(self._mesh, content, ctx.buffer(faces.tobytes())),
                     ctx.vertex_array(self._mesh, content, red_faces),
@@ -293,12 +328,15 @@ class PanelRenderer:
     def num_frames(self) -> int:
         return self.panels[0].num_frames
 
-    def draw(self, frame: int, show_penetration: bool = True) -> np.ndarray:
+    def draw(
+        self, frame: int, show_penetration: bool = True, show_contacts: bool = True
+    ) -> np.ndarray:
         """(H, W·P, 3) uint8 RGB image of one frame, labels included.
 
         Args:
             frame: index into the panels' frames (``Panel.frame_idx``), 0 <= frame < T.
             show_penetration: draw penetrating vertices red.
+            show_contacts: draw the source's self-contacts kept green and lost orange.
         """
         import moderngl
 
@@ -318,6 +356,7 @@ class PanelRenderer:
             gpu.positions.write(panel.vertices_cm[frame])
             red = panel.penetrating[frame] & show_penetration
             gpu.red.write(red.astype(np.float32))
+            gpu.mark.write((panel.contacts[frame] * show_contacts).astype(np.float32))
             self._mesh["xray"].value = 0.0
             gpu.mesh.render(moderngl.TRIANGLES)
             # The x-ray pass discards every fragment with v_red < 0.5, so a face with no red

@@ -7,7 +7,9 @@ for Pen (``data.PenetrationScorer.skin``: linear blend skinning with every weigh
 the origin), then moved by the root's position. Which vertices are red is the Pen metric's
 own test, ``metrics.penetration_mask`` (phi > 0 against the nearest reference, Decision 5);
 a frame's Pen is the share of limb vertices marked, the rate ``star evaluate`` reports for
-the same pose on the same skeleton.
+the same pose on the same skeleton. Beside them, where the source's body parts touch
+(``metrics.self_contacts``), a patch on each of the two parts says whether the panel keeps
+that contact or loses it (``data.self_contacts.contact_marks``).
 """
 
 from __future__ import annotations
@@ -25,9 +27,11 @@ from tqdm import tqdm
 from .. import io, rig
 from ..core import Character, Motion
 from ..data import PenetrationScorer
+from ..data.self_contacts import clip_self_contacts, contact_marks
 from ..errors import StarError, StarInputError
 from ..geometry.posing import motion_fk
 from ..metrics import penetration_mask
+from ..metrics.self_contacts import CONTACT_FRACTION
 from ..retarget import retarget
 from ..retarget.threads import one_torch_thread
 
@@ -47,11 +51,11 @@ SOURCE_LABEL = "Source"
 # 38 MB of vertices and normals.
 _FRAMES_PER_CHUNK = 64
 
-# A panel keeps every posed frame: per frame and vertex, float32 xyz and the penetration bool,
-# 13 bytes. A 100k-frame clip on Ortiz needs 30 GiB of it (issue 35), so a panel is capped
-# at PANEL_BUDGET_BYTES: three panels (source, Copy, a method) stay within 2 GB.
+# A panel keeps every posed frame: per frame and vertex, float32 xyz, the penetration bool and
+# the contact mark, 14 bytes. A 100k-frame clip on Ortiz needs 32 GiB of it (issue 35), so a
+# panel is capped at PANEL_BUDGET_BYTES: three panels (source, Copy, a method) stay within 2 GB.
 PANEL_BUDGET_BYTES = 512 << 20
-_BYTES_PER_VERTEX_FRAME = 13
+_BYTES_PER_VERTEX_FRAME = 14
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +71,8 @@ class Panel:
         joints_cm: (T, J, 3) float32 world joint positions, cm.
         penetrating: (T, V) bool, phi > 0 (Decision 5); False on vertices of no limb.
         pen: (T,) float64 per-frame penetration rate, a fraction of the limb vertices.
+        contacts: (T, V) uint8 the source's self-contacts this panel keeps
+            (``data.self_contacts.KEPT``) or loses (``LOST``) around each vertex, else 0.
     """
 
     label: str
@@ -77,6 +83,7 @@ class Panel:
     joints_cm: np.ndarray
     penetrating: np.ndarray
     pen: np.ndarray
+    contacts: np.ndarray
 
     @property
     def num_frames(self) -> int:
@@ -92,6 +99,7 @@ class Panel:
             joints_cm=self.joints_cm[idx],
             penetrating=self.penetrating[idx],
             pen=self.pen[idx],
+            contacts=self.contacts[idx],
         )
 
 
@@ -122,6 +130,7 @@ def pose_panel(
     motion: Motion,
     frames: Sequence[int] | None = None,
     progress: bool = False,
+    source_touching: torch.Tensor | None = None,
 ) -> Panel:
     """Skin ``character`` by ``motion`` and mark its penetrating vertices in each frame.
 
@@ -133,6 +142,9 @@ def pose_panel(
         frames: the frames to pose (Pen costs about 20-250 ms a frame, so only those drawn
             are posed); None: all.
         progress: a tqdm bar on stderr (when it is a terminal).
+        source_touching: optional (T_clip, P) bool, the source's self-contacts in every
+            frame of the clip (``data.self_contacts.clip_self_contacts``), to mark where the
+            panel keeps and loses them; None marks none.
     Returns:
         The panel.
     Raises:
@@ -170,6 +182,10 @@ def pose_panel(
             vertices[frames] = (posed + joints[frames, :1]).numpy()
     bar.close()
     counts = penetrating.sum(axis=1)
+    marks = np.zeros(penetrating.shape, dtype=np.uint8)
+    if source_touching is not None:
+        marks = contact_marks(character, rotations, character.skeleton, vertices,
+                              source_touching[torch.from_numpy(frame_idx)])  # fmt: skip
     return Panel(
         label=label,
         character=character,
@@ -179,6 +195,7 @@ def pose_panel(
         joints_cm=joints.numpy(),
         penetrating=penetrating,
         pen=counts / max(num_queries, 1),
+        contacts=marks,
     )
 
 
@@ -207,12 +224,14 @@ def retarget_panels(
         StarError: as ``retarget``.
     """
     motion = rig.to_canonical(motion, motion.name or "<motion>")
-    panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress)]
+    distances = clip_self_contacts(torch.tensor(motion.rotations), motion.skeleton, source)
+    touching = distances <= CONTACT_FRACTION * motion.skeleton.height_cm
+    panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress, touching)]
     for method in methods:
         # --option is for the methods named with --method; the Copy baseline takes none.
         chosen = None if method == "copy" else options
         result = retarget(motion, source, target, method, checkpoint, chosen)
-        panels.append(pose_panel(method, target, result, frames, progress))
+        panels.append(pose_panel(method, target, result, frames, progress, touching))
     return panels
 
 

@@ -4,7 +4,8 @@ For ``star demo`` (the moderngl renderer, ``star render``, is the optional extra
 ``render``). Each panel's mesh is seen from the front and a little to its left (turned
 ``TURN_DEG`` about +Y), orthographic, its triangles painted far to near, each shaded by the
 angle between its normal and the view (flat lighting), red where a vertex penetrates
-(``Panel.penetrating``: the Pen metric's own test, Decision 5). Every panel has the same
+(``Panel.penetrating``: the Pen metric's own test, Decision 5), green and orange where a
+self-contact of the source is kept and lost (``Panel.contacts``). Every panel has the same
 scale; the label gives the method and the frame's Pen.
 """
 
@@ -16,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.self_contacts import KEPT, LOST
 from ..io import atomic_write
-from .raster import BASE_RGB, PENETRATION_RGB
+from .raster import BASE_RGB, KEPT_CONTACT_RGB, LOST_CONTACT_RGB, PENETRATION_RGB
 from .scene import Panel
 
 __all__ = ["TURN_DEG", "draw_still"]
@@ -46,7 +48,13 @@ def _faces(panel: Panel, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     facing = np.abs(normals[:, 2]) / np.where(length > 0, length, 1.0)
     shade = 0.35 + 0.65 * facing  # flat lighting: the view direction is the light's
     red = panel.penetrating[frame][faces].any(axis=1)
-    colours = np.where(red[:, None], PENETRATION_RGB, BASE_RGB) * shade[:, None]
+    marks = panel.contacts[frame][faces]
+    skin = np.select(
+        [(marks == LOST).any(axis=1)[:, None], (marks == KEPT).any(axis=1)[:, None]],
+        [LOST_CONTACT_RGB, KEPT_CONTACT_RGB],
+        BASE_RGB,
+    )
+    colours = np.where(red[:, None], PENETRATION_RGB, skin) * shade[:, None]
     order = np.argsort(triangles[..., 2].mean(axis=1), kind="stable")  # far (small z) first
     return triangles[order, :, :2], colours[order], red[order]
 

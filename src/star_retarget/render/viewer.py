@@ -5,8 +5,10 @@ under ``three/`` (vendored in ``_vendor/three/`` with its MIT licence and versio
 panel a skinned GLB (``retarget.save_result``) and its penetration masks; ``scene.json``
 lists them with each frame's Pen. The masks are one row of ceil(V / 8) bytes per frame, the
 (T, V) bool of ``Panel.penetrating`` packed by ``numpy.packbits(..., bitorder="little")``:
-vertex v of frame t is bit v % 8 of byte t · ceil(V / 8) + v // 8. Vertex order is the
-GLB's, which is the character's. The folder's
+vertex v of frame t is bit v % 8 of byte t · ceil(V / 8) + v // 8. The contact marks
+(``Panel.contacts``) are two such masks per frame, kept then lost: frame t's row of
+2 · ceil(V / 8) bytes holds ``contacts == KEPT`` packed, then ``contacts == LOST``. Vertex
+order is the GLB's, which is the character's. The folder's
 marker (``io.output_guard``) lists the files ``star view`` wrote there: a folder without it
 must be empty, and no other file in it is ever replaced or removed.
 
@@ -28,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.self_contacts import KEPT, LOST
 from ..errors import StarError
 from ..io._atomic import atomic_write
 from ..io.gltf import CM_PER_METRE
@@ -39,6 +42,7 @@ __all__ = ["VIEW_COMMAND", "serve", "viewer_folder", "write_viewer"]
 
 VIEW_COMMAND = "star view"  # the owner named in the folder's marker (io.output_guard)
 _SCENE = "scene.json"
+_PANEL_FILES = ("glb", "mask", "contacts")  # the files of each panel, by extension
 
 
 def _safe_name(label: str) -> str:
@@ -74,11 +78,21 @@ def _write_panels(panels: Sequence[Panel], folder: Path) -> dict:
         packed = np.packbits(panel.penetrating, axis=1, bitorder="little")  # (T, ceil(V/8))
         with atomic_write(folder / f"{stem}.mask", "wb") as stream:
             stream.write(packed.tobytes())
+        marks = np.concatenate(
+            [
+                np.packbits(panel.contacts == kind, axis=1, bitorder="little")
+                for kind in (KEPT, LOST)
+            ],
+            axis=1,
+        )  # (T, 2 ceil(V/8))
+        with atomic_write(folder / f"{stem}.contacts", "wb") as stream:
+            stream.write(marks.tobytes())
         entries.append(
             {
                 "label": panel.label,
                 "glb": f"{stem}.glb",
                 "mask": f"{stem}.mask",
+                "contacts": f"{stem}.contacts",
                 "num_vertices": panel.character.num_vertices,
                 "pen": [round(float(p), 6) for p in panel.pen],
                 # Every vertex of every frame, metres (the GLB's unit): the camera's framing.
@@ -128,7 +142,7 @@ def write_viewer(
     owned = viewer_folder(folder)
     sources = Inputs(inputs)
     assets = _asset_files()
-    panel_files = [f"{stem}.{ext}" for stem in _panel_stems(panels) for ext in ("glb", "mask")]
+    panel_files = [f"{stem}.{ext}" for stem in _panel_stems(panels) for ext in _PANEL_FILES]
     planned = [*assets, *panel_files, _SCENE]
     for relative in planned:  # every file checked before the first is written
         owned.check(relative, sources)

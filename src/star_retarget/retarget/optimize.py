@@ -66,18 +66,22 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from ..config import config_from_dict
-from ..core import LIMB_JOINTS
+from ..core import LIMB_JOINTS, Skeleton
 from ..data.scoring import PenetrationScorer, PenetrationScorers
+from ..data.self_contacts import ContactBodies, ContactBody, clip_self_contacts
 from ..geometry import quat_mul
 from ..geometry.windows import join_windows, window_spans
 from ..losses import (
     LossConfig,
     PenetrationGroup,
+    contact_events,
     limb_penetration_loss,
     nearest_references,
     retarget_loss,
     sample_limb_vertices,
+    self_contact_loss,
 )
+from ..metrics.self_contacts import CONTACT_FRACTION
 from .methods import RetargetMethod, RetargetRequest, register_method
 
 __all__ = [
@@ -107,6 +111,11 @@ class OptimizeConfig:
     lambda_con: float = 0.05  # constraint L_con to the anchor (cm² + quaternion term)
     anchor: str = "copy"  # what L_con holds the result near: "copy" (Q_A) or "start" (Q_S)
     lambda_j: float = 0.0  # joint orientation L_j
+    # Self-contact L_sc (cm, ``losses.contact``): where the source's parts touch, the
+    # target's are pulled to within contact_goal x the contact threshold (module docstring).
+    # 0: off; a source without contacts adds nothing.
+    lambda_sc: float = 1.0
+    contact_goal: float = 0.9
     lp_max_depth_cm: float = 3.0  # depth cap of L_lp (module docstring)
     num_query: int = 300  # N_l limb query vertices per limb (Decision 4, code preset)
     num_reference: int = 4000  # N_l^r reference vertices per limb
@@ -140,6 +149,8 @@ class OptimizeConfig:
             raise ValueError("overlap_frames must be in [0, window_frames / 2)")
         if min(self.lambda_lp, self.lambda_tc, self.lambda_con, self.lambda_j, self.lr) < 0:
             raise ValueError("loss weights and lr must be >= 0")
+        if self.lambda_sc < 0 or not 0 < self.contact_goal <= 1:
+            raise ValueError("lambda_sc must be >= 0 and contact_goal in (0, 1]")
         if self.anchor not in ("copy", "start"):
             raise ValueError(f"anchor must be 'copy' or 'start', got {self.anchor!r}")
         if not self.lp_max_depth_cm > 0:
@@ -219,6 +230,7 @@ def optimize_rotations(
     config: OptimizeConfig | None = None,
     start: Tensor | None = None,
     scorer: PenetrationScorer | None = None,
+    bodies: ContactBodies | None = None,
 ) -> Tensor:
     """Q_B of one clip by test-time optimisation of a time-smooth limb residual.
 
@@ -229,6 +241,7 @@ def optimize_rotations(
             Only its limb joints are used: the other joints keep Q_A.
         scorer: the target's ``PenetrationScorer`` for the guard (built here when None; a
             built method passes its cached one).
+        bodies: a cache of the characters' ``ContactBody`` for L_sc (a built method's).
     Returns:
         (T, 22, 4) Q_B, float64 like the source, detached.
     """
@@ -241,11 +254,15 @@ def optimize_rotations(
     spans = window_spans(q_a.shape[0], config.window_frames, config.overlap_frames)
     if config.guard and scorer is None:
         scorer = PenetrationScorer(request.target_character)
+    bodies = bodies or ContactBodies()
+    contacts = _source_contacts(request, bodies) if config.lambda_sc else None
+    target_body = None if contacts is None else bodies(request.target_character)
     fitted = []
     began = time.perf_counter()
     bar = tqdm(total=len(spans) * config.steps, desc="optimize", unit="step", disable=None)
     for i, (first, stop) in enumerate(spans):
-        fitted.append(_fit_window(request, config, q_start, first, stop, scorer, bar))
+        events = None if target_body is None else _window_events(contacts[first:stop], target_body)
+        fitted.append(_fit_window(request, config, q_start, first, stop, scorer, events, bar))
         if len(spans) > 1:
             elapsed = time.perf_counter() - began
             log.info(
@@ -264,9 +281,11 @@ def _fit_window(
     first: int,
     stop: int,
     scorer: PenetrationScorer | None,
+    contacts: tuple[ContactBody, list[tuple[Tensor, Tensor, Tensor]]] | None,
     bar: tqdm,
 ) -> Tensor:
-    """(W, 22, 4) Q_B of frames [first, stop), float64, guarded (module docstring)."""
+    """(W, 22, 4) Q_B of frames [first, stop), float64, guarded (module docstring); with
+    ``contacts``, the target's contact body and the window's source contacts for L_sc."""
     dtype = torch.float32  # enough for a loss; the guard and metrics use their own precision
     frames = slice(first, stop)
     source = request.source
@@ -303,6 +322,8 @@ def _fit_window(
         q_b[:, limbs] = quat_mul(q_start[:, limbs], residual)
         return q_b
 
+    contact_goal_cm = config.contact_goal * CONTACT_FRACTION * request_height_cm(request)
+    events = None  # the closest vertices of the source's contacts, searched with the references
     reference_idx = None
     frame_draw = torch.Generator().manual_seed(config.seed)  # of the L_lp frames, per step
     items = torch.zeros(1, dtype=torch.int64)
@@ -333,6 +354,13 @@ def _fit_window(
         loss, terms = retarget_loss(
             losses, q_b[None], q_anchor[None], gamma_b, source_offsets, source_positions, [group]
         )
+        if contacts is not None:
+            body, touching = contacts
+            if events is None or step % config.refresh_every == 0:
+                events = contact_events(body.pose(q_b.detach(), gamma_b), touching)
+            posed = body.pose(q_b, gamma_b, events.vertices)
+            terms["sc"] = self_contact_loss(posed, events, contact_goal_cm)
+            loss = loss + config.lambda_sc * terms["sc"]
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -360,6 +388,36 @@ def _fit_window(
     return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
 
 
+def request_height_cm(request: RetargetRequest) -> float:
+    """h_B: the Decision 2 height of gamma_B, the size the target's contacts are judged at."""
+    return Skeleton.canonical(request.target_offsets.detach().to(torch.float64).numpy()).height_cm
+
+
+def _source_contacts(request: RetargetRequest, bodies: ContactBodies) -> Tensor | None:
+    """(T, P) bool: which ``CONTACT_PAIRS`` touch on the source in each frame, on its mesh
+    (or a proxy body without one); None if none ever does."""
+    source = request.source
+    skeleton = Skeleton.canonical(source.offsets.detach().to(torch.float64).numpy())
+    distances = clip_self_contacts(
+        source.rotations.detach(), skeleton, request.source_character, bodies
+    )
+    touching = distances <= CONTACT_FRACTION * skeleton.height_cm  # NaN: not measurable
+    return touching if bool(touching.any()) else None
+
+
+def _window_events(
+    contacts: Tensor, body: ContactBody
+) -> tuple[ContactBody, list[tuple[Tensor, Tensor, Tensor]]] | None:
+    """``body`` and, per pair the target can measure, (the window's frames where the source
+    touches, the pair's two surfaces) from (W, P) bool ``contacts``; None where there is none."""
+    touching = [
+        (torch.nonzero(contacts[:, p]).flatten(), surfaces.fine_a, surfaces.fine_b)
+        for p, surfaces in enumerate(body.surfaces)
+        if surfaces is not None and bool(contacts[:, p].any())
+    ]
+    return (body, touching) if touching else None
+
+
 @torch.no_grad()
 def _guard(
     candidates: list[Tensor], q_copy: Tensor, offsets: Tensor, scorer: PenetrationScorer
@@ -385,10 +443,10 @@ def build_optimize(
     """Test-time optimisation from Copy; ``options`` are ``OptimizeConfig`` fields."""
     _check_no_checkpoint("optimize", checkpoint)
     config = OptimizeConfig.from_options(options)
-    scorers = PenetrationScorers()
+    scorers, bodies = PenetrationScorers(), ContactBodies()
 
     def run(request: RetargetRequest) -> Tensor:
         scorer = scorers(request.target_character) if config.guard else None
-        return optimize_rotations(request, config, scorer=scorer)
+        return optimize_rotations(request, config, scorer=scorer, bodies=bodies)
 
     return run

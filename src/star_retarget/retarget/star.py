@@ -44,6 +44,7 @@ from ..config import config_from_dict
 from ..core import Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
+from ..data.self_contacts import ContactBodies
 from ..errors import StarInputError
 from ..geometry.quat import quat_slerp
 from ..geometry.windows import join_windows, window_spans
@@ -238,12 +239,11 @@ def build_star_optimize(
     ``StarOptimizeConfig`` fields."""
     config = StarOptimizeConfig.from_options(options)
     network = _Network(checkpoint, device)
-    scorers = PenetrationScorers()
+    scorers, bodies = PenetrationScorers(), ContactBodies()
 
     def run(request: RetargetRequest) -> Tensor:
         scorer = scorers(request.target_character) if config.guard else None
-        return optimize_rotations(
-            request, config, start=network(request, StarOptions()), scorer=scorer
-        )
+        start = network(request, StarOptions())
+        return optimize_rotations(request, config, start=start, scorer=scorer, bodies=bodies)
 
     return run

@@ -1,4 +1,5 @@
-// star view: the panels of scene.json (skinned GLBs, per-frame penetration masks, Pen %),
+// star view: the panels of scene.json (skinned GLBs, per-frame penetration masks and
+// self-contact marks, Pen %),
 // played in step on one frame counter. Units in the GLBs are metres, Y up, facing +Z.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
@@ -7,6 +8,8 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 // The colours of `star render` (render/raster.py), given in sRGB.
 const BASE = new THREE.Color().setRGB(0.70, 0.73, 0.78, THREE.SRGBColorSpace);
 const RED = new THREE.Color().setRGB(0.90, 0.08, 0.08, THREE.SRGBColorSpace);
+const KEPT = new THREE.Color().setRGB(0.16, 0.66, 0.27, THREE.SRGBColorSpace);
+const LOST = new THREE.Color().setRGB(0.98, 0.56, 0.05, THREE.SRGBColorSpace);
 const PLOT_COLOURS = ['#333333', '#1f77b4', '#2ca02c', '#9467bd', '#ff7f0e', '#8c564b'];
 
 const $ = (id) => document.getElementById(id);
@@ -23,18 +26,23 @@ headlight.position.set(0, 0, 1);
 camera.add(headlight);
 const controls = new OrbitControls(camera, canvas);
 
-const state = { frame: 0, playing: true, time: 0, speed: 1, penetration: true, panels: [] };
+const state = {
+  frame: 0, playing: true, time: 0, speed: 1, penetration: true, contacts: true, panels: [],
+};
 
-function maskBit(panel, frame, vertex) {
-  const byte = panel.mask[frame * panel.rowBytes + (vertex >> 3)];
-  return (byte >> (vertex & 7)) & 1;  // numpy packbits, bitorder="little"
+function bit(bytes, rowStart, vertex) {
+  return (bytes[rowStart + (vertex >> 3)] >> (vertex & 7)) & 1;  // numpy packbits, "little"
 }
 
 function paint(panel) {
   const colours = panel.colours.array, overlay = panel.overlayColours.array;
+  const row = state.frame * panel.rowBytes;
+  const marks = 2 * row;  // a frame's kept bits, then its lost bits (render/viewer.py)
   for (let v = 0; v < panel.numVertices; v++) {
-    const red = state.penetration && maskBit(panel, state.frame, v);
-    const c = red ? RED : BASE;
+    const red = state.penetration && bit(panel.mask, row, v);
+    const lost = state.contacts && bit(panel.contacts, marks + panel.rowBytes, v);
+    const kept = state.contacts && bit(panel.contacts, marks, v);
+    const c = red ? RED : lost ? LOST : kept ? KEPT : BASE;
     colours[3 * v] = c.r; colours[3 * v + 1] = c.g; colours[3 * v + 2] = c.b;
     overlay[4 * v + 3] = red ? 1 : 0;
   }
@@ -125,12 +133,12 @@ function resize() {
 }
 
 async function loadPanel(entry, loader) {
-  const [gltf, maskBytes] = await Promise.all([
-    loader.loadAsync(entry.glb),
-    fetch(entry.mask).then((r) => {
-      if (!r.ok) throw new Error(`${entry.mask}: HTTP ${r.status}`);
-      return r.arrayBuffer();
-    }),
+  const bytes = (file) => fetch(file).then((r) => {
+    if (!r.ok) throw new Error(`${file}: HTTP ${r.status}`);
+    return r.arrayBuffer();
+  });
+  const [gltf, maskBytes, contactBytes] = await Promise.all([
+    loader.loadAsync(entry.glb), bytes(entry.mask), bytes(entry.contacts),
   ]);
   const root = gltf.scene;
   let mesh = null;
@@ -168,6 +176,7 @@ async function loadPanel(entry, loader) {
   return {
     label: entry.label, pen: entry.pen, numVertices: entry.num_vertices,
     rowBytes: Math.ceil(entry.num_vertices / 8), mask: new Uint8Array(maskBytes),
+    contacts: new Uint8Array(contactBytes),
     root, mesh, material, colours, overlayColours, mixer, skeleton, bounds: entry.bounds_m,
   };
 }
@@ -207,6 +216,9 @@ async function main() {
   $('speed').addEventListener('change', (e) => { state.speed = Number(e.target.value); });
   $('penetration').addEventListener('change', (e) => {
     state.penetration = e.target.checked; showFrame(state.frame);
+  });
+  $('contacts').addEventListener('change', (e) => {
+    state.contacts = e.target.checked; showFrame(state.frame);
   });
   $('xray').addEventListener('change', (e) => setXray(e.target.checked));
   $('skeleton').addEventListener('change', (e) => {
