@@ -39,8 +39,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--pairs", default=",".join(HAND_PAIRS),
-                        help="comma-separated contact pairs (default: every hand pair)")  # fmt: skip
+    parser.add_argument(
+        "--pairs", default=",".join(HAND_PAIRS), help="comma-separated pairs (default: the hands')"
+    )
     args = parser.parse_args()
     names = [pair.name for pair in CONTACT_PAIRS]
     if unknown := sorted(set(args.pairs.split(",")) - set(names)):

@@ -175,10 +175,10 @@ def test_a_rerun_removes_only_its_own_stale_files(result_glb: Path, tmp_path: Pa
     shutil.copy(result_glb, second)
     assert main(["-q", "view", str(result_glb), str(second), "-o", str(folder), "--no-serve"]) == 0
     panels = sorted(p.name for p in (folder / "panels").iterdir())
-    assert len(panels) == 4  # two GLBs and two masks
+    assert len(panels) == 6  # per panel a GLB, its penetration masks and its contact marks
     (folder / "notes.txt").write_text("keep me")
     assert view(result_glb, folder) == ExitStatus.OK
-    assert len(list((folder / "panels").iterdir())) == 2  # our second panel's files went
+    assert len(list((folder / "panels").iterdir())) == 3  # our second panel's files went
     assert (folder / "notes.txt").read_text() == "keep me"
     scene = json.loads((folder / "scene.json").read_text())
     assert len(scene["panels"]) == 1

@@ -83,7 +83,7 @@ def test_view_of_a_clip_too_long_for_memory_is_one_line(
 ) -> None:
     from star_retarget.render import scene
 
-    monkeypatch.setattr(scene, "PANEL_BUDGET_BYTES", 4 << 20)  # 13 frames of Ortiz
+    monkeypatch.setattr(scene, "PANEL_BUDGET_BYTES", 4 << 20)  # 12 frames of Ortiz
     mixamo = shared_data / "mixamo"
     argv = ["view", "--motion", str(shared_data / CLIP), "--source",
             str(mixamo / "characters/Ortiz.npz"), "--target", str(shared_data / TARGET),
@@ -91,7 +91,7 @@ def test_view_of_a_clip_too_long_for_memory_is_one_line(
     assert main(argv) == ExitStatus.ERROR
     _one_line(
         capsys,
-        "1,151 frames of 'Ortiz' (24,798 vertices) need 0.3 GiB per panel; at most 13 frames"
+        "1,151 frames of 'Ortiz' (24,798 vertices) need 0.4 GiB per panel; at most 12 frames"
         " fit in 4 MiB: choose a part with --frames",
     )
     assert not (tmp_path / "page").exists()

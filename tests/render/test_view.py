@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import shutil
 import socket
 import threading
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 
@@ -147,47 +149,12 @@ def _scrub(page, frame: int) -> None:
     )
 
 
-def test_the_page_in_headless_chromium(viewer) -> None:
+@contextlib.contextmanager
+def _page(folder: Path) -> Iterator:
+    """The viewer page of ``folder`` in headless Chromium, ready; no console error on exit."""
     if not CHROMIUM.is_file():
         pytest.skip(f"{CHROMIUM} not found (Debian: apt-get install chromium; .ci/run does)")
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
-    server = serve(viewer, 0)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    messages: list[str] = []
-    try:
-        with playwright.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
-            page = browser.new_page(viewport={"width": 800, "height": 600})
-            page.on("console", lambda m: m.type == "error" and messages.append(m.text))
-            page.on("pageerror", lambda e: messages.append(str(e)))
-            page.goto(f"http://127.0.0.1:{server.server_address[1]}/")
-            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            _scrub(page, STANDING)
-            standing = _canvas(page)
-            background = standing[0, 0]
-            assert (np.abs(standing.astype(int) - background).sum(-1) > 30).mean() > 0.01
-            assert is_red(standing).sum() == 0  # Pen 0 in this frame
-            page.locator("#penetration").uncheck()
-            _scrub(page, CLAP)
-            clap_plain = _canvas(page)
-            assert (clap_plain != standing).any(axis=-1).sum() > 100  # scrubbing moved it
-            assert is_red(clap_plain).sum() == 0
-            page.locator("#penetration").check()
-            clap_red = _canvas(page)
-            assert is_red(clap_red).sum() > 20  # the hands inside each other turn red
-            assert page.locator("#frame").inner_text() == f"frame {CLAP}"
-            browser.close()
-    finally:
-        server.shutdown()
-        server.server_close()
-    assert messages == []
-
-
-def test_the_page_marks_kept_and_lost_contacts_in_headless_chromium(contact_viewer) -> None:
-    if not CHROMIUM.is_file():
-        pytest.skip(f"{CHROMIUM} not found (Debian: apt-get install chromium; .ci/run does)")
-    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
-    folder, _ = contact_viewer
     server = serve(folder, 0)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     messages: list[str] = []
@@ -199,15 +166,38 @@ def test_the_page_marks_kept_and_lost_contacts_in_headless_chromium(contact_view
             page.on("pageerror", lambda e: messages.append(str(e)))
             page.goto(f"http://127.0.0.1:{server.server_address[1]}/")
             page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            _scrub(page, BRUSH)
-            marked = _canvas(page)
-            page.locator("#contacts").uncheck()
-            plain = _canvas(page)
+            yield page
             browser.close()
     finally:
         server.shutdown()
         server.server_close()
     assert messages == []
+
+
+def test_the_page_in_headless_chromium(viewer) -> None:
+    with _page(viewer) as page:
+        _scrub(page, STANDING)
+        standing = _canvas(page)
+        background = standing[0, 0]
+        assert (np.abs(standing.astype(int) - background).sum(-1) > 30).mean() > 0.01
+        assert is_red(standing).sum() == 0  # Pen 0 in this frame
+        page.locator("#penetration").uncheck()
+        _scrub(page, CLAP)
+        clap_plain = _canvas(page)
+        assert (clap_plain != standing).any(axis=-1).sum() > 100  # scrubbing moved it
+        assert is_red(clap_plain).sum() == 0
+        page.locator("#penetration").check()
+        clap_red = _canvas(page)
+        assert is_red(clap_red).sum() > 20  # the hands inside each other turn red
+        assert page.locator("#frame").inner_text() == f"frame {CLAP}"
+
+
+def test_the_page_marks_kept_and_lost_contacts_in_headless_chromium(contact_viewer) -> None:
+    with _page(contact_viewer[0]) as page:
+        _scrub(page, BRUSH)
+        marked = _canvas(page)
+        page.locator("#contacts").uncheck()
+        plain = _canvas(page)
     # Copy, on the right, loses the contacts (the source's green is mostly under its red).
     half = marked.shape[1] // 2
     assert is_contact_colour(marked[:, half:], "lost").sum() > 50

@@ -277,7 +277,7 @@ def test_the_contact_term_keeps_contacts_a_slimmer_body_loses(stout_clap) -> Non
         result = retarget(clip, stout, slim, "optimize", options={"lambda_sc": lambda_sc})
         scores[lambda_sc] = score_motion_self_contacts(clip, result, slim, stout)
     copy = score_motion_self_contacts(clip, retarget(clip, stout, slim, "copy"), slim, stout)
-    # Measured: recall 0.14 for Copy and L_sc off, 0.80 with L_sc at 3 (44 source events).
+    # Measured: recall 0.14 for Copy and L_sc off, 0.73 with L_sc at 3 (44 source events).
     assert copy.source == scores[3.0].source > 20 and copy.recall < 0.3
     assert scores[0.0].recall < 0.3 and scores[3.0].recall > 0.6
 

@@ -39,6 +39,14 @@ network's start has L_lp 0.09-0.39 cm, on the ordinary windows of ``star evaluat
 L_lp / L0, the fraction of the start's penetration that is left. docs/methods.md: what it
 buys on both sets and on a held-out one.
 
+The contact term (``lambda_sc``, ``contact_goal``; off by default). Penetration losses push
+surfaces apart, so a clap can open up or a hand on the hip float. With ``lambda_sc`` > 0 the
+source's self-contacts (``metrics.self_contacts``, on its mesh or a proxy body) are measured
+per frame, and for each (frame, pair) in contact the target's closest two vertices of the pair
+are pulled to within ``contact_goal`` x the target's contact threshold (``losses.contact``),
+searched again with the nearest references. It keeps contacts and costs Pen
+(docs/contacts.md measures both on the benchmark's windows with a hand contact).
+
 The guard. The loss counts depths of sampled vertices; the metric counts all vertices
 inside. After the fit, each window's Pen (the metric exactly, ``PenetrationScorer``) is
 compared with Copy's: the result is the last iterate (of the snapshots kept at every
@@ -112,9 +120,9 @@ class OptimizeConfig:
     anchor: str = "copy"  # what L_con holds the result near: "copy" (Q_A) or "start" (Q_S)
     lambda_j: float = 0.0  # joint orientation L_j
     # Self-contact L_sc (cm, ``losses.contact``): where the source's parts touch, the
-    # target's are pulled to within contact_goal x the contact threshold (module docstring).
-    # 0: off; a source without contacts adds nothing.
-    lambda_sc: float = 1.0
+    # target's are pulled to within contact_goal x the contact threshold (module docstring);
+    # a source without contacts adds nothing.
+    lambda_sc: float = 0.0
     contact_goal: float = 0.9
     lp_max_depth_cm: float = 3.0  # depth cap of L_lp (module docstring)
     num_query: int = 300  # N_l limb query vertices per limb (Decision 4, code preset)
