@@ -10,7 +10,7 @@ in one of its frames (``--pairs`` chooses others). It writes
 - ``OUT/pairs.csv``: the pairs with such a window, for ``star evaluate --pairs``;
 - ``OUT/windows.csv``: those windows (subset, source_motion, target_character, start, and the
   window's hand events: (frame, pair) counts), to pick them out of that run's windows.csv
-  (``benchmarks/compare_windows.py --windows``).
+  (``benchmarks/contact_report.py --windows``).
 
     python benchmarks/contact_windows.py --out runs/contact_windows [--pairs P,...] [--data DIR]
 """
