@@ -124,6 +124,14 @@ def _chunks(num_frames: int) -> Iterator[slice]:
         yield slice(start, min(start + _FRAMES_PER_CHUNK, num_frames))
 
 
+def _frame_index(motion: Motion, frames: Sequence[int] | None) -> np.ndarray:
+    """(T,) int64 the frames to pose, all when None; a StarError names the clip's range."""
+    frame_idx = np.arange(motion.num_frames) if frames is None else np.asarray(frames, np.int64)
+    if frame_idx.size and (frame_idx.min() < 0 or frame_idx.max() >= motion.num_frames):
+        raise StarError(f"frames must be in 0..{motion.num_frames - 1} for clip {motion.name!r}")
+    return frame_idx
+
+
 def pose_panel(
     label: str,
     character: Character,
@@ -156,9 +164,7 @@ def pose_panel(
     motion = dataclasses.replace(motion, skeleton=character.skeleton)
     scorer = PenetrationScorer(character)  # the benchmark's skinning for Pen
     num_queries = sum(len(q) for q, _ in scorer.limb_groups)
-    frame_idx = np.arange(motion.num_frames) if frames is None else np.asarray(frames, np.int64)
-    if frame_idx.size and (frame_idx.min() < 0 or frame_idx.max() >= motion.num_frames):
-        raise StarError(f"frames must be in 0..{motion.num_frames - 1} for clip {motion.name!r}")
+    frame_idx = _frame_index(motion, frames)
     check_panel_memory(len(frame_idx), character)
     _, joints = motion_fk(motion, torch.float32)
     joints = joints[frame_idx]  # (T, J, 3) world
@@ -224,8 +230,11 @@ def retarget_panels(
         StarError: as ``retarget``.
     """
     motion = rig.to_canonical(motion, motion.name or "<motion>")
-    distances = clip_self_contacts(torch.tensor(motion.rotations), motion.skeleton, source)
-    touching = distances <= CONTACT_FRACTION * motion.skeleton.height_cm
+    # The source's contacts in the frames drawn only: a still of a long clip measures one.
+    drawn = torch.from_numpy(_frame_index(motion, frames))
+    distances = clip_self_contacts(torch.tensor(motion.rotations)[drawn], motion.skeleton, source)
+    touching = torch.zeros((motion.num_frames, distances.shape[1]), dtype=torch.bool)
+    touching[drawn] = distances <= CONTACT_FRACTION * motion.skeleton.height_cm
     panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress, touching)]
     for method in methods:
         # --option is for the methods named with --method; the Copy baseline takes none.

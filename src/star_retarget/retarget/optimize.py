@@ -330,7 +330,7 @@ def _fit_window(
         q_b[:, limbs] = quat_mul(q_start[:, limbs], residual)
         return q_b
 
-    contact_goal_cm = config.contact_goal * CONTACT_FRACTION * request_height_cm(request)
+    contact_goal_cm = config.contact_goal * CONTACT_FRACTION * _target_height_cm(request)
     events = None  # the closest vertices of the source's contacts, searched with the references
     reference_idx = None
     frame_draw = torch.Generator().manual_seed(config.seed)  # of the L_lp frames, per step
@@ -396,7 +396,7 @@ def _fit_window(
     return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
 
 
-def request_height_cm(request: RetargetRequest) -> float:
+def _target_height_cm(request: RetargetRequest) -> float:
     """h_B: the Decision 2 height of gamma_B, the size the target's contacts are judged at."""
     return Skeleton.canonical(request.target_offsets.detach().to(torch.float64).numpy()).height_cm
 
