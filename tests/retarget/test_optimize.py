@@ -294,3 +294,16 @@ def test_the_contact_term_acts_only_where_the_source_has_contacts(stout_clap) ->
             for lambda_sc in (3.0, 0.0)
         )
         assert np.array_equal(on.rotations, off.rotations) != has_contacts
+
+
+def test_a_mesh_less_source_gets_its_contacts_from_a_proxy_body(stout_clap) -> None:
+    motion, slim, stout = stout_clap
+    stout_clip = retarget(motion, slim, stout, "copy")
+    fast = {"steps": 6, "min_steps": 6, "refresh_every": 3, "guard": False}
+    # No source mesh: the contacts are the proxy body's (data.self_contacts.proxy_character).
+    on, off = (
+        retarget(stout_clip, None, slim, "optimize", options={**fast, "lambda_sc": lambda_sc})
+        for lambda_sc in (3.0, 0.0)
+    )
+    assert np.isfinite(on.rotations).all() and on.rotations.shape == off.rotations.shape
+    assert not np.array_equal(on.rotations, off.rotations)  # the proxy's hands touch too

@@ -406,9 +406,10 @@ def _source_contacts(request: RetargetRequest, bodies: ContactBodies) -> Tensor 
     (or a proxy body without one); None if none ever does."""
     source = request.source
     skeleton = Skeleton.canonical(source.offsets.detach().to(torch.float64).numpy())
-    distances = clip_self_contacts(
-        source.rotations.detach(), skeleton, request.source_character, bodies
-    )
+    character = request.source_character
+    # A proxy body is new for every clip: cached, a batch of mesh-less clips would pile them up.
+    cache = None if character is None else bodies
+    distances = clip_self_contacts(source.rotations.detach(), skeleton, character, cache)
     touching = distances <= CONTACT_FRACTION * skeleton.height_cm  # NaN: not measurable
     return touching if bool(touching.any()) else None
 
