@@ -320,8 +320,9 @@ def contact_marks(
     offsets = torch.tensor(skeleton.offsets_cm)
     rotations = rotations.detach().to(torch.float64)
     size_cm = skeleton.height_cm
-    touching = body.distances(rotations, offsets, size_cm) <= CONTACT_FRACTION * size_cm
     thin = body.pose(rotations, offsets)
+    threshold_cm = CONTACT_FRACTION * size_cm
+    touching = pair_distances(thin, body.surfaces, threshold_cm) <= threshold_cm
     posed = torch.from_numpy(np.ascontiguousarray(vertices_cm))
     radius_cm = MARK_FRACTION * size_cm
     for kind in (KEPT, LOST):  # LOST last: it wins where marks overlap

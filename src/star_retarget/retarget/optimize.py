@@ -78,6 +78,7 @@ from ..core import LIMB_JOINTS, Skeleton
 from ..data.scoring import PenetrationScorer, PenetrationScorers
 from ..data.self_contacts import ContactBodies, ContactBody, clip_self_contacts
 from ..geometry import quat_mul
+from ..geometry.representation import height_cm
 from ..geometry.windows import join_windows, window_spans
 from ..losses import (
     LossConfig,
@@ -330,7 +331,9 @@ def _fit_window(
         q_b[:, limbs] = quat_mul(q_start[:, limbs], residual)
         return q_b
 
-    contact_goal_cm = config.contact_goal * CONTACT_FRACTION * _target_height_cm(request)
+    # h_B of gamma_B: the size the target's contacts are judged at.
+    target_size_cm = float(height_cm(request.target_offsets.detach().to(torch.float64)))
+    contact_goal_cm = config.contact_goal * CONTACT_FRACTION * target_size_cm
     events = None  # the closest vertices of the source's contacts, searched with the references
     reference_idx = None
     frame_draw = torch.Generator().manual_seed(config.seed)  # of the L_lp frames, per step
@@ -396,11 +399,6 @@ def _fit_window(
     return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
 
 
-def _target_height_cm(request: RetargetRequest) -> float:
-    """h_B: the Decision 2 height of gamma_B, the size the target's contacts are judged at."""
-    return Skeleton.canonical(request.target_offsets.detach().to(torch.float64).numpy()).height_cm
-
-
 def _source_contacts(request: RetargetRequest, bodies: ContactBodies) -> Tensor | None:
     """(T, P) bool: which ``CONTACT_PAIRS`` touch on the source in each frame, on its mesh
     (or a proxy body without one); None if none ever does."""
@@ -410,7 +408,7 @@ def _source_contacts(request: RetargetRequest, bodies: ContactBodies) -> Tensor 
     # A proxy body is new for every clip: cached, a batch of mesh-less clips would pile them up.
     cache = None if character is None else bodies
     distances = clip_self_contacts(source.rotations.detach(), skeleton, character, cache)
-    touching = distances <= CONTACT_FRACTION * skeleton.height_cm  # NaN: not measurable
+    touching = distances <= CONTACT_FRACTION * source.height_cm  # NaN: not measurable
     return touching if bool(touching.any()) else None
 
 
