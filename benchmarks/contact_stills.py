@@ -24,7 +24,7 @@ from star_retarget import rig
 from star_retarget.core import Character, Motion
 from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.data.procedural import walk_and_clap
-from star_retarget.data.self_contacts import KEPT, LOST, clip_self_contacts
+from star_retarget.data.self_contacts import KEPT, LOST, ContactBodies, clip_self_contacts
 from star_retarget.io import load_character, load_motion
 from star_retarget.metrics.self_contacts import CONTACT_FRACTION
 from star_retarget.render.raster import Camera, PanelRenderer
@@ -38,12 +38,13 @@ def _still(motion: Motion, source: Character, target: Character, path: Path) -> 
     motion = rig.to_canonical(motion, motion.name or "clip")
     distances = clip_self_contacts(torch.tensor(motion.rotations), motion.skeleton, source)
     touching = distances <= CONTACT_FRACTION * motion.skeleton.height_cm
-    panels = [pose_panel(SOURCE_LABEL, source, motion, source_touching=touching)]
+    bodies = ContactBodies()
+    panels = [pose_panel(SOURCE_LABEL, source, motion, source_touching=touching, bodies=bodies)]
     rows = [("copy", "copy", None), ("optimize", "optimize", None),
             ("optimize lambda_sc=1", "optimize", {"lambda_sc": 1})]  # fmt: skip
     for label, method, options in rows:
         result = retarget(motion, source, target, method, options=options)
-        panels.append(pose_panel(label, target, result, source_touching=touching))
+        panels.append(pose_panel(label, target, result, source_touching=touching, bodies=bodies))
     kept = [(p.contacts == KEPT).sum(axis=1) for p in panels]
     frame = int(np.argmax(kept[3] - kept[1] - 0.01 * (panels[3].contacts == LOST).sum(axis=1)))
     chosen = [p.at([frame]) for p in panels]

@@ -14,6 +14,7 @@ from star_retarget.data.scoring import PenetrationScorer
 from star_retarget.data.self_contacts import (
     KEPT,
     LOST,
+    ContactBodies,
     ContactBody,
     contact_marks,
     motion_self_contacts,
@@ -103,11 +104,11 @@ def test_a_wider_target_misses_the_clap_with_its_gap() -> None:
     assert score.gap_cm is not None and score.gap_cm > CONTACT_FRACTION * wide.height_cm
 
 
-def _marks(character, motion, touching) -> np.ndarray:
+def _marks(character, motion, touching, bodies=None) -> np.ndarray:
     rotations = torch.tensor(motion.rotations)
     offsets = torch.tensor(motion.skeleton.offsets_cm)
     posed, _ = PenetrationScorer(character).skin(rotations, offsets)
-    return contact_marks(character, rotations, motion.skeleton, posed.numpy(), touching)
+    return contact_marks(character, rotations, motion.skeleton, posed.numpy(), touching, bodies)
 
 
 def test_marks_are_kept_on_the_clapping_hands_and_lost_on_a_wider_body() -> None:
@@ -127,6 +128,11 @@ def test_marks_are_kept_on_the_clapping_hands_and_lost_on_a_wider_body() -> None
     assert (lost == LOST).any() and not (lost == KEPT).any()
     assert (lost[clap_frames][:, np.isin(wide.vertex_part, (17, 21))] == LOST).any(axis=1).all()
     assert not lost[~clap_frames].any()
+    # Panels share the characters' contact surfaces through one cache: the same marks.
+    bodies = ContactBodies()
+    for _ in range(2):
+        np.testing.assert_array_equal(_marks(wide, apart, touching, bodies), lost)
+        np.testing.assert_array_equal(_marks(source, motion, touching, bodies), own)
 
 
 def test_score_counts_and_nan_pairs() -> None:

@@ -296,6 +296,7 @@ def contact_marks(
     skeleton: Skeleton,
     vertices_cm: np.ndarray,
     source_touching: Tensor,
+    bodies: ContactBodies | None = None,
 ) -> np.ndarray:
     """Where the source's self-contacts are kept and lost on a posed character, per vertex.
 
@@ -310,13 +311,15 @@ def contact_marks(
         skeleton: the clip's skeleton, posing the character and setting its size h.
         vertices_cm: (T, V, 3) the same frames' posed vertices (any root position), cm.
         source_touching: (T, P) bool, which ``CONTACT_PAIRS`` touch on the source.
+        bodies: a cache of contact surfaces, for a caller that marks one character in
+            several panels; None builds the character's here.
     Returns:
         (T, V) uint8: 0, ``KEPT`` or ``LOST``.
     """
     marks = np.zeros(vertices_cm.shape[:2], dtype=np.uint8)
     if not bool(source_touching.any()):
         return marks
-    body = ContactBody(character)
+    body = (bodies or ContactBodies())(character)
     offsets = torch.tensor(skeleton.offsets_cm)
     rotations = rotations.detach().to(torch.float64)
     size_cm = skeleton.height_cm

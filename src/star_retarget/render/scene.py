@@ -27,7 +27,7 @@ from tqdm import tqdm
 from .. import io, rig
 from ..core import Character, Motion
 from ..data import PenetrationScorer
-from ..data.self_contacts import clip_self_contacts, contact_marks
+from ..data.self_contacts import ContactBodies, clip_self_contacts, contact_marks
 from ..errors import StarError, StarInputError
 from ..geometry.posing import motion_fk
 from ..metrics import penetration_mask
@@ -139,6 +139,7 @@ def pose_panel(
     frames: Sequence[int] | None = None,
     progress: bool = False,
     source_touching: torch.Tensor | None = None,
+    bodies: ContactBodies | None = None,
 ) -> Panel:
     """Skin ``character`` by ``motion`` and mark its penetrating vertices in each frame.
 
@@ -153,6 +154,7 @@ def pose_panel(
         source_touching: optional (T_clip, P) bool, the source's self-contacts in every
             frame of the clip (``data.self_contacts.clip_self_contacts``), to mark where the
             panel keeps and loses them; None marks none.
+        bodies: the contact surfaces' cache for those marks (``contact_marks``).
     Returns:
         The panel.
     Raises:
@@ -191,7 +193,7 @@ def pose_panel(
     marks = np.zeros(penetrating.shape, dtype=np.uint8)
     if source_touching is not None:
         marks = contact_marks(character, rotations, character.skeleton, vertices,
-                              source_touching[torch.from_numpy(frame_idx)])  # fmt: skip
+                              source_touching[torch.from_numpy(frame_idx)], bodies)  # fmt: skip
     return Panel(
         label=label,
         character=character,
@@ -235,12 +237,13 @@ def retarget_panels(
     distances = clip_self_contacts(torch.tensor(motion.rotations)[drawn], motion.skeleton, source)
     touching = torch.zeros((motion.num_frames, distances.shape[1]), dtype=torch.bool)
     touching[drawn] = distances <= CONTACT_FRACTION * motion.skeleton.height_cm
-    panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress, touching)]
+    bodies = ContactBodies()  # the target's contact surfaces, built once for every panel
+    panels = [pose_panel(SOURCE_LABEL, source, motion, frames, progress, touching, bodies)]
     for method in methods:
         # --option is for the methods named with --method; the Copy baseline takes none.
         chosen = None if method == "copy" else options
         result = retarget(motion, source, target, method, checkpoint, chosen)
-        panels.append(pose_panel(method, target, result, frames, progress, touching))
+        panels.append(pose_panel(method, target, result, frames, progress, touching, bodies))
     return panels
 
 
