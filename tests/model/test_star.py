@@ -315,51 +315,6 @@ def test_the_build_gain_scales_each_targets_residual_angle_by_its_gain() -> None
     torch.testing.assert_close(net.build_gains(torch.zeros(1, 3)), torch.ones(1))
 
 
-def _gate_net() -> StarNet:
-    net = _gain_net()
-    gated = StarNet(replace(net.config, window_gate=True)).eval()
-    missing = gated.load_state_dict(net.state_dict(), strict=False).missing_keys
-    assert all(k.startswith("gate.") for k in missing)
-    return gated
-
-
-def test_a_new_window_gate_is_one_and_changes_nothing() -> None:
-    gated, plain = _gate_net(), _gain_net()
-    q, _, _ = _inputs()
-    shape_a, shape_b = torch.full((2, 3), 0.05), torch.tensor([[0.04] * 3, [0.09] * 3])
-    x = gated.features(q, shape_a, shape_b)
-    torch.testing.assert_close(gated.gate(x, None), torch.ones(2, len(LIMB_JOINTS)))
-    torch.testing.assert_close(gated(q, shape_a, shape_b), plain(q, shape_a, shape_b))
-
-
-def test_the_window_gate_scales_each_joint_by_the_whole_windows_features() -> None:
-    net = _gate_net()
-    with torch.no_grad():
-        net.gate.out.weight.normal_(std=1.0)
-    q, _, _ = _inputs()
-    shape_a, shape_b = torch.full((2, 3), 0.05), torch.tensor([[0.04] * 3, [0.09] * 3])
-    mask = torch.ones(2, 7, dtype=torch.bool)
-    mask[1, 5:] = False
-    x = net.features(q, shape_a, shape_b, mask=mask)
-    gate = net.gate(x, mask)  # (B, 10)
-    assert not torch.allclose(gate, torch.ones_like(gate)) and bool((gate[0] != gate[0, 0]).any())
-    gains = net.build_gains(shape_b)[:, None] * gate
-    angle = quat_angle(net.decode_delta(net.decoder(x)))  # (B, T, 10)
-    out = net(q, shape_a, shape_b, mask)[:, :, list(LIMB_JOINTS)]
-    scaled = quat_angle(quat_mul(quat_inverse(q[:, :, list(LIMB_JOINTS)]), out))
-    torch.testing.assert_close(scaled, angle * gains[:, None], atol=1e-4, rtol=1e-4)
-    # One gate per window: a change in the first frame moves the last frame's gain...
-    moved = q.clone()
-    moved[:, 0] = quat_normalize(moved[:, 0] + 0.3)
-    moved_gate = net.gate(net.features(moved, shape_a, shape_b, mask=mask), mask)
-    assert bool((moved_gate[0] != gate[0]).all())
-    # ...and padded frames are not part of the window.
-    padded = q.clone()
-    padded[1, 5:] = quat_normalize(padded[1, 5:] + 0.3)
-    torch.testing.assert_close(net.gate(net.features(padded, shape_a, shape_b, mask=mask), mask),
-                               gate)  # fmt: skip
-
-
 def test_a_build_gain_needs_the_descriptor() -> None:
     with pytest.raises(ValueError, match="build_gain reads the build descriptor"):
         ModelConfig(build_gain=True)

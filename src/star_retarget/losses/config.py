@@ -31,7 +31,6 @@ class LossConfig:
     lambda_j: float = 1.0
     lambda_twist: float = 10.0  # Decision 8: on in `code`, off in `paper`
     lambda_sdf: float = 0.0  # R2ET baseline L_sdf (Decision 10), ablation only
-    lambda_excess: float = 0.0  # L_lp above Copy's, per window (not in [C]; an experiment)
     twist_limit_deg: float = 100.0
     attention_weight: float = 2.0  # Decision 7: ×2 joint weight on shins, feet, arms
     num_limb_vertices: int = 300  # N_l per limb (Decision 4)

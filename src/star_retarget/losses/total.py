@@ -28,12 +28,12 @@ from .kinematic import (
     reconstruction_loss,
     twist_loss,
 )
-from .penetration import GlobalPose, LimbSamples, limb_penetration_depths, limb_penetration_loss
+from .penetration import GlobalPose, LimbSamples, limb_penetration_loss
 from .temporal import smoothness_loss, temporal_consistency_loss
 
 __all__ = ["PenetrationGroup", "TERMS", "retarget_loss"]
 
-TERMS: tuple[str, ...] = ("rec", "con", "lp", "tc", "t", "j", "twist", "excess")
+TERMS: tuple[str, ...] = ("rec", "con", "lp", "tc", "t", "j", "twist")
 """The terms of L_all by short name; ``LossConfig.lambda_<name>`` weighs each."""
 
 
@@ -108,43 +108,6 @@ def _penetration_term(
     return lp
 
 
-def _item_lp(
-    rotations: Tensor, group: PenetrationGroup, frames_mask: Tensor, reference_idx: Tensor | None
-) -> Tensor:
-    """(n,) L_lp of each item of a group (Eq. 7 per item), posed by (n, F, 22, 4) rotations."""
-    depths = limb_penetration_depths(
-        rotations, group.mesh_offsets, CANONICAL_PARENTS, group.samples, reference_idx
-    )
-    per_frame = torch.cat(depths, dim=-1).relu().sum(-1)  # (n, F)
-    num_queries = max(sum(group.samples.query_counts), 1)
-    return (per_frame * frames_mask).sum(-1) / (frames_mask.sum(-1).clamp_min(1.0) * num_queries)
-
-
-def _excess_term(
-    q_b: Tensor, q_a: Tensor, mask: Tensor, groups: Sequence[PenetrationGroup]
-) -> Tensor:
-    """L_excess: the mean over items with a mesh of ReLU(L_lp(Q_B) − L_lp(Q_A)) on gamma_B.
-
-    Copy's L_lp searches its own exact references, without gradient.
-    """
-    excess = []
-    for group in groups:
-        frames_mask = mask[group.items]
-        posed = []
-        for q in (q_b, q_a):
-            rotations = q[group.items]
-            if group.frames is not None:
-                rotations = rotations.gather(1, group.frames[..., None, None].expand(-1, -1, 22, 4))
-            posed.append(rotations)
-        if group.frames is not None:
-            frames_mask = frames_mask.gather(1, group.frames)
-        lp_b = _item_lp(posed[0], group, frames_mask, group.reference_idx)
-        with torch.no_grad():
-            lp_copy = _item_lp(posed[1], group, frames_mask, None)
-        excess.append((lp_b - lp_copy).relu())
-    return torch.cat(excess).mean() if excess else q_b.new_zeros(())
-
-
 def retarget_loss(
     config: LossConfig,
     q_b: Tensor,
@@ -205,7 +168,5 @@ def retarget_loss(
         terms["twist"] = twist_loss(q_b, math.radians(config.twist_limit_deg), mask)
     if config.lambda_lp and penetration:
         terms["lp"] = _penetration_term(config, q_b, mask, penetration)
-    if config.lambda_excess and penetration:
-        terms["excess"] = _excess_term(q_b, q_a, mask, penetration)
     total = sum((config.weight(name) * value for name, value in terms.items()), q_b.new_zeros(()))
     return total, terms

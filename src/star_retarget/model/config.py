@@ -27,11 +27,6 @@ class ModelConfig:
     descriptor. It is one number per target from ``shape_feature_dim`` + 1 weights, too few to
     tell the training identities apart, so a correction can grow with the build without being
     relearned for each body.
-
-    ``window_gate`` scales the residual of each limb joint by a gain read from the window's
-    own features: g_j = 2 σ(MLP(x̄_j)), with x̄_j joint j's temporal-encoder output averaged over
-    the window's valid frames (``model.star.WindowGate``), so the network can hold back its
-    correction on the windows where it does not help. It multiplies ``build_gain``'s g.
     """
 
     token_channels: int = 64  # per-joint quaternion tokens; also the shape-token length
@@ -50,10 +45,6 @@ class ModelConfig:
     descriptor_features: tuple[str, ...] = ()
     # A gain on the residual from the target's build (model.star.BuildGain); needs a descriptor.
     build_gain: bool = False
-    # A gain per limb joint from the window's own features (model.star.WindowGate).
-    window_gate: bool = False
-    gate_channels: int = 32  # the window gate's hidden width
-    gate_pooling: Literal["window", "frame"] = "window"  # one gain per window, or per frame
     # Decision 3's optional flags, all off in the paper's model:
     use_rot6d: bool = False  # the decoder emits a 6D rotation per limb joint
     temporal_pe: bool = False  # sinusoidal frame code before the temporal layer (not equivariant)
@@ -71,7 +62,6 @@ class ModelConfig:
             "decoder_joint_channels",
             "shape_feature_dim",
             "descriptor_hidden",
-            "gate_channels",
         ):
             value = getattr(self, name)
             # The bound keeps a typo from allocating terabytes: 4096 is 64 x the paper's widths.

@@ -316,37 +316,6 @@ class BuildGain(nn.Module):
         return 2.0 * torch.sigmoid(self.linear(standardised))[..., 0]
 
 
-class WindowGate(nn.Module):
-    """A window's fused features -> a gain on each limb joint's residual (``window_gate``).
-
-    g_j = 2 σ(W₂ relu(W₁ x̄_j + b₁) + b₂), with x̄_j the temporal-encoder output of limb joint
-    j averaged over the window's valid frames; one MLP for every joint (the features say
-    which joint). W₂ and b₂ start at zero, so a new gate is 1.
-    """
-
-    def __init__(self, config: ModelConfig) -> None:
-        super().__init__()
-        self.hidden = nn.Linear(config.fused_channels, config.gate_channels)
-        self.out = nn.Linear(config.gate_channels, 1)
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
-        self.register_buffer("limb_index", torch.tensor(LIMB_JOINTS), persistent=False)
-        self.per_frame = config.gate_pooling == "frame"
-
-    def forward(self, x: Tensor, mask: Tensor | None) -> Tensor:
-        """(B, T, 22, C) features and an optional (B, T) mask -> (B, 10) gains in (0, 2)."""
-        if self.per_frame:
-            limb = x.index_select(2, self.limb_index)
-            return 2.0 * torch.sigmoid(self.out(functional.relu(self.hidden(limb))))[..., 0]
-        if mask is None:
-            pooled = x.mean(dim=1)
-        else:
-            weight = mask.to(x.dtype)[..., None, None]  # (B, T, 1, 1)
-            pooled = (x * weight).sum(dim=1) / weight.sum(dim=1)
-        limb = pooled.index_select(1, self.limb_index)  # (B, 10, C)
-        return 2.0 * torch.sigmoid(self.out(functional.relu(self.hidden(limb))))[..., 0]
-
-
 class Decoder(nn.Module):
     """Fused joint features -> the raw limb output o (Decision 3).
 
@@ -435,7 +404,6 @@ class StarNet(nn.Module):
         )
         self.decoder = Decoder(c)
         self.gain = BuildGain(c) if c.build_gain else None
-        self.gate = WindowGate(c) if c.window_gate else None
         self.register_buffer("quat_mean", quat_identity((NUM_JOINTS,)))
         self.register_buffer("quat_std", torch.ones(NUM_JOINTS, 4))
         self.register_buffer("limb_index", torch.tensor(LIMB_JOINTS), persistent=False)
@@ -547,7 +515,7 @@ class StarNet(nn.Module):
         C = x.shape[-1]
         return self.spatial_encoder(x.reshape(B * T, K, C)).view(B, T, K, C)
 
-    def features(
+    def raw_output(
         self,
         q_a: Tensor,
         shape_a: Tensor,
@@ -556,7 +524,7 @@ class StarNet(nn.Module):
         mask: Tensor | None = None,
         shape_index: Tensor | None = None,
     ) -> Tensor:
-        """The temporal encoder's output: the fused joint features the decoder reads.
+        """The decoder output o before decoding, for tests and diagnostics.
 
         Args:
             q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z).
@@ -567,7 +535,8 @@ class StarNet(nn.Module):
                 shape encoder runs on all G rows, so its BatchNorm sees the same batch in a
                 data-parallel process (its slice of a global batch of G) as in one process.
         Returns:
-            (B, T, 22, fused_channels) features.
+            (B, T, 10, 4) stats-space quaternions on ``LIMB_JOINTS``, or (B, T, 10, 6) 6D
+            rotations with ``use_rot6d``.
         Raises:
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
@@ -582,26 +551,7 @@ class StarNet(nn.Module):
         C = x.shape[-1]
         x = x.transpose(1, 2).reshape(B * K, T, C)  # one sequence of frames per joint
         key_valid = None if mask is None else mask.repeat_interleave(K, dim=0)  # (B * K, T)
-        return self.temporal_encoder(x, key_valid).view(B, K, T, C).transpose(1, 2)
-
-    def raw_output(
-        self,
-        q_a: Tensor,
-        shape_a: Tensor,
-        shape_b: Tensor,
-        *,
-        mask: Tensor | None = None,
-        shape_index: Tensor | None = None,
-    ) -> Tensor:
-        """The decoder output o before decoding, for tests and diagnostics.
-
-        Args: as ``features``.
-
-        Returns:
-            (B, T, 10, 4) stats-space quaternions on ``LIMB_JOINTS``, or (B, T, 10, 6) 6D
-            rotations with ``use_rot6d``.
-        """
-        x = self.features(q_a, shape_a, shape_b, mask=mask, shape_index=shape_index)
+        x = self.temporal_encoder(x, key_valid).view(B, K, T, C).transpose(1, 2)
         return self.decoder(x)
 
     def decode_delta(self, o: Tensor) -> Tensor:
@@ -632,18 +582,14 @@ class StarNet(nn.Module):
 
         Args:
             o: (B, ..., 10, 4 or 6) raw output.
-            gains: (B,) from ``build_gains``, (B, 10) per limb joint, or None (g = 1).
+            gains: (B,) from ``build_gains``, or None (g = 1).
         Returns:
             (B, ..., 10, 4) unit quaternions.
         """
         delta = self.decode_delta(o)
         if gains is None:
             return delta
-        if gains.ndim == 3:
-            g = gains
-        else:
-            per_joint = gains if gains.ndim == 2 else gains[:, None]  # (B, 10 or 1)
-            g = per_joint.reshape(gains.shape[:1] + (1,) * (delta.ndim - 3) + per_joint.shape[1:])
+        g = gains.reshape(gains.shape + (1,) * (delta.ndim - 2))
         return quat_slerp(quat_identity(delta.shape[:-1], like=delta), delta, g)
 
     def compose(self, q_a: Tensor, delta: Tensor) -> Tensor:
@@ -675,14 +621,8 @@ class StarNet(nn.Module):
         Raises:
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
-        x = self.features(q_a, shape_a, shape_b, mask=mask, shape_index=shape_index)
+        o = self.raw_output(q_a, shape_a, shape_b, mask=mask, shape_index=shape_index)
         gains = self.build_gains(shape_b)
         if gains is not None and shape_index is not None:
             gains = gains[shape_index]
-        if self.gate is not None:
-            gate = self.gate(x, mask)  # (B, 10)
-            if gains is not None:
-                gains = gains.reshape(gains.shape + (1,) * (gate.ndim - 1)) * gate
-            else:
-                gains = gate
-        return self.compose(q_a, self.residual(self.decoder(x), gains))
+        return self.compose(q_a, self.residual(o, gains))

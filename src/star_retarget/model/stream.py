@@ -40,8 +40,8 @@ class SlidingStar:
         lookahead_frames: how many frames after an output frame arrive before it is
             answered, in [0, window_frames): the latency in frames.
     Raises:
-        ValueError: on a network in training mode, with ``temporal_pe`` or ``window_gate``
-            (its gain reads the whole window), wrong code shapes or window sizes.
+        ValueError: on a network in training mode or with ``temporal_pe``, wrong code
+            shapes or window sizes.
     """
 
     def __init__(
@@ -56,8 +56,6 @@ class SlidingStar:
             raise ValueError("SlidingStar needs a network in eval mode (no dropout)")
         if net.config.temporal_pe:
             raise ValueError("SlidingStar needs a network without temporal_pe")
-        if net.config.window_gate:
-            raise ValueError("SlidingStar needs a network without window_gate")
         if window_frames < 1 or not 0 <= lookahead_frames < window_frames:
             raise ValueError(
                 f"need window_frames >= 1 and 0 <= lookahead_frames < window_frames, "
