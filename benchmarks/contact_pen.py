@@ -33,11 +33,11 @@ def main() -> None:
     parser.add_argument("--sources", default="AJ,Kaya", help=f"of {', '.join(RIG_FOLDERS)}")
     parser.add_argument("--targets", default="Man", help="character names")
     parser.add_argument("--method", default="optimize")
-    parser.add_argument("--option", action="append", default=["lambda_sc=1"], metavar="K=V",
-                        help="the contact row's options (default lambda_sc=1)")  # fmt: skip
+    parser.add_argument("--option", action="append", default=[], metavar="K=V",
+                        help="options of the term's row (lambda_sc=1 unless given)")  # fmt: skip
     parser.add_argument("--clips", default=",".join(CLIPS))
     args = parser.parse_args()
-    with_term = dict(item.split("=", 1) for item in args.option)
+    with_term = {"lambda_sc": "1", **dict(item.split("=", 1) for item in args.option)}
     labels = ("copy", args.method, f"{args.method} + term")
     sources, targets = args.sources.split(","), args.targets.split(",")
     characters = {n: load_character(DATA / "characters" / f"{n}.npz") for n in sources + targets}
