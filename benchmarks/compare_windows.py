@@ -20,18 +20,34 @@ import csv
 import statistics
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]  # star evaluate's relative paths start here
 Key = tuple[str, str, str, str]
+"""A window: (subset, source motion, target character, start), the paths resolved."""
 
 
-def _rows(folder: Path, method: str) -> dict[Key, dict[str, str]]:
+def window_key(row: dict[str, str]) -> Key:
+    """The window of a windows.csv row; paths resolved, so runs that wrote them relative and
+    absolute (a ``--pairs`` run) still meet."""
+    source, target = ((ROOT / row[c]).resolve() for c in ("source_motion", "target_character"))
+    return row["subset"], str(source), str(target), row["start"]
+
+
+def read_rows(folder: Path, method: str) -> dict[Key, dict[str, str]]:
+    """The windows.csv rows of ``method`` in a ``star evaluate`` folder, by window."""
     if not (folder / "windows.csv").is_file():
         raise SystemExit(f"{folder}: no windows.csv (not a finished star evaluate folder)")
     with (folder / "windows.csv").open(newline="", encoding="utf-8") as stream:
-        return {
-            (r["subset"], r["source_motion"], r["target_character"], r["start"]): r
-            for r in csv.DictReader(stream)
-            if r["method"] == method
-        }
+        return {window_key(r): r for r in csv.DictReader(stream) if r["method"] == method}
+
+
+def groups(keys: list[Key]) -> dict[str, list[Key]]:
+    """The windows pooled, then per subset, then per target character."""
+    grouped: dict[str, list[Key]] = {"pooled": keys}
+    for key in keys:
+        grouped.setdefault(key[0], []).append(key)
+    for key in keys:
+        grouped.setdefault(Path(key[2]).stem, []).append(key)
+    return grouped
 
 
 def _mean(rows: dict[Key, dict[str, str]], keys: list[Key], column: str) -> float | None:
@@ -48,22 +64,18 @@ def main() -> None:
     parser.add_argument("--base", type=Path, required=True, help="a run with a copy row")
     parser.add_argument("runs", nargs="+", metavar="NAME=DIR[:METHOD]")
     args = parser.parse_args()
-    copy = _rows(args.base, "copy")
-    runs = {"base": _rows(args.base, "star")} if _rows(args.base, "star") else {}
+    copy = read_rows(args.base, "copy")
+    base = read_rows(args.base, "star")
+    runs = {"base": base} if base else {}
     for spec in args.runs:
         name, _, where = spec.partition("=")
         folder, _, method = where.partition(":")
-        runs[name] = _rows(Path(folder), method or "star")
+        runs[name] = read_rows(Path(folder), method or "star")
     keys = sorted(set(copy).intersection(*runs.values()))
-    groups: dict[str, list[Key]] = {"pooled": keys}
-    for key in keys:
-        groups.setdefault(key[0], []).append(key)
-    for key in keys:
-        groups.setdefault(Path(key[2]).stem, []).append(key)
     print(f"{len(keys)} windows in every run; Pen / Copy, MSE_lc / Copy, windows Pen > Copy\n")
     print("| group | windows | " + " | ".join(runs) + " |")
     print("|---|---|" + "---|" * len(runs))
-    for label, members in groups.items():
+    for label, members in groups(keys).items():
         pen_copy, mse_copy = _mean(copy, members, "pen"), _mean(copy, members, "mse_lc")
         with_pen = [k for k in members if copy[k]["pen"]]
         cells = []

@@ -18,23 +18,11 @@ import csv
 import statistics
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]  # star evaluate's relative paths start here
-Key = tuple[str, str, str, str]
-
-
-def _path(text: str) -> str:
-    return str((ROOT / text).resolve())
+from compare_windows import Key, groups, read_rows, window_key
 
 
 def _rows(folder: Path, method: str) -> dict[Key, dict[str, str]]:
-    if not (folder / "windows.csv").is_file():
-        raise SystemExit(f"{folder}: no windows.csv (not a finished star evaluate folder)")
-    with (folder / "windows.csv").open(newline="", encoding="utf-8") as stream:
-        rows = {
-            (r["subset"], _path(r["source_motion"]), _path(r["target_character"]), r["start"]): r
-            for r in csv.DictReader(stream)
-            if r["method"] == method
-        }
+    rows = read_rows(folder, method)
     if not rows:
         raise SystemExit(f"{folder}: no {method!r} rows")
     if not any(r["self_contacts"] for r in rows.values()):
@@ -83,20 +71,14 @@ def main() -> None:
     keys = sorted(set.intersection(*(set(rows) for name, rows in runs.items() if name != "gt")))
     if args.windows is not None:
         with args.windows.open(newline="", encoding="utf-8") as stream:
-            listed = {(r["subset"], _path(r["source_motion"]), _path(r["target_character"]),
-                       r["start"]) for r in csv.DictReader(stream)}  # fmt: skip
+            listed = {window_key(r) for r in csv.DictReader(stream)}
         keys = [k for k in keys if k in listed]
-    groups: dict[str, list[Key]] = {"pooled": keys}
-    for key in keys:
-        groups.setdefault(key[0], []).append(key)
-    for key in keys:
-        groups.setdefault(Path(key[2]).stem, []).append(key)
     reference = runs[args.reference]
     print(f"{len(keys)} windows; per row: recall, precision, Pen %, MSE_lc, windows with Pen "
           f"above {args.reference}'s (gt: its windows with GT only)\n")  # fmt: skip
     print("| group | windows | source events | " + " | ".join(runs) + " |")
     print("|---|---|---|" + "---|" * len(runs))
-    for label, members in groups.items():
+    for label, members in groups(keys).items():
         events = sum(int(float(reference[k]["self_contacts"] or 0)) for k in members)
         cells = []
         for rows in runs.values():
