@@ -24,6 +24,17 @@ def _inputs(B: int = 2, T: int = 7, seed: int = 0, dtype: torch.dtype = torch.fl
     return q, shape_a, shape_b
 
 
+def _raw_output(net: StarNet, *inputs: torch.Tensor) -> torch.Tensor:
+    """The decoder's output o (before decoding) on one forward pass."""
+    seen = []
+    hook = net.decoder.register_forward_hook(lambda _module, _args, o: seen.append(o))
+    try:
+        net(*inputs)
+    finally:
+        hook.remove()
+    return seen[0]
+
+
 def _random_stats(seed: int = 1, dtype: torch.dtype = torch.float32):
     g = torch.Generator().manual_seed(seed)
     mean = torch.randn(22, 4, generator=g, dtype=dtype) * 0.3
@@ -44,7 +55,7 @@ def test_shapes_on_train_and_test_window_lengths() -> None:
     for T in (60, 120):
         q, sa, sb = _inputs(B=1, T=T)
         with torch.no_grad():
-            assert net.raw_output(q, sa, sb).shape == (1, T, 10, 4)
+            assert _raw_output(net, q, sa, sb).shape == (1, T, 10, 4)
             assert net(q, sa, sb).shape == (1, T, 22, 4)
 
 
@@ -217,7 +228,7 @@ def test_rot6d_flag_decodes_6d_rotations() -> None:
     net = _net(ModelConfig(use_rot6d=True, identity_decoder_bias=True))
     q, sa, sb = _inputs()
     with torch.no_grad():
-        assert net.raw_output(q, sa, sb).shape == (2, 7, 10, 6)
+        assert _raw_output(net, q, sa, sb).shape == (2, 7, 10, 6)
         net.decoder.out.weight.zero_()
         torch.testing.assert_close(net(q, sa, sb), q, atol=1e-6, rtol=0.0)
 
@@ -306,7 +317,7 @@ def test_the_build_gain_scales_each_targets_residual_angle_by_its_gain() -> None
     shape_a, shape_b = torch.full((2, 3), 0.05), torch.tensor([[0.04] * 3, [0.09] * 3])
     gains = net.build_gains(shape_b)
     assert 0 < gains[0] < 1 < gains[1] < 2
-    o = net.raw_output(q, shape_a, shape_b)
+    o = _raw_output(net, q, shape_a, shape_b)
     angle = quat_angle(net.decode_delta(o))  # (B, T, 10)
     out = net(q, shape_a, shape_b)[:, :, list(LIMB_JOINTS)]
     scaled = quat_angle(quat_mul(quat_inverse(q[:, :, list(LIMB_JOINTS)]), out))

@@ -515,44 +515,19 @@ class StarNet(nn.Module):
         C = x.shape[-1]
         return self.spatial_encoder(x.reshape(B * T, K, C)).view(B, T, K, C)
 
-    def raw_output(
-        self,
-        q_a: Tensor,
-        shape_a: Tensor,
-        shape_b: Tensor,
-        *,
-        mask: Tensor | None = None,
-        shape_index: Tensor | None = None,
-    ) -> Tensor:
-        """The decoder output o before decoding, for tests and diagnostics.
+    def temporal_features(self, x: Tensor, mask: Tensor | None) -> Tensor:
+        """Each joint's sequence of fused features through the temporal encoder.
 
         Args:
-            q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z).
-            shape_a, shape_b: (B, D) shape codes of characters A and B (PCT global
-                features, D = 1024, or build descriptors); or (G, D) with ``shape_index``.
+            x: (B, T, 22, fused_channels) spatial-encoder output (``spatial_features``).
             mask: (B, T) bool, True on valid frames; None when every frame is valid.
-            shape_index: optional (B,) int64 row of the shape features of each item. The
-                shape encoder runs on all G rows, so its BatchNorm sees the same batch in a
-                data-parallel process (its slice of a global batch of G) as in one process.
         Returns:
-            (B, T, 10, 4) stats-space quaternions on ``LIMB_JOINTS``, or (B, T, 10, 6) 6D
-            rotations with ``use_rot6d``.
-        Raises:
-            ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
+            (B, T, 22, fused_channels) temporal-encoder output, the decoder's input.
         """
-        _check_inputs(q_a, shape_a, shape_b, mask, self.config.shape_feature_dim, shape_index)
-        B, T, K, _ = q_a.shape
-        f_q = self.quat_features(q_a)
-        # Two calls, as [C]: in training mode BatchNorm sees A's and B's batches separately.
-        f_a, f_b = self.shape_encoder(shape_a), self.shape_encoder(shape_b)
-        if shape_index is not None:
-            f_a, f_b = f_a[shape_index], f_b[shape_index]
-        x = self.spatial_features(f_q, f_a, f_b)  # (B, T, K, C)
-        C = x.shape[-1]
+        B, T, K, C = x.shape
         x = x.transpose(1, 2).reshape(B * K, T, C)  # one sequence of frames per joint
         key_valid = None if mask is None else mask.repeat_interleave(K, dim=0)  # (B * K, T)
-        x = self.temporal_encoder(x, key_valid).view(B, K, T, C).transpose(1, 2)
-        return self.decoder(x)
+        return self.temporal_encoder(x, key_valid).view(B, K, T, C).transpose(1, 2)
 
     def decode_delta(self, o: Tensor) -> Tensor:
         """Raw output -> unit ΔQ on the limb joints (Decision 3).
@@ -614,15 +589,27 @@ class StarNet(nn.Module):
     ) -> Tensor:
         """Retarget local rotations from character A to character B.
 
-        Args: as ``raw_output`` (``q_a`` with the root included; any T).
-
+        Args:
+            q_a: (B, T, 22, 4) raw source quaternions (w, x, y, z), the root included; any T.
+            shape_a, shape_b: (B, D) shape codes of characters A and B (PCT global
+                features, D = 1024, or build descriptors); or (G, D) with ``shape_index``.
+            mask: (B, T) bool, True on valid frames; None when every frame is valid.
+            shape_index: optional (B,) int64 row of the shape features of each item. The
+                shape encoder runs on all G rows, so its BatchNorm sees the same batch in a
+                data-parallel process (its slice of a global batch of G) as in one process.
         Returns:
             (B, T, 22, 4) Q_B; equal to Q_A bit-exactly outside ``LIMB_JOINTS``.
         Raises:
             ValueError: on wrong shapes, a non-bool mask or a clip with no valid frame.
         """
-        o = self.raw_output(q_a, shape_a, shape_b, mask=mask, shape_index=shape_index)
+        _check_inputs(q_a, shape_a, shape_b, mask, self.config.shape_feature_dim, shape_index)
+        f_q = self.quat_features(q_a)
+        # Two calls, as [C]: in training mode BatchNorm sees A's and B's batches separately.
+        f_a, f_b = self.shape_encoder(shape_a), self.shape_encoder(shape_b)
         gains = self.build_gains(shape_b)
-        if gains is not None and shape_index is not None:
-            gains = gains[shape_index]
+        if shape_index is not None:
+            f_a, f_b = f_a[shape_index], f_b[shape_index]
+            gains = None if gains is None else gains[shape_index]
+        x = self.spatial_features(f_q, f_a, f_b)
+        o = self.decoder(self.temporal_features(x, mask))  # (B, T, 10, 4 or 6)
         return self.compose(q_a, self.residual(o, gains))
