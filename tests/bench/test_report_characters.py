@@ -11,6 +11,7 @@ import pytest
 from tests.retarget._files import write_npz
 
 from star_retarget.bench import (
+    Evaluation,
     Pair,
     PairResult,
     WindowResult,
@@ -115,7 +116,7 @@ def test_a_method_against_itself_is_never_above(tmp_path: Path) -> None:
 
 def test_report_md_has_a_row_per_character_and_each_json_its_characters(tmp_path: Path) -> None:
     results = _results(tmp_path)
-    write_report(results, ["copy", "gt"], tmp_path, "a title", baseline="gt")
+    write_report(Evaluation(results, ["copy", "gt"], "a title"), tmp_path, baseline="gt")
     markdown = (tmp_path / "report.md").read_text(encoding="utf-8")
     assert "## Per target character (copy, pooled)" in markdown
     # gt's Pen on Tall: mean of .2 .2 .1 .1 .2 = 16 %, so the ratio is 20 / 16.
@@ -150,5 +151,5 @@ def test_pen_vs_build_is_written_with_a_baseline_only(tmp_path: Path) -> None:
 def test_one_pair_is_one_pair(tmp_path: Path) -> None:
     # Issue 34: "(1 pairs)".
     results = [_result("A", tmp_path / "Tall.npz", [_window(0, 0.10, 0.01)])]
-    write_report(results, ["copy"], tmp_path, "a title")
+    write_report(Evaluation(results, ["copy"], "a title"), tmp_path)
     assert "## A (1 pair)" in (tmp_path / "report.md").read_text(encoding="utf-8")

@@ -9,6 +9,7 @@ import numpy as np
 from PIL import Image
 
 from star_retarget.bench.definition import Pair
+from star_retarget.bench.report import Evaluation
 from star_retarget.bench.runner import Runner
 from star_retarget.data.humanoid import SLIM, STOUT, make_humanoid
 from star_retarget.render.raster import gl_unavailable, is_red
@@ -27,7 +28,8 @@ def test_the_worst_windows_get_a_still_and_a_viewer(tmp_path: Path) -> None:
     worst_pen = max(w.pen for w in results[0].methods["copy"])
     assert worst_pen > 0.01
     out = tmp_path / "report"
-    written = write_html_report(results, ["copy"], out, "a title", notes=["a note"], num_worst=5)
+    evaluation = Evaluation(results, ["copy"], "a title", notes=["a note"])
+    written = write_html_report(evaluation, out, num_worst=5)
     assert written == [out / "report.html", out / "views" / "1", out / "views" / "2"]  # one a pair
     page = (out / "report.html").read_text()
     assert "<h1>a title</h1>" in page and "<p>a note</p>" in page

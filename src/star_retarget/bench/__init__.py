@@ -16,6 +16,7 @@ from .plots import write_plots
 from .report import (
     PAPER_TABLE_1,
     SOURCE_ROW,
+    Evaluation,
     Summary,
     report_json,
     summarize,
@@ -32,6 +33,7 @@ __all__ = [
     "PAPER_TABLE_1",
     "SOURCE_ROW",
     "Benchmark",
+    "Evaluation",
     "Pair",
     "PairResult",
     "PenComparison",

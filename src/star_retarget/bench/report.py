@@ -34,6 +34,7 @@ from .runner import PairResult, WindowResult
 __all__ = [
     "PAPER_TABLE_1",
     "SOURCE_ROW",
+    "Evaluation",
     "Summary",
     "report_json",
     "summarize",
@@ -50,6 +51,23 @@ PAPER_TABLE_1: dict[str, tuple[float | None, float | None, float | None, float]]
     "copy": (0.0308, 0.0102, 11.23, 7.66),
     "star": (0.0368, 0.0174, 7.99, 10.66),
 }
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What one ``star evaluate`` run reports, in every format it writes.
+
+    Attributes:
+        results: one per pair, every method's windows in each.
+        methods: the method rows; the first is report.json's and the HTML report's.
+        title: the report's heading.
+        notes: paragraphs under it (methods, pairs, settings, time).
+    """
+
+    results: Sequence[PairResult]
+    methods: Sequence[str]
+    title: str
+    notes: Sequence[str] = ()
 
 
 @dataclass(frozen=True)
@@ -386,27 +404,25 @@ def _markdown(
 
 
 def write_report(
-    results: Sequence[PairResult],
-    methods: Sequence[str],
-    out_dir: str | os.PathLike,
-    title: str,
-    notes: Sequence[str] = (),
-    baseline: str | None = None,
+    evaluation: Evaluation, out_dir: str | os.PathLike, baseline: str | None = None
 ) -> list[Path]:
     """Write report.md (all methods) and report.json (``methods[0]``), plus report_NAME.json
     for every other method; atomically.
 
     Args:
+        evaluation: the run's results, methods, title and notes.
+        out_dir: the report folder.
         baseline: the method each one's per-character Pen is compared with, window by window
             (``star evaluate``'s first ``--baseline``), or None.
 
     Returns:
         the written paths.
     """
+    results, methods = evaluation.results, evaluation.methods
     out = Path(out_dir)
     written = [out / "report.md", out / "report.json"]
     with atomic_write(written[0], "w") as stream:
-        stream.write(_markdown(results, methods, title, notes, baseline))
+        stream.write(_markdown(results, methods, evaluation.title, evaluation.notes, baseline))
     for i, method in enumerate(methods):
         path = written[1] if i == 0 else out / f"report_{method}.json"
         with atomic_write(path, "w") as stream:

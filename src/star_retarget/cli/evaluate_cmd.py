@@ -25,6 +25,7 @@ from ..bench import (
     DEFAULT_BENCHMARK,
     GT_METHOD,
     LOCK_SUFFIX,
+    Evaluation,
     Runner,
     benchmark_pairs,
     load_benchmark,
@@ -207,16 +208,16 @@ def run(args: argparse.Namespace) -> int:
     ]
     args.out.mkdir(parents=True, exist_ok=True)
     baseline = args.baseline[0] if args.baseline else None  # per-character Pen compares to it
-    written = write_report(results, methods, args.out, title, notes, baseline)
+    evaluation = Evaluation(results, methods, title, notes)
+    written = write_report(evaluation, args.out, baseline)
     write_pairs_csv(pairs, args.out / "pairs.csv")
     write_windows_csv(results, methods, args.out / "windows.csv")
     written += [args.out / "pairs.csv", args.out / "windows.csv"]
     if not args.no_plots:
         written += write_plots(results, methods, args.out, baseline)
     written += write_html_report(
-        results, methods, args.out, title, notes=notes, num_worst=max(args.views, 0),
-        checkpoint=args.checkpoint,
-    )  # fmt: skip
+        evaluation, args.out, num_worst=max(args.views, 0), checkpoint=args.checkpoint
+    )
     for subset, n in counts.items():
         log.info("%s: %d pairs", subset, n)
     log.info(

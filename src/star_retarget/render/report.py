@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bench.report import SOURCE_ROW, Summary, summarize
+from ..bench.report import SOURCE_ROW, Evaluation, Summary, summarize
 from ..bench.runner import GT_METHOD, PairResult
 from ..io import load_character, load_motion
 from ..io._atomic import atomic_write
@@ -118,29 +118,27 @@ def _window_section(
 
 
 def write_html_report(
-    results: Sequence[PairResult],
-    methods: Sequence[str],
+    evaluation: Evaluation,
     out_dir: str | os.PathLike,
-    title: str,
     *,
-    notes: Sequence[str] = (),
     num_worst: int = 5,
     checkpoint: str | os.PathLike | None = None,
 ) -> list[Path]:
     """Write report.html, and for the worst windows views/K/still.png and views/K/viewer/.
 
     Args:
-        results, methods, title, notes: as ``write_report``.
+        evaluation: the run's results, methods, title and notes (as ``write_report``).
         out_dir: the report folder (the plots, if written there, are shown).
         num_worst: how many of ``methods[0]``'s most penetrating windows to show.
         checkpoint: for methods that need one.
     Returns:
         the written paths (report.html and each window's folder).
     """
+    results, methods = evaluation.results, evaluation.methods
     out = Path(out_dir)
     reason = gl_unavailable() if num_worst else None
-    parts = [f"<h1>{html.escape(title)}</h1>"]
-    parts += [f"<p>{html.escape(note)}</p>" for note in notes]
+    parts = [f"<h1>{html.escape(evaluation.title)}</h1>"]
+    parts += [f"<p>{html.escape(note)}</p>" for note in evaluation.notes]
     parts += ["<h2>Average (pooled over all windows)</h2>", _table(results, methods)]
     for plot in ("penetration_per_frame.png", "trajectory.png", "pen_vs_build.png"):
         if (out / plot).is_file():
@@ -165,7 +163,7 @@ def write_html_report(
     )
     page = (
         '<!doctype html><html lang="en"><head><meta charset="utf-8">'
-        f"<title>{html.escape(title)}</title><style>{style}</style></head>"
+        f"<title>{html.escape(evaluation.title)}</title><style>{style}</style></head>"
         f"<body>{''.join(parts)}</body></html>\n"
     )
     with atomic_write(written[0], "w") as stream:
