@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import logging
 import multiprocessing.pool
 from pathlib import Path
 
@@ -37,7 +38,8 @@ def _pairs(data: Path) -> list[Pair]:
     ]
 
 
-def test_workers_reproduce_the_in_process_results_in_order(shared_data: Path) -> None:
+def test_workers_reproduce_the_in_process_results_in_order(shared_data: Path, caplog) -> None:
+    caplog.set_level(logging.INFO, "star_retarget.data.progress")
     pairs = _pairs(shared_data)
     make_runner = functools.partial(Runner, ["gt", "copy"], fps=60.0)
     # Workers run one torch thread; so does the reference here, because a float64 mean over
@@ -48,8 +50,10 @@ def test_workers_reproduce_the_in_process_results_in_order(shared_data: Path) ->
         alone = run_pairs(pairs, make_runner, workers=1, progress=False)
     finally:
         torch.set_num_threads(threads)
-    pooled = run_pairs(pairs, make_runner, workers=2, progress=False)
+    pooled = run_pairs(pairs, make_runner, workers=2)
     assert [r.pair for r in pooled] == pairs
+    # Off a terminal (pytest's stderr) the progress is lines; the last is the whole run's.
+    assert caplog.records[-1].getMessage().startswith("evaluate: pair 4/4 (100.0 %), ")
     numbers = ("start", "mse", "mse_lc", "mse_sq", "pen")
     for a, b in zip(alone, pooled, strict=True):
         assert a.methods.keys() == b.methods.keys()

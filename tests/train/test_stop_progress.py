@@ -59,6 +59,17 @@ def test_off_a_terminal_progress_is_lines_with_loss_rate_and_eta(caplog) -> None
     assert lines[-1].endswith("ETA 0 s")
 
 
+def test_progress_counts_several_steps_at_once_and_prints_counts_whole(caplog) -> None:
+    caplog.set_level(logging.INFO, "star_retarget.data.progress")
+    progress = StepProgress(2500, desc="retarget", every_s=0.0, unit="clip")
+    progress.update({"skipped": 1234}, count=2000)
+    progress.update({"skipped": 1234, "failed": 3}, count=500)
+    progress.close()
+    lines = [r.getMessage() for r in caplog.records]
+    assert lines[0].startswith("retarget: clip 2000/2500 (80.0 %), skipped 1234, ")
+    assert lines[1].startswith("retarget: clip 2500/2500 (100.0 %), skipped 1234, failed 3, ")
+
+
 def test_track_yields_every_item_and_says_how_many(caplog) -> None:
     caplog.set_level(logging.INFO, "star_retarget.data.progress")
     assert list(track([1, 2, 3], "encode clips", "clip")) == [1, 2, 3]

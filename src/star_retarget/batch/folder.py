@@ -27,11 +27,11 @@ from datetime import UTC, datetime
 from importlib.metadata import version
 from pathlib import Path
 
-from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from .. import io
 from ..core import Character
+from ..data.progress import StepProgress
 from ..errors import StarError, StarInputError
 from ..retarget.api import OUTPUT_FORMATS
 from ..retarget.footlock import check_feet_mode
@@ -264,7 +264,7 @@ def retarget_folder(
         jobs: worker processes (Ray: actors); None: the cores (Ray: the cluster's CPUs).
         executor: "local" or "ray" (the ``ray`` extra).
         address: the Ray cluster to use, or None to start a local one.
-        progress: show a tqdm bar on stderr (only when stderr is a terminal).
+        progress: show the clips done on stderr (a bar on a terminal, else a line every 30 s).
         inputs: other files read (a ``--joint-map``), which no output may replace.
     Returns:
         One ``BatchItem`` per input file and target, in path order, targets in turn.
@@ -337,19 +337,16 @@ def retarget_folder(
 
 
 def _progress(results: Iterator, total: int, skipped: int, show: bool) -> Iterator:
-    """The results, with a bar of clips done, clips/s and ETA; failures as a postfix."""
+    """The results, with the clips done, clips/s and ETA; skipped and failed clips beside."""
     failed = 0
     with logging_redirect_tqdm():
-        bar = tqdm(total=total, desc="retarget", unit="clip", disable=None if show else True)
-        if skipped:
-            bar.set_postfix(skipped=skipped)
+        bar = StepProgress(total, desc="retarget", enabled=show, unit="clip")
         try:
             for index, result in results:
                 yield index, result
                 failed += result.error is not None
-                if failed:
-                    bar.set_postfix(skipped=skipped, failed=failed)
-                bar.update()
+                counts = {"skipped": skipped} if skipped else {}
+                bar.update(counts | ({"failed": failed} if failed else {}))
         finally:
             bar.close()
 

@@ -14,8 +14,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 
+from ..data.progress import StepProgress
 from .definition import Pair
 from .runner import PairResult, Runner
 
@@ -77,11 +77,11 @@ def run_pairs(
         make_runner: builds a configured ``Runner`` (picklable, e.g. a ``functools.partial``
             of ``Runner``); called once per worker process, or once here when ``workers`` is 1.
         workers: processes; 1 runs in this process on torch's current thread count.
-        progress: show a progress bar (pairs done).
+        progress: show the pairs done (a bar on a terminal, else a line every 30 s).
     Raises:
         StarInputError: as ``Runner.run``, from whichever pair failed first.
     """
-    bar = tqdm(total=len(pairs), desc="evaluate", unit="pair", disable=None if progress else True)
+    bar = StepProgress(len(pairs), desc="evaluate", enabled=progress, unit="pair")
     tasks = _tasks(pairs)
     if workers <= 1 or len(tasks) <= 1:
         runner = make_runner()
@@ -99,7 +99,7 @@ def run_pairs(
     try:
         for indices, results in pool.imap_unordered(_run_task, jobs):
             results_by_index.update(zip(indices, results, strict=True))
-            bar.update(len(indices))
+            bar.update(count=len(indices))
         # Done: the workers exit on their own and run their finalizers. A terminated worker
         # leaves its semaphores (tqdm's lock, made by the optimize method's progress bar)
         # registered, and the resource tracker warned of them at exit.

@@ -1,5 +1,5 @@
-"""Progress of a long loop (training steps, the clips a training set encodes): a bar with the
-loss, the rate and the ETA.
+"""Progress of a long loop (training steps, the clips a training set encodes, the pairs a
+benchmark evaluates, the clips a batch retargets): a bar with the loss, the rate and the ETA.
 
 On a terminal, a tqdm bar on stderr (its rate and ETA, the loss in its postfix). Off a
 terminal (a pipe, a log file, a batch system) a bar would be ``\\r``-separated noise, so a
@@ -64,11 +64,13 @@ class StepProgress:
         self.started = self.last_line = time.perf_counter()
         self.postfix: dict[str, str] = {}
 
-    def update(self, postfix: Mapping[str, float] | None = None) -> None:
-        """One more step, with its figures (the loss first)."""
-        self.done += 1
-        self.postfix = {k: f"{v:.3g}" for k, v in (postfix or {}).items()}
-        self.bar.update()
+    def update(self, postfix: Mapping[str, float] | None = None, count: int = 1) -> None:
+        """``count`` more steps, with the figures after them (the loss first)."""
+        self.done += count
+        self.postfix = {
+            k: f"{v}" if isinstance(v, int) else f"{v:.3g}" for k, v in (postfix or {}).items()
+        }
+        self.bar.update(count)
         self.bar.set_postfix(self.postfix, refresh=False)
         now = time.perf_counter()
         if self.lines and (now - self.last_line >= self.every_s or self.done == self.total):
