@@ -66,6 +66,7 @@ def run_pairs(
     make_runner: Callable[[], Runner],
     workers: int = 1,
     progress: bool = True,
+    on_result: Callable[[PairResult], None] | None = None,
 ) -> list[PairResult]:
     """Every pair's result, in the order of ``pairs``.
 
@@ -78,6 +79,8 @@ def run_pairs(
             of ``Runner``); called once per worker process, or once here when ``workers`` is 1.
         workers: processes; 1 runs in this process on torch's current thread count.
         progress: show the pairs done (a bar on a terminal, else a line every 30 s).
+        on_result: called here with each pair's result as it finishes (e.g.
+            ``PairStore.save``), in the order they finish.
     Raises:
         StarInputError: as ``Runner.run``, from whichever pair failed first.
     """
@@ -88,6 +91,8 @@ def run_pairs(
         results = []
         for pair in pairs:
             results.append(runner.run(pair))
+            if on_result is not None:
+                on_result(results[-1])
             bar.update()
         bar.close()
         return results
@@ -99,6 +104,8 @@ def run_pairs(
     try:
         for indices, results in pool.imap_unordered(_run_task, jobs):
             results_by_index.update(zip(indices, results, strict=True))
+            for result in results if on_result is not None else ():
+                on_result(result)
             bar.update(count=len(indices))
         # Done: the workers exit on their own and run their finalizers. A terminated worker
         # leaves its semaphores (tqdm's lock, made by the optimize method's progress bar)

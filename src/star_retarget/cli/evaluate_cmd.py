@@ -16,15 +16,18 @@ import functools
 import logging
 import os
 import time
+from importlib.metadata import version
 from pathlib import Path
 
 import torch
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from ..batch.manifest import file_sha256
 from ..bench import (
     DEFAULT_BENCHMARK,
     GT_METHOD,
     LOCK_SUFFIX,
+    Benchmark,
     Evaluation,
     Runner,
     benchmark_pairs,
@@ -37,10 +40,11 @@ from ..bench import (
     write_report,
     write_windows_csv,
 )
+from ..bench.store import PairStore
 from ..errors import StarError, StarInputError
 from ..render.report import write_html_report
 from ..retarget.footlock import FEET_MODES
-from ..retarget.methods import METHODS
+from ..retarget.methods import METHODS, default_checkpoint
 from ..retarget.root import BENCHMARK_ROOT, ROOT_POLICIES
 from .method_options import add_method_options, method_options
 
@@ -121,6 +125,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="worst windows in report.html, each a still and a viewer page (default 5; 0: none)",
     )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the pairs a killed run with the same settings finished in --out"
+        " (OUT/finished_pairs/) and run only the rest",
+    )
 
 
 def _select(pairs: list, subsets: str | None, max_pairs: int | None) -> list:
@@ -142,6 +152,30 @@ def _select(pairs: list, subsets: str | None, max_pairs: int | None) -> list:
                 kept.append(pair)
         pairs = kept
     return pairs
+
+
+def _settings(
+    args: argparse.Namespace, methods: list[str], benchmark: Benchmark
+) -> dict[str, object]:
+    """What decides a pair's numbers, for ``PairStore`` (not which pairs, nor the cores)."""
+    checkpoints = {args.checkpoint} if args.checkpoint is not None else {
+        default_checkpoint(split_lock(name)[0]) for name in methods if name != GT_METHOD
+    }  # fmt: skip
+    # A missing file has no digest; the method says so when it loads it.
+    models = {str(path): file_sha256(path) if Path(path).is_file() else None
+              for path in checkpoints if path is not None}  # fmt: skip
+    return {
+        "methods": methods,
+        "options": method_options(args),
+        "models": models,
+        "benchmark": [benchmark.name, benchmark.version],
+        "data": None if args.pairs is not None else str(args.data.resolve()),
+        "lbs_skeleton": args.lbs_skeleton,
+        "root": args.root,
+        "pen": not args.no_pen,
+        "self_contacts": args.self_contacts,
+        "version": version("star-retarget"),
+    }
 
 
 def _cpu_seconds() -> float:
@@ -190,9 +224,15 @@ def run(args: argparse.Namespace) -> int:
         pen=not args.no_pen,
         self_contacts=args.self_contacts,
     )
+    store = PairStore(args.out, _settings(args, methods, benchmark), args.resume)
+    finished = {i: r for i, pair in enumerate(pairs) if (r := store.load(pair)) is not None}
+    if args.resume:
+        log.info("resuming: %d of %d pairs finished before", len(finished), len(pairs))
+    todo = [pair for i, pair in enumerate(pairs) if i not in finished]
     started, cpu_started = time.perf_counter(), _cpu_seconds()
     with logging_redirect_tqdm():
-        results = run_pairs(pairs, make_runner, workers=args.threads)
+        new = iter(run_pairs(todo, make_runner, args.threads, on_result=store.save) if todo else [])
+    results = [finished[i] if i in finished else next(new) for i in range(len(pairs))]
     elapsed = time.perf_counter() - started
     cpu = _cpu_seconds() - cpu_started
     counts = {}
@@ -204,7 +244,8 @@ def run(args: argparse.Namespace) -> int:
         + f". LBS skeleton: {args.lbs_skeleton}. Root: {args.root}."
         + (" Pen not computed." if args.no_pen else "")
         + f" {elapsed:.0f} s wall, {cpu:.0f} s CPU,"
-        f" {args.threads} cores.",
+        f" {args.threads} cores."
+        + (f" {len(finished)} pairs resumed from an earlier run." if finished else ""),
     ]
     args.out.mkdir(parents=True, exist_ok=True)
     baseline = args.baseline[0] if args.baseline else None  # per-character Pen compares to it
@@ -221,9 +262,10 @@ def run(args: argparse.Namespace) -> int:
     for subset, n in counts.items():
         log.info("%s: %d pairs", subset, n)
     log.info(
-        "evaluated %d pairs in %.0f s; wrote %s",
-        len(pairs),
+        "evaluated %d pairs in %.0f s%s; wrote %s",
+        len(todo),
         elapsed,
+        f" ({len(finished)} more resumed)" if finished else "",
         ", ".join(p.name for p in written),
     )
     return 0
