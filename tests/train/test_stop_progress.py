@@ -19,13 +19,19 @@ from .test_train import _config, _log
 
 
 def test_a_signal_is_a_request_until_stop_delivers_it() -> None:
-    with StopRequest() as stop:
-        assert not stop.requested()
-        signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt yet: the step goes on
-        assert stop.requested() and stop.signum == signal.SIGINT
-        with pytest.raises(KeyboardInterrupt):
-            stop.stop()  # the previous handler (Python's) raises it now
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Python's own handler before, as `star train` starts: not whatever the launching shell
+    # (a background job ignores SIGINT) or an earlier test in this process left installed.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with StopRequest() as stop:
+            assert not stop.requested()
+            signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt yet: the step goes on
+            assert stop.requested() and stop.signum == signal.SIGINT
+            with pytest.raises(KeyboardInterrupt):
+                stop.stop()  # the previous handler (Python's) raises it now
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_sigterm_reaches_the_previous_handler_and_a_second_signal_stops_at_once() -> None:
