@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -27,6 +28,16 @@ def _isolated_shape_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch)
     user's cache. Subprocesses inherit the variable."""
     monkeypatch.setenv("STAR_CACHE_DIR", str(tmp_path_factory.mktemp("star_cache")))
     monkeypatch.delenv("STAR_NO_CACHE", raising=False)
+
+
+@pytest.fixture
+def python_sigint():
+    """SIGINT handled by Python's own handler (a KeyboardInterrupt), as a ``star`` process
+    starts, for tests that deliver a real SIGINT: not the SIG_IGN a background job of a
+    non-interactive shell inherits, nor what an earlier test left. Restored after."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
 
 
 def fresh_user_env(root: Path) -> dict[str, str]:

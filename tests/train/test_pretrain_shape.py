@@ -63,7 +63,9 @@ def test_batchnorm_recalibration_gives_the_data_statistics() -> None:
 
 
 @pytest.mark.slow
-def test_ctrl_c_writes_a_state_that_resumes_the_same_run(tmp_path, monkeypatch) -> None:
+def test_ctrl_c_writes_a_state_that_resumes_the_same_run(
+    tmp_path, monkeypatch, python_sigint
+) -> None:
     # Issue 34: Ctrl-C (and SIGTERM) write a resumable state first; --resume continues the
     # very same run: the same weights bit for bit as a run never stopped.
     import signal

@@ -18,20 +18,14 @@ from star_retarget.train.stop import StopRequest
 from .test_train import _config, _log
 
 
-def test_a_signal_is_a_request_until_stop_delivers_it() -> None:
-    # Python's own handler before, as `star train` starts: not whatever the launching shell
-    # (a background job ignores SIGINT) or an earlier test in this process left installed.
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        with StopRequest() as stop:
-            assert not stop.requested()
-            signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt yet: the step goes on
-            assert stop.requested() and stop.signum == signal.SIGINT
-            with pytest.raises(KeyboardInterrupt):
-                stop.stop()  # the previous handler (Python's) raises it now
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    finally:
-        signal.signal(signal.SIGINT, previous)
+def test_a_signal_is_a_request_until_stop_delivers_it(python_sigint) -> None:
+    with StopRequest() as stop:
+        assert not stop.requested()
+        signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt yet: the step goes on
+        assert stop.requested() and stop.signum == signal.SIGINT
+        with pytest.raises(KeyboardInterrupt):
+            stop.stop()  # the previous handler (Python's) raises it now
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_sigterm_reaches_the_previous_handler_and_a_second_signal_stops_at_once() -> None:
@@ -86,7 +80,7 @@ def test_track_yields_every_item_and_says_how_many(caplog) -> None:
 
 @pytest.mark.slow
 def test_ctrl_c_in_the_first_epoch_writes_a_state_that_resumes_the_same_curve(
-    tmp_path: Path, shared_data: Path, monkeypatch, caplog
+    tmp_path: Path, shared_data: Path, monkeypatch, caplog, python_sigint
 ) -> None:
     caplog.set_level(logging.INFO, "star_retarget.train")
     config = _config(shared_data, model=ModelConfig(), checkpoint_every=100)  # no regular save
