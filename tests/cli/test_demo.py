@@ -91,7 +91,7 @@ def test_demo_help_gives_the_real_checkpoint_default_and_the_method_table(capsys
     with pytest.raises(SystemExit):
         main(["demo", "--help"])
     text = capsys.readouterr().out
-    assert "default: the model shipped in the package, star_v2.safetensors" in " ".join(
+    assert "default: the model shipped in the package, star_v3.safetensors" in " ".join(
         text.split()
     )
     assert "(default: none)" not in text

@@ -101,8 +101,10 @@ def test_strength_scales_the_limb_correction_from_copy_to_the_network(shared_dat
     ).slice(0, 40)
 
     def rotations(method: str, **options) -> torch.Tensor:
-        return torch.tensor(retarget(motion, source, target, build_method(method, None, options))
-                            .rotations)  # fmt: skip
+        # star_v2 has no calibration: strength scales its raw correction, with no guard.
+        checkpoint = "star_v2.safetensors" if method == "star" else None
+        built = build_method(method, checkpoint, options)
+        return torch.tensor(retarget(motion, source, target, built).rotations)
 
     copy, full = rotations("copy"), rotations("star")
     assert torch.allclose(rotations("star", strength=0.0), copy, atol=1e-6)

@@ -5,7 +5,8 @@ Two kinds of file, both a safetensors table with JSON metadata (``io.safetensors
 - a **model** (``save_model`` / ``load_model``): the network's weights, its quaternion
   statistics (Decision 2: the network is meaningless without them) and, with the PCT shape
   code, the frozen PCT encoder (Decision 9) in float16; with the model config, the PCT's
-  provenance and a free-form card. What ``--method star`` loads, self-contained.
+  provenance, a free-form card and, optionally, how ``star`` applies the network's
+  correction (``Calibration``). What ``--method star`` loads, self-contained.
 - a **PCT shape encoder** (``save_pct`` / ``load_pct``): the encoder without its pretraining
   head, as ``star pretrain-shape`` writes it; ``pct_shape_v1`` ships in the package.
 
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from importlib import resources
 from importlib.metadata import version
 from pathlib import Path
@@ -37,6 +38,7 @@ from .star import StarNet
 
 __all__ = [
     "DEFAULT_MODEL",
+    "Calibration",
     "FORMAT_VERSION",
     "PRETRAINED_PCT",
     "LoadedModel",
@@ -47,6 +49,7 @@ __all__ = [
     "prefixed",
     "read_star_file",
     "resolve_model",
+    "save_calibrated",
     "save_model",
     "save_pct",
     "write_star_file",
@@ -56,7 +59,7 @@ FORMAT_VERSION = "1"
 KIND_MODEL, KIND_PCT = "star-model", "star-pct-encoder"
 # The packaged, self-pretrained PCT weights (Decision 9); see train/pretrain_shape.py.
 PRETRAINED_PCT = "pct_shape_v1.safetensors"
-DEFAULT_MODEL = "star_v2.safetensors"  # the model star and star_optimize load by default
+DEFAULT_MODEL = "star_v3.safetensors"  # the model star and star_optimize load by default
 
 
 def packaged_model(name: str) -> Path:
@@ -191,12 +194,66 @@ def save_model(
     write_star_file(path, KIND_MODEL, tensors, metadata)
 
 
-class LoadedModel:
-    """A model file's network (eval mode), frozen PCT (None with the descriptor encoder) and
-    metadata."""
+@dataclass(frozen=True)
+class Calibration:
+    """How ``star`` applies a model's correction: a model file's ``calibration`` metadata,
+    chosen after training (a file without one gets these defaults: the network as it is).
 
-    def __init__(self, net: StarNet, pct: PCT | None, metadata: dict[str, Any]) -> None:
+    Attributes:
+        correction_scale: the exponent s of Q_B = Q_A ⊗ ΔQ^s on the network's residual ΔQ
+            (``star``'s ``strength`` multiplies it), in (0, 2].
+        guard_ratio: a window keeps the correction only where its Pen is at most this x
+            Copy's, else it is Copy (``retarget.guard``), in (0, 1]; None: no guard.
+    """
+
+    correction_scale: float = 1.0
+    guard_ratio: float | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.correction_scale <= 2.0:
+            raise ValueError(f"correction_scale must be in (0, 2], got {self.correction_scale}")
+        if self.guard_ratio is not None and not 0.0 < self.guard_ratio <= 1.0:
+            raise ValueError(f"guard_ratio must be in (0, 1] or null, got {self.guard_ratio}")
+
+
+def save_calibrated(
+    source: str | os.PathLike,
+    path: str | os.PathLike,
+    calibration: Calibration,
+    card: Mapping[str, Any],
+) -> None:
+    """Write a copy of the model file ``source`` with ``calibration``: the same tensors and
+    metadata, a card that records the source file and ``card`` beside the source's card.
+
+    Raises:
+        StarInputError: if ``source`` is not a readable model file.
+    """
+    tensors, metadata = read_star_file(source, KIND_MODEL)
+    metadata = {
+        k: v for k, v in metadata.items() if k not in ("kind", "format_version", "star_version")
+    }
+    metadata["calibration"] = asdict(calibration)
+    metadata["card"] = {
+        **dict(card),
+        "calibrated_from": Path(source).name,
+        "source_card": metadata.get("card"),
+    }
+    write_star_file(path, KIND_MODEL, tensors, metadata)
+
+
+class LoadedModel:
+    """A model file's network (eval mode), frozen PCT (None with the descriptor encoder),
+    calibration and metadata."""
+
+    def __init__(
+        self,
+        net: StarNet,
+        pct: PCT | None,
+        metadata: dict[str, Any],
+        calibration: Calibration | None = None,
+    ) -> None:
         self.net, self.pct, self.metadata = net, pct, metadata
+        self.calibration = calibration or Calibration()
 
 
 def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> LoadedModel:
@@ -209,6 +266,7 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
     path = Path(path)
     tensors, metadata = read_star_file(path, KIND_MODEL)
     config = config_from_dict(ModelConfig, metadata.get("model_config"), f"{path} model_config")
+    calibration = config_from_dict(Calibration, metadata.get("calibration"), f"{path} calibration")
     # Checked on the meta device first: a config of absurd sizes allocates nothing.
     expected = meta_state(lambda: StarNet(config).state_dict(), path, "model_config")
     check_tensors(path, prefixed(tensors, "model."), expected, "model")
@@ -223,4 +281,4 @@ def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> L
     except RuntimeError as err:
         first = str(err).strip().splitlines()[0]
         raise StarInputError(path, f"the weights do not fit the network: {first}") from err
-    return LoadedModel(net.to(device).eval(), pct, metadata)
+    return LoadedModel(net.to(device).eval(), pct, metadata, calibration)

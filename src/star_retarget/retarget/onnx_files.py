@@ -137,6 +137,15 @@ def describe(model: LoadedModel, model_path: Path, shape_file: bool) -> dict[str
             "model_config": asdict(model.net.config),
         },
         "graphs": graphs,
+        "calibration": {
+            **asdict(model.calibration),
+            "how": (
+                "the graph gives the network's raw q_b; star then applies the model's correction "
+                "as q_a ⊗ (q_a⁻¹ ⊗ q_b)^correction_scale (a slerp from q_a) and, with a "
+                "guard_ratio, keeps it on a window only where its penetration rate is at most "
+                "guard_ratio x q_a's, else q_a (star_retarget.retarget.guard)"
+            ),
+        },
         "shape_code": code,
         "joints": list(CANONICAL_JOINTS),
         "parents": list(CANONICAL_PARENTS),

@@ -91,6 +91,7 @@ from ..losses import (
     self_contact_loss,
 )
 from ..metrics.self_contacts import CONTACT_FRACTION
+from .guard import guard_window
 from .methods import RetargetMethod, RetargetRequest, register_method
 
 __all__ = [
@@ -396,7 +397,7 @@ def _fit_window(
             candidates.append(q_b)
     if scorer is None:
         return candidates[0]
-    return _guard(candidates, q_copy.clone(), request.target_offsets, scorer)
+    return guard_window(candidates, q_copy.clone(), request.target_offsets, scorer)
 
 
 def _source_contacts(request: RetargetRequest, bodies: ContactBodies) -> Tensor | None:
@@ -423,19 +424,6 @@ def _window_events(
         if surfaces is not None and bool(contacts[:, p].any())
     ]
     return (body, touching) if touching else None
-
-
-@torch.no_grad()
-def _guard(
-    candidates: list[Tensor], q_copy: Tensor, offsets: Tensor, scorer: PenetrationScorer
-) -> Tensor:
-    """The first candidate (last iterate first, the warm start last) whose Pen is not above
-    Copy's, else Copy."""
-    copy_pen = float(scorer(q_copy, offsets).mean())
-    for q_b in candidates:
-        if float(scorer(q_b, offsets).mean()) <= copy_pen:
-            return q_b
-    return q_copy
 
 
 def _check_no_checkpoint(name: str, checkpoint: str | os.PathLike | None) -> None:

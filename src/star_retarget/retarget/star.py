@@ -9,6 +9,15 @@ it runs on any length; a long clip goes through in overlapping windows of
 ``window_frames`` whose residuals are cross-faded, which bounds memory (the temporal
 attention is quadratic in the window). Global motion is not learned (Decision 12).
 
+A model file may carry a ``Calibration``: the scale s of its correction, Q_B = Q_A ⊗ ΔQ^s,
+and a window guard (``retarget.guard``): each pass keeps its correction only where that
+lowers the pass's Pen to at most ``guard_ratio`` x Copy's, else the pass is Copy, so no
+window ends with more penetration than Copy and a correction that removes little is not
+paid for in MSE_lc. The guard scores each pass twice with the benchmark's own Pen (Copy and
+the correction), which is most of ``star``'s time on a long clip; ``--option guard=false``
+skips it. The packaged ``star_v3`` is ``star_v2``'s network with s = 1.6 and a ratio of 0.85
+(docs/results/shape-code.md: how both were chosen, and the pairs held out from the choice).
+
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
 instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
 near Copy, as in optimize, so the fit walks back the network's excess MSE_lc and keeps most of
@@ -25,8 +34,8 @@ optimize and Copy.
 ``runtime="onnxruntime"`` (``--runtime onnxruntime``) runs the network through onnxruntime
 on its ONNX graph (``onnx_runtime``) instead of PyTorch, the same Q_B to float32 rounding.
 
-The default model is the one shipped in the package (``model/weights/star_v2.safetensors``,
-with its model card ``star_v2.md``); ``checkpoint=`` takes another model file, a packaged
+The default model is the one shipped in the package (``model/weights/star_v3.safetensors``,
+with its model card ``star_v3.md``); ``checkpoint=`` takes another model file, a packaged
 one by its name (``star_v1.safetensors``).
 """
 
@@ -58,6 +67,7 @@ from ..model.file import (
     resolve_model,
 )
 from ..model.pct import SHAPE_SEED, encode_vertices
+from .guard import guard_window
 from .methods import RetargetMethod, RetargetRequest, register_method
 from .onnx_runtime import OnnxRetarget
 from .optimize import OptimizeConfig, optimize_rotations
@@ -100,8 +110,12 @@ class StarOptions:
     ``target_code`` is for ablations: ``own`` (the target's own shape code), ``zero`` (the
     code of a mesh-less rig), or a character file whose code every target is given instead.
     ``runtime`` runs the network in ``torch`` (default) or ``onnxruntime``. ``strength``
-    scales the network's limb correction: Q_B = Q_A ⊗ ΔQ^strength (a slerp from Q_A to the
-    network's Q_B), 0 gives Copy, 1 the network, above 1 extrapolates along the same rotation.
+    scales the model's limb correction: Q_B = Q_A ⊗ ΔQ^(strength · s), a slerp from Q_A along
+    the network's residual ΔQ, with s the model's ``Calibration.correction_scale`` (1 for a
+    model without one); 0 gives Copy, 1 the model's correction, above 1 extrapolates.
+    ``guard`` applies the model's window guard where it has one (``Calibration.guard_ratio``:
+    a window keeps its correction only where its Pen is at most that x Copy's, else Copy;
+    ``retarget.guard``); ``guard_ratio`` sets the ratio instead, for any model.
     """
 
     window_frames: int = 240  # frames per network pass of a long clip
@@ -109,6 +123,8 @@ class StarOptions:
     target_code: str = "own"
     runtime: str = "torch"  # or "onnxruntime" (``onnx_runtime``; the ``onnx`` extra)
     strength: float = 1.0
+    guard: bool = True
+    guard_ratio: float | None = None  # None: the model's own
 
     def __post_init__(self) -> None:
         if self.runtime not in RUNTIMES:
@@ -117,6 +133,8 @@ class StarOptions:
             raise ValueError("window_frames must be >= 3, overlap_frames in [0, window_frames / 2)")
         if not 0.0 <= self.strength <= 2.0:
             raise ValueError(f"strength must be in [0, 2], got {self.strength}")
+        if self.guard_ratio is not None and not 0.0 < self.guard_ratio <= 1.0:
+            raise ValueError(f"guard_ratio must be in (0, 1], got {self.guard_ratio}")
         if self.target_code not in ("own", "zero") and not Path(self.target_code).is_file():
             raise ValueError(
                 f"target_code must be 'own', 'zero' or a character file, got {self.target_code!r}"
@@ -192,7 +210,11 @@ class _Network:
 
     # No graph: star_optimize's steps backpropagate from this start, not through the network.
     @torch.no_grad()
-    def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
+    def windows(
+        self, request: RetargetRequest, options: StarOptions
+    ) -> tuple[list[tuple[int, int]], list[Tensor]]:
+        """The clip's network passes: their [start, stop) spans and each pass's raw
+        (W, 22, 4) Q_B, in the source's dtype."""
         q_a = request.source.rotations
         shape_a = self.shape_code(request.source_character)[None]
         shape_b = self.target_code(request.target_character, options.target_code)[None]
@@ -203,20 +225,33 @@ class _Network:
             ].to(q_a)
             for start, stop in spans
         ]
-        q_b = join_windows(q_a, spans, outputs)
-        if not bool(torch.isfinite(q_b).all()):
+        if not all(bool(torch.isfinite(q_b).all()) for q_b in outputs):
             # Finite weights can still overflow: one exponent bit flipped makes a weight 1e37.
             raise StarInputError(
                 self.path, "the network's output is not finite: the model file is corrupt"
             )
-        return q_b if options.strength == 1.0 else quat_slerp(q_a, q_b, options.strength)
+        return spans, outputs
+
+    def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
+        """(T, 22, 4) the network's raw Q_B of the clip (no calibration, no guard)."""
+        spans, outputs = self.windows(request, options)
+        return join_windows(request.source.rotations, spans, outputs)
+
+    def guard_ratio(self, options: StarOptions) -> float | None:
+        """The window guard's ratio for these options, None for no guard."""
+        if not options.guard:
+            return None
+        if options.guard_ratio is not None:
+            return options.guard_ratio
+        return self.model.calibration.guard_ratio
 
 
 @register_method("star", default_model=default_model, devices=("cpu", "cuda"))
 def build_star(
     checkpoint: str | os.PathLike | None, options: Mapping[str, object], device: torch.device
 ) -> RetargetMethod:
-    """STaR: Q_B = Q_A ⊗ ΔQ from the trained network (the packaged one by default).
+    """STaR: Q_B = Q_A ⊗ ΔQ^s from the trained network (the packaged one by default), s its
+    calibrated scale times ``strength``, guarded window by window where the model says so.
 
     Raises:
         StarInputError: for a missing, corrupt, truncated or mismatched model file, or a
@@ -224,9 +259,24 @@ def build_star(
     """
     settings = config_from_dict(StarOptions, options, "--option")
     network = _Network(checkpoint, device, settings.runtime)
+    scale = settings.strength * network.model.calibration.correction_scale
+    ratio = network.guard_ratio(settings)
+    scorers = PenetrationScorers()
 
     def run(request: RetargetRequest) -> Tensor:
-        return network(request, settings)
+        q_a = request.source.rotations
+        spans, outputs = network.windows(request, settings)
+        if ratio is None:
+            q_b = join_windows(q_a, spans, outputs)
+            return q_b if scale == 1.0 else quat_slerp(q_a, q_b, scale)
+        # Each pass is guarded on its own frames before the passes are cross-faded.
+        scorer = scorers(request.target_character)
+        kept = []
+        for (start, stop), q_b in zip(spans, outputs, strict=True):
+            q_copy = q_a[start:stop].clone()  # the result owns its frames, as a pass's do
+            q_b = q_b if scale == 1.0 else quat_slerp(q_copy, q_b, scale)
+            kept.append(guard_window([q_b], q_copy, request.target_offsets, scorer, ratio))
+        return join_windows(q_a, spans, kept)
 
     return run
 
@@ -243,7 +293,7 @@ def build_star_optimize(
 
     def run(request: RetargetRequest) -> Tensor:
         scorer = scorers(request.target_character) if config.guard else None
-        start = network(request, StarOptions())
+        start = network(request, StarOptions())  # the raw network, as it was trained
         return optimize_rotations(request, config, start=start, scorer=scorer, bodies=bodies)
 
     return run
