@@ -12,7 +12,10 @@ their ratio: docs/results/shape-code.md measures it).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import torch
+from threadpoolctl import threadpool_limits
 from torch import Tensor
 
 from ..data.scoring import PenetrationScorer
@@ -41,8 +44,33 @@ def guard_window(
     """
     if not 0.0 < ratio <= 1.0:
         raise ValueError(f"ratio must be in (0, 1], got {ratio}")
-    allowed = ratio * float(scorer(q_copy, offsets).mean())
-    for q_b in candidates:
-        if float(scorer(q_b, offsets).mean()) <= allowed:
+    if not candidates:
+        return q_copy
+    copy_pen, first_pen = _mean_pens([q_copy, candidates[0]], offsets, scorer)
+    allowed = ratio * copy_pen
+    if first_pen <= allowed:
+        return candidates[0]
+    for q_b in candidates[1:]:
+        if _mean_pens([q_b], offsets, scorer)[0] <= allowed:
             return q_b
     return q_copy
+
+
+def _mean_pens(clips: list[Tensor], offsets: Tensor, scorer: PenetrationScorer) -> list[float]:
+    """The mean Pen of each (W, 22, 4) clip, scored side by side, one OpenMP thread each.
+
+    As ``data.scoring.clip_pen``'s workers: on a busy machine a team of OpenMP threads in
+    the skinning and the k-d tree queries waits for its slowest member, one thread per clip
+    does not (``star demo``'s star step beside a benchmark run: 34.7 s with the default
+    threads, 3.6 s so); it is also how ``star evaluate``'s worker processes skin, on one
+    thread, so the guard sees the benchmark's numbers.
+    """
+
+    def score(rotations: Tensor) -> float:
+        with threadpool_limits(1, user_api="openmp"):
+            return float(scorer(rotations, offsets).mean())
+
+    if len(clips) == 1:
+        return [score(clips[0])]
+    with ThreadPoolExecutor(len(clips)) as pool:  # the k-d tree searches release the GIL
+        return list(pool.map(score, clips))
