@@ -93,3 +93,17 @@ def test_star_keeps_a_pass_only_where_its_pen_is_within_the_ratio(pitching_onto_
         assert torch.equal(rotations(clip), rotations(clip, guard_ratio=own))  # the model's
     assert kept[0, 1.0] or kept[120, 1.0]  # the network helps somewhere on this clip
     assert not kept[0, 1e-6] and not kept[120, 1e-6]
+
+
+def test_star_optimize_starts_from_the_raw_network_whatever_the_calibration(
+    pitching_onto_granny,
+) -> None:
+    motion, source, target = pitching_onto_granny
+    clip = motion.slice(0, 40)
+    options = {"steps": 3, "min_steps": 3}
+
+    def rotations(checkpoint: str) -> torch.Tensor:
+        method = build_method("star_optimize", checkpoint, options)
+        return torch.tensor(retarget(clip, source, target, method).rotations)
+
+    assert torch.equal(rotations("star_v3.safetensors"), rotations("star_v2.safetensors"))
