@@ -2,12 +2,21 @@
 model files."""
 
 from .config import ModelConfig
-from .file import LoadedModel, load_model, load_pct, save_model, save_pct
+from .file import (
+    Calibration,
+    LoadedModel,
+    load_model,
+    load_pct,
+    save_calibrated,
+    save_model,
+    save_pct,
+)
 from .pct import PCT, encode_shape, pct_from_pytorch_state_dict, random_pct, shape_points
 from .star import StarNet
 
 __all__ = [
     "PCT",
+    "Calibration",
     "LoadedModel",
     "ModelConfig",
     "StarNet",
@@ -16,6 +25,7 @@ __all__ = [
     "load_pct",
     "pct_from_pytorch_state_dict",
     "random_pct",
+    "save_calibrated",
     "save_model",
     "save_pct",
     "shape_points",
