@@ -2,8 +2,9 @@
 
 For each (window, latency) setting, every clip of --clips clips of Kaya's SAN folder (onto
 Sporty_Granny, 60 fps) is pushed frame by frame through a ``Stream``; offline is
-``--method star`` on the whole clip (one pass up to 240 frames, else windows of 240
-cross-faded). Columns:
+``--method star --option guard=false`` on the whole clip (one pass up to 240 frames, else
+windows of 240 cross-faded; a stream applies a model's correction scale, not its guard).
+Columns:
 
 - frames/s: frames pushed over the seconds spent in ``push`` and ``flush``;
 - per frame: the median and the 99th percentile of one ``push``;
@@ -72,7 +73,7 @@ def main() -> None:
     source = load_character(DATA / "characters" / "Kaya.npz")
     target = load_character(DATA / "characters" / "Sporty_Granny.npz")
     paths = sorted((DATA / "motions" / "san" / "Kaya").glob("*.bvh.gz"))[: args.clips]
-    offline = build_method("star", args.checkpoint)
+    offline = build_method("star", args.checkpoint, {"guard": "false"})  # a stream has no guard
     clips = []
     for path in paths:
         motion = load_motion(path)

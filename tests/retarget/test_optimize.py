@@ -211,7 +211,7 @@ def test_copy_rejects_options(stout_clap) -> None:
 
 
 def test_guard_returns_the_last_candidate_not_above_copy() -> None:
-    from star_retarget.retarget.optimize import _guard
+    from star_retarget.retarget.guard import guard_window as _guard
 
     copy = torch.zeros(4, 22, 4, dtype=torch.float64)
     candidates = [copy + k for k in (3.0, 2.0, 1.0)]  # last iterate first

@@ -28,7 +28,7 @@ def test_a_streamed_clip_is_offline_star_within_the_stated_tolerance(thin_target
     clip = encode_motion(load_motion(thin_target_pair.source_motion))  # 313 frames
     source = load_character(thin_target_pair.source_character)
     target = load_character(thin_target_pair.target_character)
-    offline = build_method("star")(
+    offline = build_method("star", None, {"guard": "false"})(  # a stream has no pass to guard
         RetargetRequest(clip, source, target, target_offsets(clip, target))
     )
     stream = Stream(source, target)

@@ -25,6 +25,6 @@ which method (full benchmark: 400 pairs, 1,319 windows; s per 120-frame clip, 2-
                                                         near its pose
 Pen: % of limb vertices inside the body (lower is better). MSE_lc: the local pose's
 distance from Mixamo's own retargeting, over the height (x: against copy's). Curv: limb
-acceleration, m/s². No method raised Pen above copy's on any of the 1,115 windows: star
-keeps its correction on a window only where it cuts copy's Pen by 15 % or more. star is the
-default: the packaged network (star_v3) scales its limb correction to the target's build."""
+acceleration, m/s². star is the default: the packaged network (star_v3) scales its limb
+correction to the target's build and keeps it on a window only where it cuts copy's Pen by
+15 % or more, so no method raised Pen above copy's on any of the 1,115 windows."""

@@ -23,17 +23,24 @@ Frames are Q_A of the representation of Decision 2: the canonical 22 local rotat
 ``geometry.representation.encode_motion(motion).rotations`` gives them for a recorded clip.
 The root joint passes through unchanged (Q_B = Q_A outside the 10 limb joints), so root
 motion and the facing are the caller's, as in ``retarget``.
+
+A model's calibration (``model.file.Calibration``) applies as far as a stream can: its
+correction scale, frame by frame; not its window guard, which scores a whole pass of frames
+against Copy's before answering any of them. A streamed frame is therefore compared with
+offline ``star`` with ``guard=false``.
 """
 
 from __future__ import annotations
 
 import os
+from collections import deque
 
 import torch
 from torch import Tensor
 
 from ..core import Character
 from ..errors import StarError
+from ..geometry.quat import quat_slerp
 from ..model.stream import SlidingStar
 from .star import _Network  # the star method's model loading and cached shape codes
 
@@ -81,6 +88,12 @@ class Stream:
             )
         except ValueError as err:
             raise StarError(f"Stream: {err}") from err
+        self._scale = network.model.calibration.correction_scale
+        self._waiting: deque[Tensor] = deque()  # Q_A of the frames not yet answered
+
+    def _calibrated(self, q_a: Tensor, q_b: Tensor) -> Tensor:
+        q_b = q_b.to(q_a)
+        return q_b if self._scale == 1.0 else quat_slerp(q_a, q_b, self._scale)
 
     @property
     def window_frames(self) -> int:
@@ -111,7 +124,8 @@ class Stream:
             out = self._sliding.push(rotations)
         except ValueError as err:
             raise StarError(f"Stream.push: {err}") from err
-        return None if out is None else out.to(rotations)
+        self._waiting.append(rotations)
+        return None if out is None else self._calibrated(self._waiting.popleft(), out)
 
     def flush(self) -> Tensor:
         """The frames still waiting at the end of a clip; the stream then starts anew.
@@ -119,4 +133,7 @@ class Stream:
         Returns:
             (n, 22, 4) Q_B of the last n = min(latency_frames, frames pushed) frames, float32.
         """
-        return self._sliding.flush()
+        out = self._sliding.flush()
+        waiting = torch.stack(list(self._waiting)).to(out) if self._waiting else out
+        self._waiting.clear()
+        return self._calibrated(waiting[len(waiting) - len(out) :], out)
