@@ -28,7 +28,11 @@ def methods(tmp_path_factory) -> Iterator[dict]:
     pytest.importorskip("onnxscript")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("STAR_CACHE_DIR", str(tmp_path_factory.mktemp("onnx_cache")))
-        yield {runtime: build_method("star", options={"runtime": runtime}) for runtime in RUNTIMES}
+        # The guard is the same Python on both runtimes: off, the test is the graph's alone.
+        yield {
+            runtime: build_method("star", options={"runtime": runtime, "guard": "false"})
+            for runtime in RUNTIMES
+        }
 
 
 def _requests(pair, whole: bool = False) -> list[RetargetRequest]:
