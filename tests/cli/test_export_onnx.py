@@ -67,12 +67,14 @@ def test_export_writes_both_graphs_that_match_pytorch(shared_data, tmp_path, cap
     pytest.importorskip("onnxscript")
     from star_retarget.geometry.representation import encode_motion
     from star_retarget.io import load_character, load_motion
-    from star_retarget.model.file import load_model
+    from star_retarget.model.file import load_model, packaged_model
     from star_retarget.model.pct import SHAPE_SEED, shape_points
-    from star_retarget.retarget.star import default_model
 
+    # Both graphs need a PCT model: the packaged default takes the build descriptor, which
+    # has no shape-encoder graph (tests/model/test_onnx_export.py exports it).
     out = tmp_path / "onnx"
-    assert main(["export-onnx", "-o", str(out)]) == ExitStatus.OK
+    checkpoint = "star_v1.safetensors"
+    assert main(["export-onnx", "-o", str(out), "--checkpoint", checkpoint]) == ExitStatus.OK
     printed = capsys.readouterr().out.splitlines()
     names = ["retarget.onnx", "shape_encoder.onnx", "star_onnx.json"]
     assert printed[:3] == [str(out / name) for name in names]
@@ -85,7 +87,7 @@ def test_export_writes_both_graphs_that_match_pytorch(shared_data, tmp_path, cap
     assert retarget_graph["inputs"][0]["shape"] == ["batch", "frames", 22, 4]
     assert description["shape_code"]["kind"] == "pct" and len(description["joints"]) == 22
 
-    model = load_model(default_model())
+    model = load_model(packaged_model(checkpoint))
     mixamo = shared_data / "mixamo"
     kaya = load_character(mixamo / "characters" / "Kaya.npz")
     points = shape_points(torch.tensor(kaya.rest_vertices_cm, dtype=torch.float32),
