@@ -52,6 +52,17 @@ def test_each_frame_is_the_network_on_its_window(net, num_frames, window, latenc
             torch.testing.assert_close(streamed[s], expected, atol=2e-6, rtol=0)
 
 
+def test_a_correction_scale_is_the_networks_correction_slerped_past_q_a(net) -> None:
+    from star_retarget.geometry.quat import quat_slerp
+
+    q_a, codes = _clip(12, 4), torch.randn(2, 256, generator=torch.Generator().manual_seed(5))
+    plain = _streamed(SlidingStar(net, codes[0], codes[1], 12, 11), q_a)
+    scaled = _streamed(SlidingStar(net, codes[0], codes[1], 12, 11, correction_scale=1.6), q_a)
+    # Q_A ⊗ ΔQ^1.6 two ways: the exponent on the residual, a slerp of Q_B from Q_A (offline).
+    torch.testing.assert_close(scaled, quat_slerp(q_a, plain, 1.6), atol=2e-5, rtol=0)
+    assert not torch.allclose(scaled, plain, atol=1e-3)
+
+
 def test_the_first_latency_frames_wait_and_reset_starts_anew(net) -> None:
     sliding = SlidingStar(net, torch.zeros(256), torch.zeros(256), 8, 3)
     q_a = _clip(12, 3)

@@ -39,6 +39,8 @@ class SlidingStar:
         window_frames: the frames the temporal attention sees, the newest included (>= 1).
         lookahead_frames: how many frames after an output frame arrive before it is
             answered, in [0, window_frames): the latency in frames.
+        correction_scale: the exponent s of the residual, Q_B = Q_A ⊗ ΔQ^(g s), with g the
+            network's build gain (a model file's ``Calibration.correction_scale``).
     Raises:
         ValueError: on a network in training mode or with ``temporal_pe``, wrong code
             shapes or window sizes.
@@ -51,6 +53,7 @@ class SlidingStar:
         shape_b: Tensor,
         window_frames: int,
         lookahead_frames: int,
+        correction_scale: float = 1.0,
     ) -> None:
         if net.training:
             raise ValueError("SlidingStar needs a network in eval mode (no dropout)")
@@ -74,7 +77,10 @@ class SlidingStar:
             codes = torch.stack((shape_a, shape_b)).to(self._device, self._dtype)
             tokens = net.shape_encoder(codes)  # (2, 22, E): one batch, as eval mode allows
             self._f_a, self._f_b = tokens[:1], tokens[1:]
-            self._gains = net.build_gains(codes[1:])
+            gains = net.build_gains(codes[1:])
+            if correction_scale != 1.0:  # one exponent: ΔQ^(g s), as residual() applies g
+                gains = correction_scale * (codes.new_ones(1) if gains is None else gains)
+            self._gains = gains
         attn = net.temporal_encoder.layer.attn
         C = net.config.fused_channels
         H = attn.heads

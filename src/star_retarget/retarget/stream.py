@@ -33,14 +33,12 @@ offline ``star`` with ``guard=false``.
 from __future__ import annotations
 
 import os
-from collections import deque
 
 import torch
 from torch import Tensor
 
 from ..core import Character
 from ..errors import StarError
-from ..geometry.quat import quat_slerp
 from ..model.stream import SlidingStar
 from .star import _Network  # the star method's model loading and cached shape codes
 
@@ -85,15 +83,10 @@ class Stream:
                 network.shape_code(target),
                 window_frames,
                 latency_frames,
+                network.model.calibration.correction_scale,
             )
         except ValueError as err:
             raise StarError(f"Stream: {err}") from err
-        self._scale = network.model.calibration.correction_scale
-        self._waiting: deque[Tensor] = deque()  # Q_A of the frames not yet answered
-
-    def _calibrated(self, q_a: Tensor, q_b: Tensor) -> Tensor:
-        q_b = q_b.to(q_a)
-        return q_b if self._scale == 1.0 else quat_slerp(q_a, q_b, self._scale)
 
     @property
     def window_frames(self) -> int:
@@ -124,8 +117,7 @@ class Stream:
             out = self._sliding.push(rotations)
         except ValueError as err:
             raise StarError(f"Stream.push: {err}") from err
-        self._waiting.append(rotations)
-        return None if out is None else self._calibrated(self._waiting.popleft(), out)
+        return None if out is None else out.to(rotations)
 
     def flush(self) -> Tensor:
         """The frames still waiting at the end of a clip; the stream then starts anew.
@@ -133,7 +125,4 @@ class Stream:
         Returns:
             (n, 22, 4) Q_B of the last n = min(latency_frames, frames pushed) frames, float32.
         """
-        out = self._sliding.flush()
-        waiting = torch.stack(list(self._waiting)).to(out) if self._waiting else out
-        self._waiting.clear()
-        return self._calibrated(waiting[len(waiting) - len(out) :], out)
+        return self._sliding.flush()
