@@ -14,9 +14,8 @@ from star_retarget.retarget.api import target_offsets
 
 # The tolerance docs/onnx.md states for the default window and latency, after the window
 # fills: limb rotations within MAX_DEG of offline, MEAN_DEG on average over a clip
-# (benchmarks/stream_speed.py on 20 clips with star_v3: max 3.17, mean 0.33; this test's
-# clip: max 5.56, the context difference scaled by star_v3's correction scale of 1.6).
-MAX_DEG, MEAN_DEG = 6.0, 0.5
+# (benchmarks/stream_speed.py on 20 clips with star_v3: max 3.17, mean 0.33).
+MAX_DEG, MEAN_DEG = 5.0, 0.5
 
 
 def _limb_angles_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
