@@ -1,7 +1,7 @@
 """The window guard: a method's correction is kept on a window only where the metric says so.
 
-A network or a fit lowers penetration on average, never on every window: `star_v2` alone left
-12.4 % of the benchmark's windows with more Pen than Copy. The guard scores a window's
+A network or a fit lowers penetration on average, not on every window (docs/methods.md counts
+the windows `star_v2`'s network leaves above Copy). The guard scores a window's
 candidates with the benchmark's own Pen (``data.scoring.PenetrationScorer``: all vertices, the
 exact nearest reference) and returns the first whose Pen is at most ``ratio`` x Copy's, else
 Copy. With ``ratio`` 1 no window ends above Copy (``optimize`` and ``star_optimize``); below 1 a
@@ -61,9 +61,9 @@ def _mean_pens(clips: list[Tensor], offsets: Tensor, scorer: PenetrationScorer) 
 
     As ``data.scoring.clip_pen``'s workers: on a busy machine a team of OpenMP threads in
     the skinning and the k-d tree queries waits for its slowest member, one thread per clip
-    does not (``star demo``'s star step beside a benchmark run: 34.7 s with the default
-    threads, 3.6 s so); it is also how ``star evaluate``'s worker processes skin, on one
-    thread, so the guard sees the benchmark's numbers.
+    does not (docs/results/speed.md measures it on ``star demo``); it is also how
+    ``star evaluate``'s worker processes skin, on one thread, so the guard sees the
+    benchmark's numbers.
     """
 
     def score(rotations: Tensor) -> float:

@@ -16,8 +16,8 @@ pass ends with more penetration than Copy (the cross-faded overlap of two passes
 scored) and a correction that removes little is not paid for in MSE_lc. The guard scores
 each pass twice with the benchmark's own Pen (Copy and the correction), which is most of
 ``star``'s time on a long clip; ``--option guard=false`` skips it. The packaged ``star_v3``
-is ``star_v2``'s network with s = 1.6 and a ratio of 0.85 (docs/results/shape-code.md: how
-both were chosen, and the pairs held out from the choice).
+is ``star_v2``'s network with a calibration: its model card gives the two numbers, and
+docs/results/shape-code.md how both were chosen and the pairs held out from the choice.
 
 ``star_optimize`` warm-starts the test-time optimisation (``optimize``) at the network's Q_B
 instead of Copy, with its guard (never above Copy's Pen on any window). L_con holds the result
