@@ -96,8 +96,16 @@ def cross_fade(q_start: Tensor, spans: list[tuple[int, int]], deltas: list[Tenso
 def join_windows(q_start: Tensor, spans: list[tuple[int, int]], windows: list[Tensor]) -> Tensor:
     """(T, 22, 4) Q_B of a clip from each span's (W, 22, 4) Q_B: a clip of one window is that
     window bit for bit (a residual round trip can flip a penetrating vertex); longer clips
-    cross-fade the windows' limb residuals over Q_S (``cross_fade``)."""
+    cross-fade the windows' limb residuals over Q_S (``cross_fade``), and a frame only one
+    window covers keeps that window's limb rotations bit for bit (the pose a guard scored)."""
     if len(spans) == 1:
         return windows[0]
     deltas = [limb_residual(q_start[a:b], q_b) for (a, b), q_b in zip(spans, windows, strict=True)]
-    return cross_fade(q_start, spans, deltas)
+    q_b = cross_fade(q_start, spans, deltas)
+    limbs = list(LIMB_JOINTS)
+    for i, ((start, stop), window) in enumerate(zip(spans, windows, strict=True)):
+        first = max(start, spans[i - 1][1]) if i > 0 else start
+        last = min(stop, spans[i + 1][0]) if i + 1 < len(spans) else stop
+        if first < last:
+            q_b[first:last, limbs] = window[first - start : last - start, limbs]
+    return q_b
