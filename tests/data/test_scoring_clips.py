@@ -1,15 +1,22 @@
-"""data.scoring on clips: the benchmark's Pen, each distinct pose once, any thread count."""
+"""data.scoring on clips: the benchmark's Pen, each distinct pose once, any thread count, a
+memo that a method's guard and ``--metrics`` share."""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
+import pytest
 import torch
 
+from star_retarget.core import LIMB_JOINTS
 from star_retarget.data import PenetrationScorer, scoring
 from star_retarget.data.procedural import walk_and_clap
-from star_retarget.data.scoring import clip_pen, score_motion, score_motions
+from star_retarget.data.scoring import PenetrationScorers, clip_pen, score_motion, score_motions
+from star_retarget.geometry.quat import quat_normalize
+from star_retarget.geometry.windows import window_spans
+from star_retarget.metrics import penetration_rate
 from star_retarget.retarget import retarget
 
 
@@ -60,3 +67,77 @@ def test_score_motions_is_score_motion_of_each(slim, stout) -> None:
     alone = score_motion(other, stout, reference=copy)
     assert together["other"].pen_pct == alone.pen_pct and together["other"].curv == alone.curv
     assert together["other"].mse_lc == alone.mse_lc > 0 and together["copy"].mse_lc is None
+
+
+def test_a_frame_s_rate_is_its_body_s_whichever_way_the_root_turns(slim, stout) -> None:
+    copy, _ = _clips(slim, stout)
+    scorer = PenetrationScorer(stout)
+    rotations, offsets = torch.tensor(copy.rotations), torch.tensor(copy.skeleton.offsets_cm)
+    turned = rotations.clone()
+    generator = torch.Generator().manual_seed(0)
+    turned[:, 0] = quat_normalize(torch.randn(len(turned), 4, generator=generator,
+                                              dtype=torch.float64))  # fmt: skip
+    rates = scorer(rotations, offsets)
+    assert torch.equal(scorer(turned, offsets), rates)
+    # The metric's count on the mesh as it stands, up to the float32 rounding of a rigid move.
+    vertices, normals = scorer.skin(rotations, offsets)
+    standing = penetration_rate(vertices, normals, scorer.limb_groups)
+    num_queries = sum(len(q) for q, _ in scorer.limb_groups)
+    assert float((standing - rates).abs().max()) * num_queries <= 2.0 + 1e-9
+    assert rates.max() > 0
+
+
+def test_a_memo_scorer_gives_the_same_rates_and_scores_each_pose_once(
+    slim, stout, monkeypatch
+) -> None:
+    copy, other = _clips(slim, stout)
+    offsets = torch.tensor(copy.skeleton.offsets_cm)
+    q_copy, q_other = torch.tensor(copy.rotations), torch.tensor(other.rotations)
+    plain, memo = PenetrationScorer(stout), PenetrationScorer(stout, memo=True)
+    scored = []
+    real = PenetrationScorer._rates
+
+    def counting(self, body, offsets):
+        scored.append(len(body))
+        return real(self, body, offsets)
+
+    monkeypatch.setattr(scoring.PenetrationScorer, "_rates", counting)
+    assert torch.equal(memo(q_other, offsets), plain(q_other, offsets))
+    scored.clear()
+    assert torch.equal(memo(q_copy, offsets), plain(q_copy, offsets))
+    # other keeps Copy's pose on its odd frames: only the even ones are new.
+    assert scored == [len(range(0, copy.num_frames, 2)), copy.num_frames]
+    scored.clear()
+    turned = q_copy.clone()
+    turned[:, 0] = torch.tensor([0.0, 0.0, 1.0, 0.0], dtype=turned.dtype)
+    memo(turned, offsets)
+    assert scored == []  # the same bodies, turned about: nothing to score
+    with pytest.raises(ValueError, match="another character"):
+        clip_pen(slim, {"copy": copy}, scorer=memo)
+
+
+def test_star_s_guard_scores_the_poses_star_returns(slim, stout, monkeypatch) -> None:
+    motion = walk_and_clap(slim.skeleton, 60.0, walk_s=4.0, clap_s=2.5)
+    spans = window_spans(motion.num_frames, 240, 40)  # star's default passes
+    assert len(spans) >= 2
+    scorers = PenetrationScorers(memo=True)
+    result = retarget(motion, slim, stout, "star", scorers=scorers)
+    scored = []
+    real = PenetrationScorer._rates
+
+    def counting(self, body, offsets):
+        scored.append(len(body))
+        return real(self, body, offsets)
+
+    monkeypatch.setattr(scoring.PenetrationScorer, "_rates", counting)
+    shared = clip_pen(stout, {"result": result}, scorer=scorers(stout))["result"]
+    # Only the frames two passes cross-fade are poses the guard did not score.
+    overlap = sum(a[1] - b[0] for a, b in itertools.pairwise(spans))
+    assert sum(scored) <= overlap < motion.num_frames
+    np.testing.assert_array_equal(shared, clip_pen(stout, {"result": result})["result"])
+    # The joints the network does not correct are the source's to the bit, on one pass too.
+    others = [j for j in range(22) if j not in LIMB_JOINTS]
+    for clip, star in ((motion, result), (short := motion.slice(0, 100),
+                                          retarget(short, slim, stout, "star"))):  # fmt: skip
+        copy = retarget(clip, slim, stout, "copy")
+        np.testing.assert_array_equal(star.rotations[:, others], copy.rotations[:, others])

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..core import Character, Motion
-from ..data.scoring import score_motions
+from ..data.scoring import PenetrationScorers, score_motions
 from ..data.self_contacts import score_motion_self_contacts
 from ..retarget import retarget
 from ..retarget.feet import FootReport, motion_contacts, motion_foot_report
@@ -98,11 +98,13 @@ def summarise(
     feet: str | None = None,
     source: Character | None = None,
     self_contacts: bool = False,
+    scorers: PenetrationScorers | None = None,
 ) -> ClipSummary:
     """The summary of one clip, its feet against ``motion``'s contacts; with ``metrics``,
     Copy is run too (with the same ``root`` and ``feet``) to compare against; with
     ``self_contacts`` too, both are scored against the self-contacts of ``motion`` on
-    ``source`` (a proxy body if None)."""
+    ``source`` (a proxy body if None). Pen is scored with ``scorers`` where given (the
+    method's, whose memo holds what its guard scored)."""
     foot = motion_foot_report(result, target, motion_contacts(motion))
     scores = {}
     contacts: tuple[float | None, ...] = ()
@@ -113,7 +115,8 @@ def summarise(
             else retarget(motion, None, target, "copy", root=root, feet=feet)
         )
         # Scored together: a pose the result shares with Copy is searched once.
-        scores = score_motions(target, {"copy": copy, "result": result})
+        scorer = None if scorers is None else scorers(target)
+        scores = score_motions(target, {"copy": copy, "result": result}, scorer=scorer)
         for clip in (copy, result) if self_contacts else ():
             kept = score_motion_self_contacts(motion, clip, target, source)
             contacts += (kept.precision, kept.recall, kept.gap_cm)

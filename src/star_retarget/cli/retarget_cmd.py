@@ -40,6 +40,7 @@ from pathlib import Path
 from .. import io
 from ..batch import retarget_folder
 from ..batch.executors import EXECUTORS, core_count
+from ..data.scoring import PenetrationScorers
 from ..errors import StarError
 from ..retarget import METHODS, retarget
 from ..retarget.api import OUTPUT_FORMATS, output_format
@@ -150,9 +151,13 @@ def run(args: argparse.Namespace) -> int:
     motion, source_rig_motion = load_chosen_motion(args, args.motion, t_pose=target.skeleton)
     if io.full_rig_file(target) is None:
         source_rig_motion = None  # used only on a GLB target's own rig; a long clip's is large
+    # With --metrics the method's guard and the metrics share one memo: a pose the guard
+    # scored (Copy's, and a pass it kept) is not scored again.
+    scorers = PenetrationScorers(memo=True) if args.metrics else None
     result = retarget(
-        motion, source, target, args.method, args.checkpoint, options, args.root, args.feet
-    )
+        motion, source, target, args.method, args.checkpoint, options, args.root, args.feet,
+        scorers,
+    )  # fmt: skip
     seconds = time.perf_counter() - started
     io.save_all(result, args.output, target, source_rig_motion=source_rig_motion)
     summary = summarise(
@@ -167,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
         feet=args.feet,
         source=source,
         self_contacts=args.self_contacts,
+        scorers=scorers,
     )
     print_summary(args, summary)
     return 0

@@ -10,6 +10,7 @@ reference, phi > 0).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -31,23 +32,32 @@ __all__ = [
     "PenetrationScorer",
     "PenetrationScorers",
     "clip_pen",
+    "pose_keys",
     "score_motion",
     "score_motions",
+    "unrooted_poses",
 ]
 
 
 class PenetrationScorer:
     """Per-frame penetration rate of one target character posed by local rotations.
 
-    The mesh is skinned in float32 from a float64 FK of the pose, with the root zeroed as in
-    [C]'s LBS (a rigid move changes no penetration), on the LBS skeleton given per call
-    (Decision 5: the target clip's skeleton when there is GT, else the npz skeleton).
+    The mesh is skinned in float32 from a float64 FK of the pose, on the LBS skeleton given
+    per call (Decision 5: the target clip's skeleton when there is GT, else the npz
+    skeleton), with the root at the origin as in [C]'s LBS and, for the rate, unrotated too:
+    a rigid move changes no penetration, so a frame's rate is a function of its 21 joint
+    rotations and its skeleton alone, the same whichever way the clip faces (a clip in the
+    world and its window in Decision 2's frame, facing +Z, get the same rate).
 
     Args:
         character: a canonical target character.
+        memo: keep the rate of every pose scored (keyed by its 21 joint rotations and its
+            skeleton), so a pose scored again costs nothing: for one clip's run, where the
+            guard scores Copy and ``--metrics`` then scores Copy and the result. It grows
+            with every distinct pose, so a long-lived scorer (a benchmark run) goes without.
     """
 
-    def __init__(self, character: Character) -> None:
+    def __init__(self, character: Character, memo: bool = False) -> None:
         hips = character.skeleton.offsets_cm[0]
         self.character = character
         self.rest_vertices = torch.tensor(character.rest_vertices_cm - hips, dtype=torch.float32)
@@ -57,6 +67,7 @@ class PenetrationScorer:
             (torch.from_numpy(q), torch.from_numpy(r))
             for q, r in character.limb_vertex_idx.values()
         ]
+        self._memo: dict[bytes, float] | None = {} if memo else None
 
     def lbs_offsets(self, offsets: Tensor) -> Tensor:
         """(22, 3) float64 copy of ``offsets`` with the root row zeroed."""
@@ -88,22 +99,56 @@ class PenetrationScorer:
         return vertices, normals
 
     def __call__(self, rotations: Tensor, offsets: Tensor) -> Tensor:
-        """(F,) float64 penetration rate of each frame (a fraction, not percent)."""
-        vertices, normals = self.skin(rotations, offsets)
+        """(F,) float64 penetration rate of each frame (a fraction, not percent).
+
+        Args:
+            rotations: (F, 22, 4) local rotations; the root's (row 0) is not used.
+            offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
+        """
+        body = unrooted_poses(rotations)
+        if self._memo is None:
+            return self._rates(body, offsets)
+        keys = pose_keys(body, self.lbs_offsets(offsets))
+        todo = {key: f for f, key in enumerate(keys) if key not in self._memo}
+        if todo:
+            rates = self._rates(body[list(todo.values())], offsets)
+            self._memo.update(zip(todo, rates.tolist(), strict=True))
+        return torch.tensor([self._memo[key] for key in keys], dtype=torch.float64)
+
+    def _rates(self, body: Tensor, offsets: Tensor) -> Tensor:
+        vertices, normals = self.skin(body, offsets)
         return penetration_rate(vertices, normals, self.limb_groups)
+
+
+def unrooted_poses(rotations: Tensor) -> Tensor:
+    """(F, J, 4) float64 copy of ``rotations`` with the root's set to the identity."""
+    body = rotations.detach().to(torch.float64).clone()
+    body[:, 0] = body.new_tensor([1.0, 0.0, 0.0, 0.0])
+    return body
+
+
+def pose_keys(rotations: Tensor, lbs: Tensor) -> list[bytes]:
+    """A 16-byte digest per frame of (F, J, 4) float64 rotations on (J, 3) float64 ``lbs``
+    offsets: equal keys are the same pose to the bit."""
+    skeleton = lbs.detach().contiguous().numpy().tobytes()
+    frames = rotations.detach().contiguous().numpy()
+    return [hashlib.blake2b(skeleton + f.tobytes(), digest_size=16).digest() for f in frames]
 
 
 class PenetrationScorers:
     """A ``PenetrationScorer`` per character, built on first use: a built method's own cache
-    (STYLE §8: no module-level caches)."""
+    (STYLE §8: no module-level caches). With ``memo``, each scorer keeps its poses' rates:
+    a caller that shares them with a method (``RetargetRequest.scorers``) scores a pose the
+    method scored for free."""
 
-    def __init__(self) -> None:
+    def __init__(self, memo: bool = False) -> None:
+        self.memo = memo
         # Keyed by identity; each scorer holds its character, so an id is never reused here.
         self._scorers: dict[int, PenetrationScorer] = {}
 
     def __call__(self, character: Character) -> PenetrationScorer:
         if id(character) not in self._scorers:
-            self._scorers[id(character)] = PenetrationScorer(character)
+            self._scorers[id(character)] = PenetrationScorer(character, self.memo)
         return self._scorers[id(character)]
 
 
@@ -142,7 +187,10 @@ class MotionScores:
 
 
 def clip_pen(
-    character: Character, motions: Mapping[str, Motion], workers: int | None = None
+    character: Character,
+    motions: Mapping[str, Motion],
+    workers: int | None = None,
+    scorer: PenetrationScorer | None = None,
 ) -> dict[str, np.ndarray]:
     """(T,) float64 per-frame Pen of each clip on ``character``, each distinct pose once.
 
@@ -154,23 +202,31 @@ def clip_pen(
             (the k-d tree builds are serial, so one thread per core keeps every core busy);
             default torch's thread count (the cores). Frames are independent: the result is
             the same for any number.
+        scorer: ``character``'s scorer to use, e.g. one whose memo a method filled; default
+            a new one.
     Returns:
         name -> the share of limb vertices inside another part in each frame.
+    Raises:
+        ValueError: if ``scorer`` is another character's.
     """
     workers = max(1, workers or torch.get_num_threads())
-    scorer = PenetrationScorer(character)
+    if scorer is None:
+        scorer = PenetrationScorer(character)
+    elif scorer.character is not character:
+        raise ValueError("the scorer is another character's")
     names = list(motions)
-    # A pose is its local rotations and its skeleton's offsets (the root's row is ignored).
+    num_joints = character.skeleton.num_joints
+    # A pose is its joints' local rotations and its skeleton's offsets (the root's rotation
+    # and offset change no rate).
     rows = np.concatenate([
-        np.concatenate((m.rotations.reshape(m.num_frames, -1),
+        np.concatenate((m.rotations[:, 1:].reshape(m.num_frames, -1),
                         np.broadcast_to(m.skeleton.offsets_cm[1:].reshape(1, -1),
-                                        (m.num_frames, 3 * (m.skeleton.num_joints - 1)))), axis=1)
+                                        (m.num_frames, 3 * (num_joints - 1)))), axis=1)
         for m in motions.values()
     ])  # fmt: skip
     poses, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
     sizes = [m.num_frames for m in motions.values()]
     owner = np.repeat(np.arange(len(names)), sizes)[first]  # a clip each distinct pose is of
-    num_joints = character.skeleton.num_joints
     # Chunks of poses that share a skeleton (in practice one or two per call), small enough
     # that every worker gets a few.
     jobs = []
@@ -182,7 +238,11 @@ def clip_pen(
 
     def score(job: tuple[np.ndarray, torch.Tensor]) -> np.ndarray:
         chunk, offsets = job
-        rotations = torch.tensor(poses[chunk, : num_joints * 4].reshape(-1, num_joints, 4))
+        rotations = torch.zeros(len(chunk), num_joints, 4, dtype=torch.float64)
+        rotations[:, 0, 0] = 1.0  # the scorer does not use the root's rotation
+        rotations[:, 1:] = torch.tensor(poses[chunk, : (num_joints - 1) * 4]).reshape(
+            len(chunk), num_joints - 1, 4
+        )
         # One OpenMP thread in this thread's parallel regions, torch's and pykdtree's alike.
         with threadpool_limits(1, user_api="openmp"):
             return scorer(rotations, offsets).numpy()
@@ -216,7 +276,10 @@ def _scores(
 
 
 def score_motions(
-    character: Character, motions: Mapping[str, Motion], reference: str | None = None
+    character: Character,
+    motions: Mapping[str, Motion],
+    reference: str | None = None,
+    scorer: PenetrationScorer | None = None,
 ) -> dict[str, MotionScores]:
     """Pen, Curv and MSE_lc against the clip named ``reference`` of each clip on ``character``.
 
@@ -224,10 +287,11 @@ def score_motions(
         character: the canonical skinned character the clips animate.
         motions: name -> a canonical clip on the character's skeleton.
         reference: the name of the clip that MSE_lc is measured against (its own is None).
+        scorer: ``character``'s scorer for Pen (``clip_pen``); default a new one.
     Returns:
         name -> its ``MotionScores``.
     """
-    pens = clip_pen(character, motions)
+    pens = clip_pen(character, motions, scorer=scorer)
     local_reference = None if reference is None else _local_positions(motions[reference])
     return {
         name: _scores(character, motion, pens[name], None if name == reference else local_reference)

@@ -26,6 +26,7 @@ import torch
 
 from .. import io, rig
 from ..core import CANONICAL_PARENTS, Character, Motion
+from ..data.scoring import PenetrationScorers
 from ..errors import StarError, StarInputError
 from ..geometry import forward_kinematics
 from ..geometry.representation import MotionTensors, decode_motion, encode_motion
@@ -78,6 +79,7 @@ def retarget(
     options: Mapping[str, object] | None = None,
     root: str = DEFAULT_ROOT,
     feet: str | None = None,
+    scorers: PenetrationScorers | None = None,
 ) -> Motion:
     """Retarget a clip onto a target character.
 
@@ -99,6 +101,8 @@ def retarget(
             "in_place" (no horizontal root motion) or "source" (unscaled).
         feet: None, or "lock": pin the feet the source plants and keep them on or above the
             floor, after the method (``footlock.foot_lock``).
+        scorers: Pen scorers for the method's guard to use (``RetargetRequest.scorers``),
+            e.g. memo scorers that the caller then scores the result with.
     Returns:
         The retargeted clip on ``target.skeleton``: rotations (T, 22, 4) local, joint 0's
         in world; root positions (T, 3) world cm; the source's fps and name. Save it with
@@ -118,7 +122,7 @@ def retarget(
     run = build_method(method, checkpoint, options) if isinstance(method, str) else method
     clip = encode_motion(motion)
     offsets = target_offsets(clip, target)
-    rotations = run(RetargetRequest(clip, source, target, offsets))
+    rotations = run(RetargetRequest(clip, source, target, offsets, scorers))
     displacement = root_displacement(clip.displacement, root, clip.offsets, offsets)
     result = decode_motion(
         clip,

@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 
 from ..core import Character
+from ..data.scoring import PenetrationScorer, PenetrationScorers
 from ..errors import StarError
 from ..geometry.representation import MotionTensors
 
@@ -49,12 +50,20 @@ class RetargetRequest:
         source_character: the source's skinned mesh, or None for a mesh-less rig.
         target_character: the target's skinned mesh (canonical skeleton).
         target_offsets: (22, 3) gamma_B, the target skeleton for FK, row 0 = (0, y0_B, 0), cm.
+        scorers: the caller's Pen scorers, for a method that scores Pen (the guards) to use
+            instead of its own, so that the caller can reuse what the method scored (their
+            memo); None: the method's own.
     """
 
     source: MotionTensors
     source_character: Character | None
     target_character: Character
     target_offsets: Tensor
+    scorers: PenetrationScorers | None = None
+
+    def target_scorer(self, own: PenetrationScorers) -> PenetrationScorer:
+        """The target's Pen scorer, from the caller's ``scorers`` if given, else ``own``."""
+        return (own if self.scorers is None else self.scorers)(self.target_character)
 
 
 RetargetMethod = Callable[[RetargetRequest], Tensor]

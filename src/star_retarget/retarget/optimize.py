@@ -441,7 +441,7 @@ def build_optimize(
     scorers, bodies = PenetrationScorers(), ContactBodies()
 
     def run(request: RetargetRequest) -> Tensor:
-        scorer = scorers(request.target_character) if config.guard else None
+        scorer = request.target_scorer(scorers) if config.guard else None
         return optimize_rotations(request, config, scorer=scorer, bodies=bodies)
 
     return run

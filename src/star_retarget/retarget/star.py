@@ -51,7 +51,7 @@ import torch
 from torch import Tensor
 
 from ..config import config_from_dict
-from ..core import Character
+from ..core import LIMB_JOINTS, Character
 from ..data.build import build_descriptor
 from ..data.scoring import PenetrationScorers
 from ..data.self_contacts import ContactBodies
@@ -231,6 +231,11 @@ class _Network:
             raise StarInputError(
                 self.path, "the network's output is not finite: the model file is corrupt"
             )
+        # The joints the network does not correct are the source's to the bit: its float32
+        # pass rounds them, and a guard must score the pose that the join returns.
+        kept = [j for j in range(q_a.shape[1]) if j not in LIMB_JOINTS]
+        for (start, stop), q_b in zip(spans, outputs, strict=True):
+            q_b[:, kept] = q_a[start:stop, kept]
         return spans, outputs
 
     def __call__(self, request: RetargetRequest, options: StarOptions) -> Tensor:
@@ -245,6 +250,17 @@ class _Network:
         if options.guard_ratio is not None:
             return options.guard_ratio
         return self.model.calibration.guard_ratio
+
+
+def _scaled(q_a: Tensor, q_b: Tensor, scale: float) -> Tensor:
+    """(T, 22, 4) Q_A ⊗ ΔQ^s: the slerp from Q_A along the network's correction, on the limb
+    joints it corrects; the other joints are Q_A's to the bit, as ``q_b``'s are."""
+    if scale == 1.0:
+        return q_b
+    limbs = list(LIMB_JOINTS)
+    scaled = q_a.clone()
+    scaled[:, limbs] = quat_slerp(q_a[:, limbs], q_b[:, limbs], scale)
+    return scaled
 
 
 @register_method("star", default_model=default_model, devices=("cpu", "cuda"))
@@ -268,14 +284,13 @@ def build_star(
         q_a = request.source.rotations
         spans, outputs = network.windows(request, settings)
         if ratio is None:
-            q_b = join_windows(q_a, spans, outputs)
-            return q_b if scale == 1.0 else quat_slerp(q_a, q_b, scale)
+            return _scaled(q_a, join_windows(q_a, spans, outputs), scale)
         # Each pass is guarded on its own frames before the passes are cross-faded.
-        scorer = scorers(request.target_character)
+        scorer = request.target_scorer(scorers)
         kept = []
         for (start, stop), q_b in zip(spans, outputs, strict=True):
             q_copy = q_a[start:stop].clone()  # the result owns its frames, as a pass's do
-            q_b = q_b if scale == 1.0 else quat_slerp(q_copy, q_b, scale)
+            q_b = _scaled(q_copy, q_b, scale)
             kept.append(guard_window([q_b], q_copy, request.target_offsets, scorer, ratio))
         return join_windows(q_a, spans, kept)
 
@@ -293,7 +308,7 @@ def build_star_optimize(
     scorers, bodies = PenetrationScorers(), ContactBodies()
 
     def run(request: RetargetRequest) -> Tensor:
-        scorer = scorers(request.target_character) if config.guard else None
+        scorer = request.target_scorer(scorers) if config.guard else None
         start = network(request, StarOptions())  # the raw network, as it was trained
         return optimize_rotations(request, config, start=start, scorer=scorer, bodies=bodies)
 
