@@ -278,15 +278,15 @@ def build_star(
     network = _Network(checkpoint, device, settings.runtime)
     scale = settings.strength * network.model.calibration.correction_scale
     ratio = network.guard_ratio(settings)
-    scorers = PenetrationScorers()
 
     def run(request: RetargetRequest) -> Tensor:
         q_a = request.source.rotations
         spans, outputs = network.windows(request, settings)
         if ratio is None:
             return _scaled(q_a, join_windows(q_a, spans, outputs), scale)
-        # Each pass is guarded on its own frames before the passes are cross-faded.
-        scorer = request.target_scorer(scorers)
+        # Each pass is guarded on its own frames before the passes are cross-faded; the
+        # clip's own memo scores the Copy frames that consecutive passes share once.
+        scorer = request.target_scorer(PenetrationScorers(memo=True))
         kept = []
         for (start, stop), q_b in zip(spans, outputs, strict=True):
             q_copy = q_a[start:stop].clone()  # the result owns its frames, as a pass's do
