@@ -28,6 +28,19 @@ def _clips(slim, stout):
     return copy, dataclasses.replace(copy, rotations=rotations)
 
 
+def _count_scored(monkeypatch, method: str) -> list[int]:
+    """The number of frames of each call of ``PenetrationScorer.<method>`` from now on."""
+    scored: list[int] = []
+    real = getattr(PenetrationScorer, method)
+
+    def counting(self, rotations, offsets):
+        scored.append(len(rotations))
+        return real(self, rotations, offsets)
+
+    monkeypatch.setattr(scoring.PenetrationScorer, method, counting)
+    return scored
+
+
 def test_clip_pen_is_the_benchmark_scorer_frame_by_frame(slim, stout) -> None:
     copy, _ = _clips(slim, stout)
     expected = PenetrationScorer(stout)(
@@ -47,14 +60,7 @@ def test_any_number_of_workers_gives_the_same_pen(slim, stout) -> None:
 
 def test_a_pose_shared_by_two_clips_is_scored_once(slim, stout, monkeypatch) -> None:
     copy, other = _clips(slim, stout)
-    scored = []
-    real = PenetrationScorer.__call__
-
-    def counting(self, rotations, offsets):
-        scored.append(len(rotations))
-        return real(self, rotations, offsets)
-
-    monkeypatch.setattr(scoring.PenetrationScorer, "__call__", counting)
+    scored = _count_scored(monkeypatch, "__call__")
     pens = clip_pen(stout, {"copy": copy, "other": other}, workers=1)
     # other keeps Copy's pose on its odd frames: those are not scored again.
     assert sum(scored) == copy.num_frames + len(range(0, copy.num_frames, 2))
@@ -94,14 +100,7 @@ def test_a_memo_scorer_gives_the_same_rates_and_scores_each_pose_once(
     offsets = torch.tensor(copy.skeleton.offsets_cm)
     q_copy, q_other = torch.tensor(copy.rotations), torch.tensor(other.rotations)
     plain, memo = PenetrationScorer(stout), PenetrationScorer(stout, memo=True)
-    scored = []
-    real = PenetrationScorer._rates
-
-    def counting(self, body, offsets):
-        scored.append(len(body))
-        return real(self, body, offsets)
-
-    monkeypatch.setattr(scoring.PenetrationScorer, "_rates", counting)
+    scored = _count_scored(monkeypatch, "_rates")
     assert torch.equal(memo(q_other, offsets), plain(q_other, offsets))
     scored.clear()
     assert torch.equal(memo(q_copy, offsets), plain(q_copy, offsets))
@@ -122,14 +121,7 @@ def test_star_s_guard_scores_the_poses_star_returns(slim, stout, monkeypatch) ->
     assert len(spans) >= 2
     scorers = PenetrationScorers(memo=True)
     result = retarget(motion, slim, stout, "star", scorers=scorers)
-    scored = []
-    real = PenetrationScorer._rates
-
-    def counting(self, body, offsets):
-        scored.append(len(body))
-        return real(self, body, offsets)
-
-    monkeypatch.setattr(scoring.PenetrationScorer, "_rates", counting)
+    scored = _count_scored(monkeypatch, "_rates")
     shared = clip_pen(stout, {"result": result}, scorer=scorers(stout))["result"]
     # Only the frames two passes cross-fade are poses the guard did not score.
     overlap = sum(a[1] - b[0] for a, b in itertools.pairwise(spans))
