@@ -32,10 +32,8 @@ __all__ = [
     "PenetrationScorer",
     "PenetrationScorers",
     "clip_pen",
-    "pose_keys",
     "score_motion",
     "score_motions",
-    "unrooted_poses",
 ]
 
 
@@ -105,10 +103,10 @@ class PenetrationScorer:
             rotations: (F, 22, 4) local rotations; the root's (row 0) is not used.
             offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
         """
-        body = unrooted_poses(rotations)
+        body = _unrooted(rotations)
         if self._memo is None:
             return self._rates(body, offsets)
-        keys = pose_keys(body, self.lbs_offsets(offsets))
+        keys = _pose_keys(body, self.lbs_offsets(offsets))
         todo = {key: f for f, key in enumerate(keys) if key not in self._memo}
         if todo:
             rates = self._rates(body[list(todo.values())], offsets)
@@ -120,14 +118,14 @@ class PenetrationScorer:
         return penetration_rate(vertices, normals, self.limb_groups)
 
 
-def unrooted_poses(rotations: Tensor) -> Tensor:
+def _unrooted(rotations: Tensor) -> Tensor:
     """(F, J, 4) float64 copy of ``rotations`` with the root's set to the identity."""
     body = rotations.detach().to(torch.float64).clone()
     body[:, 0] = body.new_tensor([1.0, 0.0, 0.0, 0.0])
     return body
 
 
-def pose_keys(rotations: Tensor, lbs: Tensor) -> list[bytes]:
+def _pose_keys(rotations: Tensor, lbs: Tensor) -> list[bytes]:
     """A 16-byte digest per frame of (F, J, 4) float64 rotations on (J, 3) float64 ``lbs``
     offsets: equal keys are the same pose to the bit."""
     skeleton = lbs.detach().contiguous().numpy().tobytes()
