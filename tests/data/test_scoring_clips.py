@@ -16,7 +16,6 @@ from star_retarget.data.procedural import walk_and_clap
 from star_retarget.data.scoring import PenetrationScorers, clip_pen, score_motion, score_motions
 from star_retarget.geometry.quat import quat_normalize
 from star_retarget.geometry.windows import window_spans
-from star_retarget.metrics import penetration_rate
 from star_retarget.retarget import retarget
 
 
@@ -75,21 +74,20 @@ def test_score_motions_is_score_motion_of_each(slim, stout) -> None:
     assert together["other"].mse_lc == alone.mse_lc > 0 and together["copy"].mse_lc is None
 
 
-def test_a_frame_s_rate_is_its_body_s_whichever_way_the_root_turns(slim, stout) -> None:
+def test_a_memo_scorer_s_rate_is_the_body_s_whichever_way_the_root_turns(slim, stout) -> None:
     copy, _ = _clips(slim, stout)
-    scorer = PenetrationScorer(stout)
+    plain, memo = PenetrationScorer(stout), PenetrationScorer(stout, memo=True)
     rotations, offsets = torch.tensor(copy.rotations), torch.tensor(copy.skeleton.offsets_cm)
     turned = rotations.clone()
     generator = torch.Generator().manual_seed(0)
     turned[:, 0] = quat_normalize(torch.randn(len(turned), 4, generator=generator,
                                               dtype=torch.float64))  # fmt: skip
-    rates = scorer(rotations, offsets)
-    assert torch.equal(scorer(turned, offsets), rates)
-    # The metric's count on the mesh as it stands, up to the float32 rounding of a rigid move.
-    vertices, normals = scorer.skin(rotations, offsets)
-    standing = penetration_rate(vertices, normals, scorer.limb_groups)
-    num_queries = sum(len(q) for q, _ in scorer.limb_groups)
-    assert float((standing - rates).abs().max()) * num_queries <= 2.0 + 1e-9
+    rates = memo(rotations, offsets)
+    assert torch.equal(PenetrationScorer(stout, memo=True)(turned, offsets), rates)
+    # The plain scorer's (the benchmark's) count, up to the float32 rounding of a rigid move.
+    num_queries = sum(len(q) for q, _ in plain.limb_groups)
+    for posed in (rotations, turned):
+        assert float((plain(posed, offsets) - rates).abs().max()) * num_queries <= 2.0 + 1e-9
     assert rates.max() > 0
 
 
@@ -99,11 +97,15 @@ def test_a_memo_scorer_gives_the_same_rates_and_scores_each_pose_once(
     copy, other = _clips(slim, stout)
     offsets = torch.tensor(copy.skeleton.offsets_cm)
     q_copy, q_other = torch.tensor(copy.rotations), torch.tensor(other.rotations)
-    plain, memo = PenetrationScorer(stout), PenetrationScorer(stout, memo=True)
+    memo = PenetrationScorer(stout, memo=True)
     scored = _count_scored(monkeypatch, "_rates")
-    assert torch.equal(memo(q_other, offsets), plain(q_other, offsets))
+
+    def afresh(rotations: torch.Tensor) -> torch.Tensor:
+        return PenetrationScorer(stout, memo=True)(rotations, offsets)
+
+    assert torch.equal(memo(q_other, offsets), afresh(q_other))
     scored.clear()
-    assert torch.equal(memo(q_copy, offsets), plain(q_copy, offsets))
+    assert torch.equal(memo(q_copy, offsets), afresh(q_copy))
     # other keeps Copy's pose on its odd frames: only the even ones are new.
     assert scored == [len(range(0, copy.num_frames, 2)), copy.num_frames]
     scored.clear()
@@ -126,7 +128,8 @@ def test_star_s_guard_scores_the_poses_star_returns(slim, stout, monkeypatch) ->
     # Only the frames two passes cross-fade are poses the guard did not score.
     overlap = sum(a[1] - b[0] for a, b in itertools.pairwise(spans))
     assert sum(scored) <= overlap < motion.num_frames
-    np.testing.assert_array_equal(shared, clip_pen(stout, {"result": result})["result"])
+    afresh = clip_pen(stout, {"result": result}, scorer=PenetrationScorer(stout, memo=True))
+    np.testing.assert_array_equal(shared, afresh["result"])
     # The joints the network does not correct are the source's to the bit, on one pass too.
     others = [j for j in range(22) if j not in LIMB_JOINTS]
     for clip, star in ((motion, result), (short := motion.slice(0, 100),

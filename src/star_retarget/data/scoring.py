@@ -40,19 +40,20 @@ __all__ = [
 class PenetrationScorer:
     """Per-frame penetration rate of one target character posed by local rotations.
 
-    The mesh is skinned in float32 from a float64 FK of the pose, on the LBS skeleton given
-    per call (Decision 5: the target clip's skeleton when there is GT, else the npz
-    skeleton), with the root at the origin as in [C]'s LBS and, for the rate, unrotated too:
-    a rigid move changes no penetration, so a frame's rate is a function of its 21 joint
-    rotations and its skeleton alone, the same whichever way the clip faces (a clip in the
-    world and its window in Decision 2's frame, facing +Z, get the same rate).
+    The mesh is skinned in float32 from a float64 FK of the pose, with the root zeroed as in
+    [C]'s LBS (a rigid move changes no penetration), on the LBS skeleton given per call
+    (Decision 5: the target clip's skeleton when there is GT, else the npz skeleton).
 
     Args:
         character: a canonical target character.
-        memo: keep the rate of every pose scored (keyed by its 21 joint rotations and its
-            skeleton), so a pose scored again costs nothing: for one clip's run, where the
-            guard scores Copy and ``--metrics`` then scores Copy and the result. It grows
-            with every distinct pose, so a long-lived scorer (a benchmark run) goes without.
+        memo: keep the rate of every pose scored, so a pose scored again costs nothing: for
+            one clip's run, where the guard scores Copy in Decision 2's frame and
+            ``--metrics`` then scores Copy and the result in the world. A memo scorer poses
+            each body unrotated too, so that a pose is its 21 joint rotations and its
+            skeleton whichever way the clip faces; its rates are the plain scorer's up to
+            the float32 rounding of that rigid move (a vertex in a few frames, tested). It
+            grows with every distinct pose, so a long-lived scorer (a benchmark run) and
+            the benchmark's own figures go without.
     """
 
     def __init__(self, character: Character, memo: bool = False) -> None:
@@ -100,12 +101,12 @@ class PenetrationScorer:
         """(F,) float64 penetration rate of each frame (a fraction, not percent).
 
         Args:
-            rotations: (F, 22, 4) local rotations; the root's (row 0) is not used.
+            rotations: (F, 22, 4) local rotations (with a memo, the root's is not used).
             offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
         """
-        body = _unrooted(rotations)
         if self._memo is None:
-            return self._rates(body, offsets)
+            return self._rates(rotations, offsets)
+        body = _unrooted(rotations)
         keys = _pose_keys(body, self.lbs_offsets(offsets))
         todo = {key: f for f, key in enumerate(keys) if key not in self._memo}
         if todo:
@@ -113,8 +114,8 @@ class PenetrationScorer:
             self._memo.update(zip(todo, rates.tolist(), strict=True))
         return torch.tensor([self._memo[key] for key in keys], dtype=torch.float64)
 
-    def _rates(self, body: Tensor, offsets: Tensor) -> Tensor:
-        vertices, normals = self.skin(body, offsets)
+    def _rates(self, rotations: Tensor, offsets: Tensor) -> Tensor:
+        vertices, normals = self.skin(rotations, offsets)
         return penetration_rate(vertices, normals, self.limb_groups)
 
 
@@ -213,18 +214,17 @@ def clip_pen(
     elif scorer.character is not character:
         raise ValueError("the scorer is another character's")
     names = list(motions)
-    num_joints = character.skeleton.num_joints
-    # A pose is its joints' local rotations and its skeleton's offsets (the root's rotation
-    # and offset change no rate).
+    # A pose is its local rotations and its skeleton's offsets (the root's row is ignored).
     rows = np.concatenate([
-        np.concatenate((m.rotations[:, 1:].reshape(m.num_frames, -1),
+        np.concatenate((m.rotations.reshape(m.num_frames, -1),
                         np.broadcast_to(m.skeleton.offsets_cm[1:].reshape(1, -1),
-                                        (m.num_frames, 3 * (num_joints - 1)))), axis=1)
+                                        (m.num_frames, 3 * (m.skeleton.num_joints - 1)))), axis=1)
         for m in motions.values()
     ])  # fmt: skip
     poses, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
     sizes = [m.num_frames for m in motions.values()]
     owner = np.repeat(np.arange(len(names)), sizes)[first]  # a clip each distinct pose is of
+    num_joints = character.skeleton.num_joints
     # Chunks of poses that share a skeleton (in practice one or two per call), small enough
     # that every worker gets a few.
     jobs = []
@@ -236,11 +236,7 @@ def clip_pen(
 
     def score(job: tuple[np.ndarray, torch.Tensor]) -> np.ndarray:
         chunk, offsets = job
-        rotations = torch.zeros(len(chunk), num_joints, 4, dtype=torch.float64)
-        rotations[:, 0, 0] = 1.0  # the scorer does not use the root's rotation
-        rotations[:, 1:] = torch.tensor(poses[chunk, : (num_joints - 1) * 4]).reshape(
-            len(chunk), num_joints - 1, 4
-        )
+        rotations = torch.tensor(poses[chunk, : num_joints * 4].reshape(-1, num_joints, 4))
         # One OpenMP thread in this thread's parallel regions, torch's and pykdtree's alike.
         with threadpool_limits(1, user_api="openmp"):
             return scorer(rotations, offsets).numpy()
