@@ -74,45 +74,30 @@ def test_score_motions_is_score_motion_of_each(slim, stout) -> None:
     assert together["other"].mse_lc == alone.mse_lc > 0 and together["copy"].mse_lc is None
 
 
-def test_a_memo_scorer_s_rate_is_the_body_s_whichever_way_the_root_turns(slim, stout) -> None:
-    copy, _ = _clips(slim, stout)
-    plain, memo = PenetrationScorer(stout), PenetrationScorer(stout, memo=True)
-    rotations, offsets = torch.tensor(copy.rotations), torch.tensor(copy.skeleton.offsets_cm)
-    turned = rotations.clone()
-    generator = torch.Generator().manual_seed(0)
-    turned[:, 0] = quat_normalize(torch.randn(len(turned), 4, generator=generator,
-                                              dtype=torch.float64))  # fmt: skip
-    rates = memo(rotations, offsets)
-    assert torch.equal(PenetrationScorer(stout, memo=True)(turned, offsets), rates)
-    # The plain scorer's (the benchmark's) count, up to the float32 rounding of a rigid move.
-    num_queries = sum(len(q) for q, _ in plain.limb_groups)
-    for posed in (rotations, turned):
-        assert float((plain(posed, offsets) - rates).abs().max()) * num_queries <= 2.0 + 1e-9
-    assert rates.max() > 0
-
-
-def test_a_memo_scorer_gives_the_same_rates_and_scores_each_pose_once(
-    slim, stout, monkeypatch
-) -> None:
+def test_a_memo_scorer_knows_a_pose_whichever_way_the_root_turns(slim, stout, monkeypatch) -> None:
     copy, other = _clips(slim, stout)
     offsets = torch.tensor(copy.skeleton.offsets_cm)
     q_copy, q_other = torch.tensor(copy.rotations), torch.tensor(other.rotations)
-    memo = PenetrationScorer(stout, memo=True)
+    plain, memo = PenetrationScorer(stout), PenetrationScorer(stout, memo=True)
     scored = _count_scored(monkeypatch, "_rates")
-
-    def afresh(rotations: torch.Tensor) -> torch.Tensor:
-        return PenetrationScorer(stout, memo=True)(rotations, offsets)
-
-    assert torch.equal(memo(q_other, offsets), afresh(q_other))
+    # A pose first seen is scored as the plain scorer (the benchmark's) scores it.
+    assert torch.equal(memo(q_other, offsets), plain(q_other, offsets))
     scored.clear()
-    assert torch.equal(memo(q_copy, offsets), afresh(q_copy))
+    rates = memo(q_copy, offsets)
+    assert torch.equal(rates, plain(q_copy, offsets))
     # other keeps Copy's pose on its odd frames: only the even ones are new.
     assert scored == [len(range(0, copy.num_frames, 2)), copy.num_frames]
     scored.clear()
     turned = q_copy.clone()
-    turned[:, 0] = torch.tensor([0.0, 0.0, 1.0, 0.0], dtype=turned.dtype)
-    memo(turned, offsets)
+    generator = torch.Generator().manual_seed(0)
+    turned[:, 0] = quat_normalize(torch.randn(len(turned), 4, generator=generator,
+                                              dtype=torch.float64))  # fmt: skip
+    assert torch.equal(memo(turned, offsets), rates)
     assert scored == []  # the same bodies, turned about: nothing to score
+    # Scored afresh facing elsewhere, the rate differs by float32 rounding only.
+    num_queries = sum(len(q) for q, _ in plain.limb_groups)
+    assert float((plain(turned, offsets) - rates).abs().max()) * num_queries <= 2.0 + 1e-9
+    assert rates.max() > 0
     with pytest.raises(ValueError, match="another character"):
         clip_pen(slim, {"copy": copy}, scorer=memo)
 
@@ -128,8 +113,11 @@ def test_star_s_guard_scores_the_poses_star_returns(slim, stout, monkeypatch) ->
     # Only the frames two passes cross-fade are poses the guard did not score.
     overlap = sum(a[1] - b[0] for a, b in itertools.pairwise(spans))
     assert sum(scored) <= overlap < motion.num_frames
-    afresh = clip_pen(stout, {"result": result}, scorer=PenetrationScorer(stout, memo=True))
-    np.testing.assert_array_equal(shared, afresh["result"])
+    # They are the rates of the passes in Decision 2's frame, as the benchmark scores a window;
+    # the clip in the world differs from them by float32 rounding only.
+    world = clip_pen(stout, {"result": result})["result"]
+    num_queries = sum(len(q) for q, _ in scorers(stout).limb_groups)
+    assert np.abs(shared - world).max() * num_queries <= 2.0 + 1e-9
     # The joints the network does not correct are the source's to the bit, on one pass too.
     others = [j for j in range(22) if j not in LIMB_JOINTS]
     for clip, star in ((motion, result), (short := motion.slice(0, 100),

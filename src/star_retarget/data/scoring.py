@@ -48,12 +48,12 @@ class PenetrationScorer:
         character: a canonical target character.
         memo: keep the rate of every pose scored, so a pose scored again costs nothing: for
             one clip's run, where the guard scores Copy in Decision 2's frame and
-            ``--metrics`` then scores Copy and the result in the world. A memo scorer poses
-            each body unrotated too, so that a pose is its 21 joint rotations and its
-            skeleton whichever way the clip faces; its rates are the plain scorer's up to
-            the float32 rounding of that rigid move (a vertex in a few frames, tested). It
-            grows with every distinct pose, so a long-lived scorer (a benchmark run) and
-            the benchmark's own figures go without.
+            ``--metrics`` then scores Copy and the result in the world. The memo knows a
+            pose by its 21 joint rotations and its skeleton, whichever way it faces (a rigid
+            move changes no penetration), and answers with the rate it was first scored
+            with; scored facing another way it would differ by float32 rounding only (a
+            vertex in a few frames, tested). It grows with every distinct pose, so a
+            long-lived scorer (a benchmark run) goes without.
     """
 
     def __init__(self, character: Character, memo: bool = False) -> None:
@@ -101,16 +101,15 @@ class PenetrationScorer:
         """(F,) float64 penetration rate of each frame (a fraction, not percent).
 
         Args:
-            rotations: (F, 22, 4) local rotations (with a memo, the root's is not used).
+            rotations: (F, 22, 4) local rotations.
             offsets: (22, 3) LBS skeleton offsets, cm; the root row is ignored.
         """
         if self._memo is None:
             return self._rates(rotations, offsets)
-        body = _unrooted(rotations)
-        keys = _pose_keys(body, self.lbs_offsets(offsets))
+        keys = _pose_keys(_unrooted(rotations), self.lbs_offsets(offsets))
         todo = {key: f for f, key in enumerate(keys) if key not in self._memo}
         if todo:
-            rates = self._rates(body[list(todo.values())], offsets)
+            rates = self._rates(rotations[list(todo.values())], offsets)
             self._memo.update(zip(todo, rates.tolist(), strict=True))
         return torch.tensor([self._memo[key] for key in keys], dtype=torch.float64)
 
